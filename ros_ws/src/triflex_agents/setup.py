@@ -1,0 +1,24 @@
+from setuptools import find_packages, setup
+
+package_name = 'triflex_agents'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='triflex developers',
+    maintainer_email='triflex@example.com',
+    description='Agents of the flexible triangular formation controller.',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'agent = triflex_agents.agent_node:main',
+        ],
+    },
+)

@@ -1,0 +1,276 @@
+"""Control laws of the flexible triangular formation.
+
+Pure NumPy, no ROS. The laws are those of H. Garcia de Marina, Z. Sun, M. Cao
+and B.D.O. Anderson, "Controlling a triangular flexible formation of
+autonomous agents", IFAC World Congress 2017 (equation names are the paper's
+``\\label``s):
+
+* ``flexible`` -- eq. 3flex, the distance gradient on the two links
+  ``z1 = p1 - p2`` and ``z2 = p2 - p3``;
+* ``biased`` -- eq. 3flexmu, agent 2 adds ``mu1 zh1 + mu2 zh2``
+  (``mu1 = -mu2 = c`` is eq. muc);
+* ``triangle`` -- eq. 3flexW3, agent 2 adds
+  ``c (W(theta/2) zh1 - W(theta/2)^T zh2)``.
+
+Agents 1 and 3 always run the distance gradient of eq. 3flex; only agent 2's
+law changes.  Every law is equivariant under rotations of the plane (the
+Lemma after eq. 3flexW), so each agent evaluates it on its own measurements
+in its own frame, :func:`agent_command`, and the world sees ``R_i^T u_i``.
+:func:`formation_velocity` evaluates the same laws on world positions, for
+all three agents at once and vectorised over any leading axes; both go
+through the same per-agent functions.
+
+Units: distances in metres, angles in radians, velocities in m/s.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from typing import Mapping, Tuple
+
+import numpy as np
+
+__all__ = [
+    'LAWS', 'NEIGHBOURS', 'ParameterError', 'MeasurementError',
+    'FormationGains', 'rotation', 'agent_command', 'formation_velocity',
+    'link_from_range_bearing',
+]
+
+#: Names of agent 2's control laws.
+LAWS = ('flexible', 'biased', 'triangle')
+
+#: The neighbours each agent measures (tree graph 1 - 2 - 3).
+NEIGHBOURS = {1: (2,), 2: (1, 3), 3: (2,)}
+
+#: Largest magnitude accepted for a gain or bias, m/s.
+MAX_GAIN = 100.0
+#: Largest desired distance accepted, m.
+MAX_DISTANCE = 1.0e4
+
+
+class ParameterError(ValueError):
+    """A controller parameter is outside its domain."""
+
+
+class MeasurementError(ValueError):
+    """A measurement cannot be used by the control law."""
+
+
+def _finite(name: str, value: float) -> float:
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f'{name} must be a number, got {value!r}') from None
+    if not math.isfinite(value):
+        raise ParameterError(f'{name} must be finite, got {value!r}')
+    return value
+
+
+@dataclass(frozen=True)
+class FormationGains:
+    """Parameters of the formation controller.
+
+    Parameters
+    ----------
+    d1, d2 : float
+        Desired lengths of the links ``z1 = p1 - p2`` and ``z2 = p2 - p3``,
+        m, in ``(0, 1e4]``.
+    law : str
+        Agent 2's law, one of :data:`LAWS`.
+    c : float
+        Gain of the triangle law (eq. 3flexW3), m/s, ``|c| <= 100``.
+    mu1, mu2 : float
+        Biases of the biased law (eq. 3flexmu), m/s, ``|mu| <= 100``.
+    theta : float
+        Desired signed angle from ``z1`` to ``z2`` for the triangle law,
+        rad, in the open interval ``(-pi, pi)``.
+
+    Raises
+    ------
+    ParameterError
+        If any value is outside its domain; the message names it.
+    """
+
+    d1: float = 30.0
+    d2: float = 10.0
+    law: str = 'triangle'
+    c: float = 1.0
+    mu1: float = 0.0
+    mu2: float = 0.0
+    theta: float = math.pi / 3.0
+
+    def __post_init__(self):
+        for name in ('d1', 'd2'):
+            value = _finite(name, getattr(self, name))
+            if not 0.0 < value <= MAX_DISTANCE:
+                raise ParameterError(
+                    f'{name} must be in (0, {MAX_DISTANCE:g}] m, got {value!r}')
+            object.__setattr__(self, name, value)
+        for name in ('c', 'mu1', 'mu2'):
+            value = _finite(name, getattr(self, name))
+            if abs(value) > MAX_GAIN:
+                raise ParameterError(
+                    f'{name} must be in [-{MAX_GAIN:g}, {MAX_GAIN:g}] m/s, got {value!r}')
+            object.__setattr__(self, name, value)
+        theta = _finite('theta', self.theta)
+        if not -math.pi < theta < math.pi:
+            raise ParameterError(
+                f'theta must be in the open interval (-180, 180) degrees, '
+                f'got {math.degrees(theta)!r} degrees')
+        object.__setattr__(self, 'theta', theta)
+        if self.law not in LAWS:
+            raise ParameterError(f'law must be one of {", ".join(LAWS)}, got {self.law!r}')
+
+    def with_changes(self, **changes) -> 'FormationGains':
+        """Return a validated copy with some fields changed."""
+        return replace(self, **changes)
+
+
+def rotation(angle):
+    """Rotation matrix ``W(angle)`` of the paper, counter-clockwise, rad.
+
+    Vectorised: an array of angles of shape ``S`` gives shape ``S + (2, 2)``.
+    """
+    cos, sin = np.cos(angle), np.sin(angle)
+    return np.stack([np.stack([cos, -sin], -1), np.stack([sin, cos], -1)], -2)
+
+
+def _unit_and_norm(z):
+    """Unit vector and norm along the last axis; the unit vector of a zero
+    vector is zero, so coincident agents contribute nothing on that link."""
+    z = np.asarray(z, dtype=float)
+    norm = np.sqrt(np.sum(z * z, axis=-1))
+    safe = np.where(norm > 0.0, norm, 1.0)
+    return np.where((norm > 0.0)[..., None], z / safe[..., None], 0.0), norm
+
+
+def _apply(matrix, v):
+    """``matrix @ v`` for a (2, 2) matrix and vectors (..., 2)."""
+    return v @ np.asarray(matrix).T
+
+
+def _agent2_extra(zh1, zh2, gains: FormationGains):
+    """The term agent 2 adds to the gradient of eq. 3flex."""
+    if gains.law == 'biased':
+        return gains.mu1 * zh1 + gains.mu2 * zh2
+    if gains.law == 'triangle':
+        half = rotation(gains.theta / 2.0)
+        return gains.c * (_apply(half, zh1) - _apply(half.T, zh2))
+    return np.zeros_like(zh1)
+
+
+def _agent1(zh1, e1):
+    return -zh1 * e1[..., None]
+
+
+def _agent2(zh1, e1, zh2, e2, gains):
+    return zh1 * e1[..., None] - zh2 * e2[..., None] + _agent2_extra(zh1, zh2, gains)
+
+
+def _agent3(zh2, e2):
+    return zh2 * e2[..., None]
+
+
+def link_from_range_bearing(rng: float, bearing: float) -> Tuple[np.ndarray, float]:
+    """Unit vector and range of a neighbour seen at ``(rng, bearing)``.
+
+    Parameters
+    ----------
+    rng : float
+        Measured range, m, ``>= 0``.  A range of zero (coincident agents)
+        gives a zero unit vector.
+    bearing : float
+        Measured bearing, rad, counter-clockwise from the x axis of the
+        measuring agent's frame.
+
+    Returns
+    -------
+    unit : ndarray, shape (2,)
+        Unit vector from the measuring agent towards the neighbour, in the
+        measuring agent's frame.
+    rng : float
+        The range, m.
+
+    Raises
+    ------
+    MeasurementError
+        If a value is not finite or the range is negative.
+    """
+    rng = float(rng)
+    bearing = float(bearing)
+    if not (math.isfinite(rng) and math.isfinite(bearing)):
+        raise MeasurementError(f'non-finite measurement: range={rng!r}, bearing={bearing!r}')
+    if rng < 0.0:
+        raise MeasurementError(f'negative range {rng!r} m')
+    if rng == 0.0:
+        return np.zeros(2), 0.0
+    return np.array([math.cos(bearing), math.sin(bearing)]), rng
+
+
+def agent_command(agent_id: int, measurements: Mapping[int, Tuple[float, float]],
+                  gains: FormationGains) -> np.ndarray:
+    """Velocity command of one agent from its own measurements.
+
+    Parameters
+    ----------
+    agent_id : int
+        1, 2 or 3.
+    measurements : mapping
+        For each neighbour of ``agent_id`` (see :data:`NEIGHBOURS`), its
+        ``(range, bearing)`` in the agent's own frame: m and rad.
+    gains : FormationGains
+        Controller parameters.
+
+    Returns
+    -------
+    ndarray, shape (2,)
+        The velocity command in the agent's own frame, m/s.
+
+    Raises
+    ------
+    MeasurementError
+        If a neighbour is missing or unexpected, or a value is unusable.
+    """
+    try:
+        expected = NEIGHBOURS[agent_id]
+    except KeyError:
+        raise ParameterError(f'agent_id must be 1, 2 or 3, got {agent_id!r}') from None
+    if set(measurements) != set(expected):
+        raise MeasurementError(
+            f'agent {agent_id} needs measurements of {sorted(expected)}, '
+            f'got {sorted(measurements)}')
+    links = {j: link_from_range_bearing(*measurements[j]) for j in expected}
+    if agent_id == 1:
+        # z1 = p1 - p2 points from agent 2 to agent 1: minus the bearing to 2.
+        b, r = links[2]
+        return _agent1(-b, np.asarray(r - gains.d1))
+    if agent_id == 3:
+        # z2 = p2 - p3 points from agent 3 to agent 2: the bearing to 2.
+        b, r = links[2]
+        return _agent3(b, np.asarray(r - gains.d2))
+    (b1, r1), (b3, r3) = links[1], links[3]
+    # At agent 2: z1 = p1 - p2 points to agent 1, z2 = p2 - p3 away from agent 3.
+    return _agent2(b1, np.asarray(r1 - gains.d1), -b3, np.asarray(r3 - gains.d2), gains)
+
+
+def formation_velocity(positions, gains: FormationGains) -> np.ndarray:
+    """World-frame velocities of the three agents, eqs. 3flex/3flexmu/3flexW3.
+
+    Parameters
+    ----------
+    positions : array_like, shape (..., 3, 2)
+        World positions of agents 1, 2, 3, m; any leading axes are a batch.
+    gains : FormationGains
+        Controller parameters.
+
+    Returns
+    -------
+    ndarray, shape (..., 3, 2)
+        ``p_i' = u_i`` for each agent, m/s.
+    """
+    p = np.asarray(positions, dtype=float)
+    zh1, n1 = _unit_and_norm(p[..., 0, :] - p[..., 1, :])
+    zh2, n2 = _unit_and_norm(p[..., 1, :] - p[..., 2, :])
+    e1, e2 = n1 - gains.d1, n2 - gains.d2
+    return np.stack([_agent1(zh1, e1), _agent2(zh1, e1, zh2, e2, gains), _agent3(zh2, e2)], -2)

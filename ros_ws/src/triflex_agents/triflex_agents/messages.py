@@ -1,0 +1,99 @@
+"""Encoding of triflex data in standard ROS message types.
+
+Every triflex topic uses a type from common_interfaces, so a stock Jazzy
+``ros2 topic echo`` prints it without this workspace.  Named float64 channels
+travel in ``sensor_msgs/JointState``: ``name[i]`` labels ``position[i]``
+(``velocity`` and ``effort`` stay empty).  It is the standard message with a
+stamp, a frame id and float64 values that reads as name/value pairs when
+echoed.
+
+* Range/bearing measurements: ``header.frame_id`` is the measuring agent's
+  frame (``agent2``), and for each neighbour ``j`` two channels
+  ``agent<j>/range_m`` (m) and ``agent<j>/bearing_rad`` (rad,
+  counter-clockwise from the frame's x axis).
+* Formation metrics: one channel per metric (see triflex_sim.metrics).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Dict, Iterable, Mapping, Tuple
+
+from sensor_msgs.msg import JointState
+
+from triflex_agents.control import MeasurementError
+
+__all__ = [
+    'encode_range_bearing', 'decode_range_bearing', 'named_values', 'fill_named',
+    'stamp_to_ns', 'ns_to_stamp', 'frame_name',
+]
+
+
+def frame_name(agent_id: int) -> str:
+    """The frame id of an agent's local frame."""
+    return f'agent{agent_id}'
+
+
+def stamp_to_ns(stamp) -> int:
+    """A builtin_interfaces/Time as integer nanoseconds."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def ns_to_stamp(ns: int, stamp) -> None:
+    """Write integer nanoseconds into a builtin_interfaces/Time."""
+    stamp.sec, stamp.nanosec = divmod(int(ns), 1_000_000_000)
+
+
+def fill_named(msg: JointState, names: Iterable[str], values: Iterable[float]) -> JointState:
+    """Put named float64 channels into ``msg``."""
+    msg.name = list(names)
+    msg.position = [float(v) for v in values]
+    return msg
+
+
+def named_values(msg: JointState) -> Dict[str, float]:
+    """The channels of a JointState as a dict; MeasurementError if malformed."""
+    if len(msg.name) != len(msg.position):
+        raise MeasurementError(
+            f'{len(msg.name)} names for {len(msg.position)} values')
+    out = dict(zip(msg.name, msg.position))
+    if len(out) != len(msg.name):
+        raise MeasurementError(f'repeated channel names: {list(msg.name)}')
+    return out
+
+
+def encode_range_bearing(msg: JointState, measurements: Iterable[Tuple[int, float, float]]) -> JointState:
+    """Fill ``msg`` with ``[(neighbour, range_m, bearing_rad), ...]``."""
+    names, values = [], []
+    for j, rng, bearing in measurements:
+        names += [f'agent{j}/range_m', f'agent{j}/bearing_rad']
+        values += [rng, bearing]
+    return fill_named(msg, names, values)
+
+
+def decode_range_bearing(msg: JointState) -> Mapping[int, Tuple[float, float]]:
+    """``{neighbour: (range_m, bearing_rad)}`` from a measurement message.
+
+    Raises
+    ------
+    MeasurementError
+        If channels are unpaired, unknown, repeated or not finite, or a
+        range is negative.
+    """
+    channels = named_values(msg)
+    out: Dict[int, list] = {}
+    for name, value in channels.items():
+        head, _, kind = name.partition('/')
+        if not head.startswith('agent') or not head[5:].isdigit() or kind not in ('range_m', 'bearing_rad'):
+            raise MeasurementError(f'unknown channel {name!r}')
+        if not math.isfinite(value):
+            raise MeasurementError(f'non-finite value {value!r} in {name!r}')
+        out.setdefault(int(head[5:]), [None, None])[0 if kind == 'range_m' else 1] = value
+    result = {}
+    for j, (rng, bearing) in out.items():
+        if rng is None or bearing is None:
+            raise MeasurementError(f'agent{j} needs both range_m and bearing_rad')
+        if rng < 0.0:
+            raise MeasurementError(f'negative range {rng!r} m to agent{j}')
+        result[j] = (rng, bearing)
+    return result

@@ -1,0 +1,82 @@
+"""Running a triflex node as a process: ``main(args=None)`` of every node.
+
+Follows the shape of ros2/demos ``demo_nodes_py``: init, build the node,
+spin, and on Ctrl-C or an external shutdown (SIGTERM) destroy the node and
+shut down.  A node refused at start-up (a bad parameter) logs why and the
+process exits with status 2 instead of a traceback.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Callable, Optional
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.task import Future
+
+from triflex_agents.control import ParameterError
+from triflex_agents.params import StartupError
+
+__all__ = ['make_executor', 'spin', 'run_node']
+
+#: Environment variable choosing the executor: ``single`` or ``events``.
+EXECUTOR_ENV = 'TRIFLEX_EXECUTOR'
+
+
+def make_executor(context=None, kind: Optional[str] = None):
+    """A SingleThreadedExecutor, or rclpy's EventsExecutor if asked for.
+
+    ``kind`` defaults to the ``TRIFLEX_EXECUTOR`` environment variable
+    (``single`` when unset).
+    """
+    kind = kind or os.environ.get(EXECUTOR_ENV, 'single')
+    if kind == 'events':
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor(context=context)
+    if kind != 'single':
+        raise ValueError(f'{EXECUTOR_ENV} must be single or events, got {kind!r}')
+    return SingleThreadedExecutor(context=context)
+
+
+def spin(executor, until: Optional[Future] = None, poll: float = 0.1) -> None:
+    """Spin ``executor`` until its context shuts down or ``until`` is done.
+
+    Driven by ``spin_once`` in a loop, which also works for the
+    EventsExecutor (whose ``spin()`` has been seen to hang with the PyPI
+    wheels).
+    """
+    context = executor.context
+    while context.ok() and (until is None or not until.done()):
+        executor.spin_once(timeout_sec=poll)
+
+
+def run_node(factory: Callable[[], Node], args=None) -> int:
+    """Build the node with ``factory`` and spin it; the process exit status.
+
+    A node may expose ``finished`` (an rclpy Future): the process then ends
+    when it completes.
+    """
+    rclpy.init(args=args)
+    node = None
+    executor = None
+    try:
+        try:
+            node = factory()
+        except (StartupError, ParameterError) as exc:
+            rclpy.logging.get_logger('triflex').fatal(f'cannot start: {exc}')
+            return 2
+        executor = make_executor()
+        executor.add_node(node)
+        spin(executor, getattr(node, 'finished', None))
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if executor is not None:
+            executor.shutdown(timeout_sec=1.0)
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+

@@ -1,0 +1,22 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>triflex_sim</name>
+  <version>0.1.0</version>
+  <description>Simulator and monitor for the triflex formation: true positions, local frames, noisy or biased range/bearing sensors, metrics and CSV logs.</description>
+  <maintainer email="triflex@example.com">triflex developers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>triflex_agents</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

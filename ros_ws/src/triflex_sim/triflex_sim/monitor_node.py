@@ -1,0 +1,224 @@
+"""The monitor: formation errors and inter-angle from ground truth, to a CSV.
+
+Subscribes to ``ground_truth`` (geometry_msgs/PoseArray from the simulator)
+and for every sample computes e1, e2, the third side and its error, the
+signed inter-angle from z1 to z2 and the formation's speed
+(triflex_sim.metrics).  It publishes them on ``metrics``
+(sensor_msgs/JointState, one named channel per metric), appends a row to
+``<output_dir>/metrics.csv`` (flushed per row; a new numbered file if one
+exists already), logs progress every ``log_period`` simulated seconds and,
+when the run has converged or ``max_time`` has passed, logs a summary and
+writes ``summary.json`` beside the CSV.
+
+Ground truth is for the simulator and the monitor only: no agent reads it.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from typing import Optional
+
+from geometry_msgs.msg import PoseArray
+from rclpy.node import Node
+from rclpy.task import Future
+from sensor_msgs.msg import JointState
+
+from triflex_agents.control import MAX_DISTANCE
+from triflex_agents.messages import fill_named, stamp_to_ns
+from triflex_agents.params import ParamSpec, declare
+from triflex_agents.runner import run_node
+from triflex_sim.metrics import (COLUMNS, METRIC_NAMES, ConvergenceTracker, formation_metrics,
+                                 third_side)
+from triflex_sim.sim_node import TRUTH_QOS
+
+__all__ = ['MonitorNode', 'MONITOR_PARAMS', 'open_new_csv', 'main']
+
+NAN = float('nan')
+
+MONITOR_PARAMS = (
+    ParamSpec('scenario', '', '', 'Name of the scenario, for the summary'),
+    ParamSpec('d1', 30.0, 'm', 'Desired length of link z1', bounds=(0.0, MAX_DISTANCE)),
+    ParamSpec('d2', 10.0, 'm', 'Desired length of link z2', bounds=(0.0, MAX_DISTANCE)),
+    ParamSpec('target_angle_deg', NAN, 'deg', 'Angle from z1 to z2 that defines the third side '
+              'd3 (and e3)', bounds=(-180.0, 180.0), allow_nan=True),
+    ParamSpec('expect_e1', NAN, 'm', 'Expected final e1 for convergence', bounds=(-1e4, 1e4),
+              allow_nan=True),
+    ParamSpec('expect_e2', NAN, 'm', 'Expected final e2 for convergence', bounds=(-1e4, 1e4),
+              allow_nan=True),
+    ParamSpec('expect_angle_deg', NAN, 'deg', 'Expected final inter-angle for convergence',
+              bounds=(-180.0, 180.0), allow_nan=True),
+    ParamSpec('expect_speed', NAN, 'm/s', 'Expected final formation speed for convergence',
+              bounds=(0.0, 1e4), allow_nan=True),
+    ParamSpec('tolerance_m', 0.01, 'm', 'Convergence band of e1 and e2', bounds=(1e-12, 1e4)),
+    ParamSpec('tolerance_angle_deg', 0.1, 'deg', 'Convergence band of the inter-angle',
+              bounds=(1e-12, 180.0)),
+    ParamSpec('tolerance_speed', 0.01, 'm/s', 'Convergence band of the speed', bounds=(1e-12, 1e4)),
+    ParamSpec('hold_time', 2.0, 's', 'How long the errors must stay in band to call it converged',
+              bounds=(0.0, 1e6)),
+    ParamSpec('max_time', 300.0, 's', 'Simulated time after which the run ends unconverged',
+              bounds=(0.0, 1e9)),
+    ParamSpec('log_period', 10.0, 's', 'Simulated time between progress lines', bounds=(0.0, 1e9)),
+    ParamSpec('output_dir', '', '', 'Folder of metrics.csv and summary.json; empty: no files'),
+    ParamSpec('exit_on_done', True, '', 'End the process once the summary is written'),
+)
+
+
+def open_new_csv(folder: str, stem: str = 'metrics'):
+    """Open ``folder/stem.csv`` for writing, or ``stem-1.csv``, ``stem-2.csv``...
+    if it exists: an earlier file is never overwritten."""
+    os.makedirs(folder, exist_ok=True)
+    n = 0
+    while True:
+        path = os.path.join(folder, f'{stem}.csv' if n == 0 else f'{stem}-{n}.csv')
+        try:
+            return path, open(path, 'x', encoding='utf-8', buffering=1 << 16)
+        except FileExistsError:
+            n += 1
+
+
+class MonitorNode(Node):
+    """The monitor; see the module docstring.
+
+    Attributes
+    ----------
+    samples : int
+        Ground-truth samples used.
+    last : dict
+        The latest metrics, with ``t``.
+    summary : dict or None
+        The summary, once the run has ended.
+    done : rclpy.task.Future
+        Done (with the summary) when the run has ended.
+    finished : rclpy.task.Future or None
+        ``done`` if ``exit_on_done``: the process ends with the run.
+    """
+
+    def __init__(self, node_name: str = 'monitor', **kwargs):
+        super().__init__(node_name, **kwargs)
+        v = declare(self, MONITOR_PARAMS)
+        self.params = v
+        self.d1, self.d2 = v['d1'], v['d2']
+        self.d3_target = (third_side(self.d1, self.d2, v['target_angle_deg'])
+                          if math.isfinite(v['target_angle_deg']) else NAN)
+        tolerances = {'e1': v['tolerance_m'], 'e2': v['tolerance_m'],
+                      'angle_deg': v['tolerance_angle_deg'], 'speed': v['tolerance_speed']}
+        self.expected = {'e1': v['expect_e1'], 'e2': v['expect_e2'],
+                         'angle_deg': v['expect_angle_deg'], 'speed': v['expect_speed']}
+        self.tracker = ConvergenceTracker(tolerances, self.expected, v['hold_time'])
+        self.samples = 0
+        self.out_of_order = 0
+        self.last = {}
+        self.last_positions = None
+        self.summary: Optional[dict] = None
+        self.done = Future()
+        # The process ends with the run unless asked to keep publishing.
+        self.finished = self.done if v['exit_on_done'] else None
+        self._prev = None  # (t, centroid) of the previous sample
+        self._next_log = 0.0
+
+        self.csv_path = None
+        self._csv = None
+        if v['output_dir']:
+            self.csv_path, self._csv = open_new_csv(v['output_dir'])
+            self._csv.write(','.join(COLUMNS) + '\n')
+            self._csv.flush()
+        self._pub = self.create_publisher(JointState, 'metrics', 10)
+        self._msg = JointState()
+        self._msg.header.frame_id = 'world'
+        self._sub = self.create_subscription(PoseArray, 'ground_truth', self._on_truth, TRUTH_QOS)
+        self.get_logger().info(
+            f'monitor up: d1={self.d1:g} m d2={self.d2:g} m d3*={self.d3_target:g} m'
+            + (f', writing {self.csv_path}' if self.csv_path else ''))
+
+    def _on_truth(self, msg: PoseArray) -> None:
+        try:
+            self._handle(msg)
+        except Exception as exc:  # never raise out of a callback
+            self.get_logger().error(f'ground truth sample not used: {exc!r}',
+                                    throttle_duration_sec=5.0)
+
+    def _handle(self, msg: PoseArray) -> None:
+        if self.summary is not None:
+            return
+        if len(msg.poses) != 3:
+            raise ValueError(f'ground truth has {len(msg.poses)} poses, expected 3')
+        t_ns = stamp_to_ns(msg.header.stamp)
+        t = t_ns * 1e-9
+        if self._prev is not None and t_ns <= self._prev[0]:
+            self.out_of_order += 1
+            return
+        xy = [(p.position.x, p.position.y) for p in msg.poses]
+        cx = (xy[0][0] + xy[1][0] + xy[2][0]) / 3.0
+        cy = (xy[0][1] + xy[1][1] + xy[2][1]) / 3.0
+        speed = NAN
+        if self._prev is not None:
+            dt = (t_ns - self._prev[0]) * 1e-9
+            speed = math.hypot(cx - self._prev[1], cy - self._prev[2]) / dt
+        self._prev = (t_ns, cx, cy)
+        m = formation_metrics(xy, self.d1, self.d2, self.d3_target, speed)
+        self.samples += 1
+        self.last = dict(m, t=t)
+        self.last_positions = xy
+
+        values = [m[k] for k in METRIC_NAMES]
+        self._msg.header.stamp = msg.header.stamp
+        self._pub.publish(fill_named(self._msg, METRIC_NAMES, values))
+        if self._csv is not None:
+            row = [t, *xy[0], *xy[1], *xy[2], *values]
+            self._csv.write(','.join(repr(float(x)) for x in row) + '\n')
+            self._csv.flush()
+
+        if self.params['log_period'] > 0 and t >= self._next_log:
+            self._next_log = t + self.params['log_period']
+            self.get_logger().info(
+                f't={t:8.2f} s  e1={m["e1"]:+.4f} m  e2={m["e2"]:+.4f} m  '
+                f'angle={m["angle_deg"]:+8.3f} deg  speed={m["speed"]:.4f} m/s')
+        converged = self.tracker.update(t, m) if math.isfinite(speed) else False
+        if converged or t >= self.params['max_time']:
+            self._finish(converged, t)
+
+    def _finish(self, converged: bool, t: float) -> None:
+        since = self.tracker.in_band_since if any(
+            math.isfinite(x) for x in self.expected.values()) else self.tracker.settled_since
+        self.summary = {
+            'scenario': self.params['scenario'],
+            'converged': bool(converged),
+            't_end': t,
+            'settling_time': since if (converged and since is not None) else None,
+            'samples': self.samples,
+            'out_of_order': self.out_of_order,
+            'final': {k: self.last[k] for k in METRIC_NAMES},
+            'final_positions': self.last_positions,
+            'expected': {k: x for k, x in self.expected.items() if math.isfinite(x)},
+            'csv': self.csv_path,
+        }
+        verdict = (f'converged within tolerance at t={since:.2f} s (held {self.params["hold_time"]:g} s)'
+                   if converged else f'NOT converged by t={t:.2f} s')
+        f = self.summary['final']
+        self.get_logger().info(
+            f'summary: {verdict}; final e1={f["e1"]:+.6f} m e2={f["e2"]:+.6f} m '
+            f'd3={f["d3"]:.6f} m angle={f["angle_deg"]:+.4f} deg speed={f["speed"]:.6f} m/s; '
+            f'{self.samples} samples' + (f'; CSV {self.csv_path}' if self.csv_path else ''))
+        if self._csv is not None:
+            self._csv.flush()
+            path = os.path.join(os.path.dirname(self.csv_path), 'summary.json')
+            with open(path, 'w', encoding='utf-8') as fh:
+                json.dump(self.summary, fh, indent=2, allow_nan=True)
+                fh.write('\n')
+        if not self.done.done():
+            self.done.set_result(self.summary)
+
+    def destroy_node(self):
+        if self._csv is not None and not self._csv.closed:
+            self._csv.close()
+        return super().destroy_node()
+
+
+def main(args=None):
+    return run_node(lambda: MonitorNode(), args=args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,296 @@
+"""The simulator: true world positions, local frames, range/bearing sensors.
+
+Integrates ``p_i' = R_i^T u_i`` (explicit Euler, fixed step ``dt``) from each
+agent's command ``u_i`` in its own frame, and for each agent publishes the
+range and bearing of its neighbours in that agent's frame, with optional
+seeded Gaussian noise and constant range biases (triflex_sim.world).  It is
+the clock of the run: it publishes ``/clock`` so every other node can run on
+simulated time (``use_sim_time``), and it publishes the ground truth for the
+monitor.
+
+Stepping modes
+--------------
+``lockstep`` (default)
+    After publishing the measurements of step k it waits for step k's
+    command from every agent (matched by stamp), then integrates.  The run
+    goes as fast as the graph allows and is deterministic.
+``free``
+    Steps on a steady wall-clock timer at ``rate_hz`` and applies the latest
+    command of each agent (zero-order hold), as a real system would.
+
+Topics (relative names): publishes ``agent<i>/range_bearing``
+(sensor_msgs/JointState, agent i's frame), ``ground_truth``
+(geometry_msgs/PoseArray, frame ``world``, agents 1, 2, 3 in order) and
+``/clock``; subscribes to ``agent<i>/cmd_vel`` (geometry_msgs/TwistStamped).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import Counter
+
+from geometry_msgs.msg import Pose, PoseArray, TwistStamped
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.task import Future
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+
+from triflex_agents.agent_node import LINK_QOS
+from triflex_agents.messages import encode_range_bearing, frame_name, ns_to_stamp, stamp_to_ns
+from triflex_agents.params import ParamSpec, StartupError, declare
+from triflex_agents.runner import run_node
+from triflex_sim.world import LINKS, LocalFrame, SensorModel, World, WorldError, random_frames
+
+__all__ = ['SimulatorNode', 'SIM_PARAMS', 'main']
+
+#: Ground truth is reliable with a deep queue so the monitor's CSV is complete.
+TRUTH_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+AGENTS = (1, 2, 3)
+
+SIM_PARAMS = (
+    ParamSpec('mode', 'lockstep', '', 'lockstep: wait for every command of a step; '
+              'free: step on a timer with the latest commands', choices=('lockstep', 'free')),
+    ParamSpec('dt', 0.01, 's', 'Integration step (simulated time per step)', bounds=(1e-6, 1.0)),
+    ParamSpec('rate_hz', 100.0, 'Hz', 'Steps per wall-clock second in free mode', bounds=(0.1, 10000.0)),
+    ParamSpec('duration', 0.0, 's', 'Simulated time after which stepping stops; 0 for no limit',
+              bounds=(0.0, 1e9)),
+    ParamSpec('initial_positions', [-10.0, 15.0, 0.0, 0.0, 8.0, -4.0], 'm',
+              'World positions x1 y1 x2 y2 x3 y3 at t = 0', bounds=(-1e6, 1e6), length=6),
+    ParamSpec('frame_mode', 'random', '', "Agents' local frames: random (drawn from frame_seed), "
+              'given (frame_rotation_deg, frame_translation) or identity',
+              choices=('random', 'given', 'identity')),
+    ParamSpec('frame_seed', 1, '', 'Seed of the random local frames', bounds=(0, 2**31 - 1)),
+    ParamSpec('frame_rotation_deg', [0.0, 0.0, 0.0], 'deg',
+              'Rotation of each agent frame from the world (frame_mode given)',
+              bounds=(-360.0, 360.0), length=3),
+    ParamSpec('frame_translation', [0.0, 0.0, 0.0, 0.0, 0.0, 0.0], 'm',
+              'Translation tau_i of each agent frame, x1 y1 x2 y2 x3 y3 (frame_mode given)',
+              bounds=(-1e6, 1e6), length=6),
+    ParamSpec('range_noise_std', 0.0, 'm', 'Std. dev. of Gaussian range noise', bounds=(0.0, 1e3)),
+    ParamSpec('bearing_noise_std_deg', 0.0, 'deg', 'Std. dev. of Gaussian bearing noise',
+              bounds=(0.0, 180.0)),
+    ParamSpec('range_bias', [0.0, 0.0, 0.0, 0.0], 'm',
+              'Constant range bias of links 1->2, 2->1, 2->3, 3->2 (eqs. ukib, ukjb)',
+              bounds=(-1e3, 1e3), length=4),
+    ParamSpec('noise_seed', 0, '', 'Seed of the sensor noise', bounds=(0, 2**31 - 1)),
+    ParamSpec('publish_clock', True, '', 'Publish /clock (one simulator per ROS graph should)'),
+    ParamSpec('wait_for_monitor', True, '', 'Start only once ground_truth has a subscriber'),
+    ParamSpec('resend_after', 1.0, 's', 'Lockstep: wall time without progress after which the '
+              "step's measurements are sent again", bounds=(0.01, 3600.0)),
+)
+
+#: Parameters fixed at start-up: the world they describe exists from t = 0.
+_STATIC = {s.name for s in SIM_PARAMS}
+
+
+def _frames(values):
+    mode = values['frame_mode']
+    if mode == 'random':
+        return random_frames(values['frame_seed'])
+    if mode == 'identity':
+        return tuple(LocalFrame() for _ in AGENTS)
+    rot, tr = values['frame_rotation_deg'], values['frame_translation']
+    return tuple(LocalFrame(math.radians(rot[i]), (tr[2 * i], tr[2 * i + 1])) for i in range(3))
+
+
+class SimulatorNode(Node):
+    """The simulator; see the module docstring.
+
+    Attributes
+    ----------
+    world : triflex_sim.world.World
+        The true state.
+    step : int
+        Index of the step whose measurements were last published.
+    rejected : collections.Counter
+        Commands not used, by reason.
+    finished : rclpy.task.Future
+        Done when ``duration`` is reached.
+    """
+
+    def __init__(self, node_name: str = 'simulator', **kwargs):
+        super().__init__(node_name, **kwargs)
+        values = declare(self, SIM_PARAMS)
+        self.add_on_set_parameters_callback(self._refuse_static)
+        try:
+            self.world = World(
+                values['initial_positions'], _frames(values), values['dt'],
+                SensorModel(values['range_noise_std'], math.radians(values['bearing_noise_std_deg']),
+                            values['range_bias'], values['noise_seed']))
+        except WorldError as exc:
+            raise StartupError(str(exc)) from None
+        self.mode = values['mode']
+        self.dt_ns = int(round(values['dt'] * 1e9))
+        self.max_steps = int(round(values['duration'] / values['dt'])) if values['duration'] > 0 else None
+        self._wait_for_monitor = values['wait_for_monitor']
+        self._resend_after = values['resend_after']
+
+        self.step = 0
+        self.started = False
+        self.finished = Future()
+        self.rejected = Counter()
+        self.resends = 0
+        self._commands = [(0.0, 0.0)] * 3       # latest command of each agent (free mode)
+        self._pending = [None] * 3              # step k's command of each agent (lockstep)
+        self._meas_msgs = [JointState() for _ in AGENTS]
+        for i, msg in zip(AGENTS, self._meas_msgs):
+            msg.header.frame_id = frame_name(i)
+        self._truth = PoseArray()
+        self._truth.header.frame_id = 'world'
+        self._truth.poses = [Pose() for _ in AGENTS]
+        self._clock_msg = ClockMsg()
+
+        self._meas_pubs = [self.create_publisher(JointState, f'agent{i}/range_bearing', LINK_QOS)
+                           for i in AGENTS]
+        self._cmd_subs = [self.create_subscription(
+            TwistStamped, f'agent{i}/cmd_vel', lambda msg, i=i: self._on_command(i, msg), LINK_QOS)
+            for i in AGENTS]
+        self._truth_pub = self.create_publisher(PoseArray, 'ground_truth', TRUTH_QOS)
+        self._clock_pub = (self.create_publisher(ClockMsg, '/clock', 10)
+                           if values['publish_clock'] else None)
+
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._last_progress = time.monotonic()
+        self._wait_timer = self.create_timer(0.02, self._try_start, clock=steady)
+        self._tick_timer = None
+        self._resend_timer = None
+        if self.mode == 'free':
+            self._tick_timer = self.create_timer(1.0 / values['rate_hz'], self._tick, clock=steady,
+                                                 autostart=False)
+        else:
+            self._resend_timer = self.create_timer(
+                min(self._resend_after, 0.5), self._maybe_resend, clock=steady)
+        frames = ', '.join(f'agent{i}: {math.degrees(f.angle):.1f} deg, tau=({f.translation[0]:.2f}, '
+                           f'{f.translation[1]:.2f}) m' for i, f in zip(AGENTS, self.world.frames))
+        self.get_logger().info(
+            f'simulator up: mode={self.mode} dt={values["dt"]:g} s frames [{frames}]; '
+            'waiting for the agents' + (' and the monitor' if self._wait_for_monitor else ''))
+
+    # -- parameters ---------------------------------------------------------
+    def _refuse_static(self, params):
+        for p in params:
+            if p.name in _STATIC:
+                return SetParametersResult(
+                    successful=False, reason=f'parameter {p.name!r} is fixed once the simulator runs')
+        return SetParametersResult(successful=True)
+
+    # -- start-up -------------------------------------------------------------
+    def _graph_ready(self) -> bool:
+        if not all(p.get_subscription_count() > 0 for p in self._meas_pubs):
+            return False
+        if not all(s.get_publisher_count() > 0 for s in self._cmd_subs):
+            return False
+        return not self._wait_for_monitor or self._truth_pub.get_subscription_count() > 0
+
+    def _try_start(self) -> None:
+        if self.started or not self._graph_ready():
+            return
+        self.started = True
+        self._wait_timer.cancel()
+        self.get_logger().info('all agents connected: stepping')
+        self._publish_step()
+        if self._tick_timer is not None:
+            self._tick_timer.reset()
+
+    # -- stepping -------------------------------------------------------------
+    @property
+    def stamp_ns(self) -> int:
+        """Simulated time of the current step, ns."""
+        return self.step * self.dt_ns
+
+    def _publish_step(self) -> None:
+        """Publish clock, ground truth and measurements of the current step."""
+        ns = self.stamp_ns
+        if self._clock_pub is not None:
+            ns_to_stamp(ns, self._clock_msg.clock)
+            self._clock_pub.publish(self._clock_msg)
+        self._publish_truth()
+        for msg, pub, (_, meas) in zip(self._meas_msgs, self._meas_pubs,
+                                       sorted(self.world.measure().items())):
+            ns_to_stamp(ns, msg.header.stamp)
+            encode_range_bearing(msg, meas)
+            pub.publish(msg)
+        self._last_progress = time.monotonic()
+
+    def _advance(self, commands) -> None:
+        self.world.step(commands)
+        self.step += 1
+        if self.max_steps is not None and self.step >= self.max_steps:
+            self._stop()
+            return
+        self._publish_step()
+
+    def _stop(self) -> None:
+        if self._tick_timer is not None:
+            self._tick_timer.cancel()
+        if self._resend_timer is not None:
+            self._resend_timer.cancel()
+        # The final state still reaches the monitor.
+        self._publish_truth()
+        self.get_logger().info(f'duration reached after {self.step} steps')
+        if not self.finished.done():
+            self.finished.set_result(self.step)
+
+    def _publish_truth(self) -> None:
+        truth = self._truth
+        ns_to_stamp(self.stamp_ns, truth.header.stamp)
+        for pose, (x, y) in zip(truth.poses, self.world.positions):
+            pose.position.x, pose.position.y = float(x), float(y)
+        self._truth_pub.publish(truth)
+
+    def _on_command(self, agent: int, msg: TwistStamped) -> None:
+        try:
+            u = (msg.twist.linear.x, msg.twist.linear.y)
+            if not all(math.isfinite(v) for v in u):
+                self.rejected['non-finite'] += 1
+                self.get_logger().warning(f'agent{agent}: non-finite command dropped',
+                                          throttle_duration_sec=5.0)
+                return
+            if self.finished.done():
+                return
+            if self.mode == 'free':
+                self._commands[agent - 1] = u
+                return
+            if not self.started or stamp_to_ns(msg.header.stamp) != self.stamp_ns:
+                self.rejected['stale'] += 1
+                return
+            self._pending[agent - 1] = u
+            if all(c is not None for c in self._pending):
+                commands, self._pending = self._pending, [None] * 3
+                self._advance(commands)
+        except Exception as exc:  # never raise out of a callback
+            self.rejected['error'] += 1
+            self.get_logger().error(f'command from agent{agent} not used: {exc!r}',
+                                    throttle_duration_sec=5.0)
+
+    def _tick(self) -> None:
+        if self.finished.done():
+            return
+        self._advance(list(self._commands))
+
+    def _maybe_resend(self) -> None:
+        if not self.started or self.finished.done():
+            return
+        if time.monotonic() - self._last_progress < self._resend_after:
+            return
+        # Same step, same messages: the noise is not drawn again.
+        for msg, pub in zip(self._meas_msgs, self._meas_pubs):
+            pub.publish(msg)
+        self.resends += 1
+        self._last_progress = time.monotonic()
+        self.get_logger().warning(
+            f'step {self.step}: no command from agents '
+            f'{[i for i, c in zip(AGENTS, self._pending) if c is None]} for '
+            f'{self._resend_after:g} s, measurements sent again', throttle_duration_sec=5.0)
+
+
+def main(args=None):
+    return run_node(lambda: SimulatorNode(), args=args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,203 @@
+"""The simulated world: true positions, local frames and range/bearing sensors.
+
+Pure NumPy, no ROS.  Agent ``i`` sees a point ``p`` of the world at
+``y = R_i p + tau_i`` (the Lemma after eq. 3flexW of Garcia de Marina et al.,
+IFAC 2017), so the relative position of neighbour ``j`` in agent ``i``'s frame
+is ``R_i (p_j - p_i)``; its range is the norm and its bearing the angle from
+the local x axis.  A velocity command ``u_i`` given in the local frame moves
+the agent at ``R_i^T u_i`` in the world (eq. pdyn1, ``p_i' = u_i`` in world
+terms).  Integration is explicit Euler with a fixed step.
+
+Units: metres, radians, seconds.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Dict, List, Optional, Sequence, Tuple
+
+import numpy as np
+
+from triflex_agents.control import NEIGHBOURS, rotation
+
+__all__ = [
+    'WorldError', 'LocalFrame', 'SensorModel', 'World', 'LINKS', 'random_frames',
+]
+
+#: The measured (agent, neighbour) pairs, in the order of ``SensorModel.range_bias``:
+#: agent 1 of 2, agent 2 of 1, agent 2 of 3, agent 3 of 2.
+LINKS = ((1, 2), (2, 1), (2, 3), (3, 2))
+
+
+class WorldError(ValueError):
+    """A simulator parameter is outside its domain."""
+
+
+@dataclass(frozen=True)
+class LocalFrame:
+    """An agent's frame: ``y = R(angle) p + translation``.
+
+    Parameters
+    ----------
+    angle : float
+        Rotation from the world frame to the local frame, rad.
+    translation : tuple of float
+        ``tau_i``, m.
+    """
+
+    angle: float = 0.0
+    translation: Tuple[float, float] = (0.0, 0.0)
+
+    def __post_init__(self):
+        values = (self.angle,) + tuple(self.translation)
+        if len(values) != 3 or not all(math.isfinite(float(v)) for v in values):
+            raise WorldError(f'a frame needs a finite angle and 2-D translation, got {values!r}')
+
+    @property
+    def matrix(self) -> np.ndarray:
+        """``R_i``, shape (2, 2)."""
+        return rotation(self.angle)
+
+    def point_to_local(self, p) -> np.ndarray:
+        """A world point in this frame, m."""
+        return self.matrix @ np.asarray(p, float) + np.asarray(self.translation, float)
+
+    def vector_to_local(self, v) -> np.ndarray:
+        """A world vector (difference of points, velocity) in this frame."""
+        return self.matrix @ np.asarray(v, float)
+
+    def vector_to_world(self, v) -> np.ndarray:
+        """A vector of this frame in the world: ``R_i^T v``."""
+        return self.matrix.T @ np.asarray(v, float)
+
+
+def random_frames(seed: int, max_translation: float = 50.0) -> Tuple[LocalFrame, ...]:
+    """Three frames with uniformly drawn rotations and translations.
+
+    Parameters
+    ----------
+    seed : int
+        Seed of NumPy's default generator.
+    max_translation : float
+        Each translation component is uniform in ``[-max, max]``, m.
+    """
+    rng = np.random.default_rng(seed)
+    return tuple(LocalFrame(float(rng.uniform(-math.pi, math.pi)),
+                            tuple(float(x) for x in rng.uniform(-max_translation, max_translation, 2)))
+                 for _ in range(3))
+
+
+@dataclass
+class SensorModel:
+    """Range/bearing sensor errors, all seeded.
+
+    Parameters
+    ----------
+    range_noise_std : float
+        Standard deviation of additive Gaussian range noise, m, ``>= 0``.
+    bearing_noise_std : float
+        Standard deviation of additive Gaussian bearing noise, rad, ``>= 0``.
+    range_bias : sequence of 4 float
+        Constant range bias of each measured link in the order of
+        :data:`LINKS`, m: the sensor bias of eqs. ukib and ukjb (agent ``i``
+        reads ``|z_k| + mu_k``).
+    seed : int
+        Seed of the noise generator.
+    """
+
+    range_noise_std: float = 0.0
+    bearing_noise_std: float = 0.0
+    range_bias: Sequence[float] = (0.0, 0.0, 0.0, 0.0)
+    seed: int = 0
+    _rng: np.random.Generator = field(init=False, repr=False)
+
+    def __post_init__(self):
+        for name in ('range_noise_std', 'bearing_noise_std'):
+            value = float(getattr(self, name))
+            if not (math.isfinite(value) and value >= 0.0):
+                raise WorldError(f'{name} must be finite and >= 0, got {value!r}')
+        bias = tuple(float(b) for b in self.range_bias)
+        if len(bias) != len(LINKS) or not all(math.isfinite(b) for b in bias):
+            raise WorldError(
+                f'range_bias needs {len(LINKS)} finite values (links {LINKS}), got {bias!r}')
+        self.range_bias = bias
+        self._rng = np.random.default_rng(self.seed)
+
+    @property
+    def noisy(self) -> bool:
+        """Whether any random noise is drawn."""
+        return self.range_noise_std > 0.0 or self.bearing_noise_std > 0.0
+
+    def corrupt(self, link: int, rng_true: float, bearing_true: float) -> Tuple[float, float]:
+        """Measured ``(range, bearing)`` of link number ``link``; range >= 0."""
+        rng_m = rng_true + self.range_bias[link]
+        bearing = bearing_true
+        if self.range_noise_std > 0.0:
+            rng_m += self._rng.normal(0.0, self.range_noise_std)
+        if self.bearing_noise_std > 0.0:
+            bearing += self._rng.normal(0.0, self.bearing_noise_std)
+        # A range sensor reports a distance: never below zero.
+        return max(rng_m, 0.0), math.remainder(bearing, 2.0 * math.pi)
+
+
+class World:
+    """True state of the three agents and their sensors.
+
+    Parameters
+    ----------
+    positions : array_like, shape (3, 2)
+        Initial world positions of agents 1, 2, 3, m.
+    frames : sequence of 3 LocalFrame
+        Each agent's frame.
+    dt : float
+        Integration step, s, ``> 0``.
+    sensors : SensorModel, optional
+        Sensor errors; none by default.
+    """
+
+    def __init__(self, positions, frames: Sequence[LocalFrame], dt: float,
+                 sensors: Optional[SensorModel] = None):
+        p = np.array(positions, dtype=float).reshape(-1)
+        if p.shape != (6,) or not np.all(np.isfinite(p)):
+            raise WorldError(f'positions must be 6 finite numbers (x1 y1 x2 y2 x3 y3), got {positions!r}')
+        if len(frames) != 3:
+            raise WorldError(f'need 3 frames, got {len(frames)}')
+        if not (math.isfinite(dt) and dt > 0.0):
+            raise WorldError(f'dt must be finite and > 0 s, got {dt!r}')
+        self.positions = p.reshape(3, 2)
+        self.frames = tuple(frames)
+        self.dt = float(dt)
+        self.sensors = sensors if sensors is not None else SensorModel()
+        self.step_count = 0
+        self._rotations = np.stack([f.matrix for f in self.frames])
+
+    def measure(self) -> Dict[int, List[Tuple[int, float, float]]]:
+        """Every agent's measurements of its neighbours in its own frame.
+
+        Returns
+        -------
+        dict
+            ``{agent: [(neighbour, range_m, bearing_rad), ...]}``, the
+            neighbours in the order of :data:`NEIGHBOURS`.
+        """
+        out: Dict[int, List[Tuple[int, float, float]]] = {i: [] for i in NEIGHBOURS}
+        for link, (i, j) in enumerate(LINKS):
+            rel = self._rotations[i - 1] @ (self.positions[j - 1] - self.positions[i - 1])
+            out[i].append((j,) + self.sensors.corrupt(
+                link, math.hypot(rel[0], rel[1]), math.atan2(rel[1], rel[0])))
+        return out
+
+    def world_velocities(self, local_commands) -> np.ndarray:
+        """World velocities ``R_i^T u_i`` of local commands, shape (3, 2)."""
+        u = np.asarray(local_commands, dtype=float).reshape(3, 2)
+        return np.einsum('kji,kj->ki', self._rotations, u)
+
+    def step(self, local_commands) -> np.ndarray:
+        """Advance one Euler step with each agent's local command, m/s.
+
+        Returns the new positions, shape (3, 2).
+        """
+        self.positions = self.positions + self.dt * self.world_velocities(local_commands)
+        self.step_count += 1
+        return self.positions

@@ -1,0 +1,99 @@
+# shellcheck shell=bash
+# Sourced by the triflex scripts: sets up (on first use) and enters the
+# environment, then builds ros_ws if its sources changed.
+#
+# * A sourced ROS 2 Jazzy (ROS_DISTRO=jazzy with rclpy importable) is used
+#   as it is; numpy, pytest and colcon must then come from that system.
+# * Otherwise a virtual environment ($TRIFLEX_VENV, default <repo>/.venv) is
+#   created with the pinned packages of requirements.txt (the ROS 2 Jazzy
+#   wheels from PyPI), and reused while requirements.txt is unchanged.
+#
+# Exports TRIFLEX_ROOT and TRIFLEX_PY and the ROS variables the nodes need.
+# Discovery stays on this machine unless ROS_AUTOMATIC_DISCOVERY_RANGE is set.
+
+TRIFLEX_ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
+export TRIFLEX_ROOT
+
+triflex_log() { printf '[triflex] %s\n' "$*" >&2; }
+triflex_die() { triflex_log "error: $*"; exit 1; }
+
+_triflex_lock() {
+    # One set-up at a time: two scripts started together must not both pip install.
+    exec 9>"$TRIFLEX_ROOT/.triflex-setup.lock"
+    command -v flock >/dev/null 2>&1 && flock 9
+}
+
+_triflex_system_ros() {
+    [ "${ROS_DISTRO:-}" = jazzy ] && python3 -c 'import rclpy' >/dev/null 2>&1
+}
+
+_triflex_venv() {
+    local venv="${TRIFLEX_VENV:-$TRIFLEX_ROOT/.venv}"
+    local req="$TRIFLEX_ROOT/requirements.txt"
+    local stamp="$venv/.triflex-requirements"
+    if ! cmp -s "$req" "$stamp" 2>/dev/null; then
+        local py="${TRIFLEX_PYTHON:-}"
+        if [ -z "$py" ]; then
+            py=$(command -v python3.11 || command -v python3) || triflex_die "python3 not found"
+        fi
+        triflex_log "setting up $venv with $("$py" --version 2>&1) (first use; a few minutes)"
+        [ -x "$venv/bin/python" ] || "$py" -m venv "$venv" || triflex_die "cannot create $venv"
+        "$venv/bin/python" -m pip install --disable-pip-version-check -q -r "$req" \
+            || triflex_die "pip install -r requirements.txt failed"
+        cp "$req" "$stamp"
+    fi
+    export VIRTUAL_ENV="$venv"
+    export PATH="$venv/bin:$PATH"
+    export AMENT_PREFIX_PATH="$venv${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
+    # The wheels' bootstrapper re-executes Python with LD_LIBRARY_PATH set;
+    # do that once here so every node starts directly with the right path.
+    LD_LIBRARY_PATH="$(env -u _ROS_WHEELS_BOOTSTRAP_COMPLETE "$venv/bin/python" -c \
+        'import os; print(os.environ.get("LD_LIBRARY_PATH", ""))')" \
+        || triflex_die "the ROS wheels in $venv do not start"
+    export LD_LIBRARY_PATH
+    export _ROS_WHEELS_BOOTSTRAP_COMPLETE=1
+    TRIFLEX_PY="$venv/bin/python"
+}
+
+_triflex_build() {
+    local ws="$TRIFLEX_ROOT/ros_ws"
+    local stamp="$ws/install/.triflex-build"
+    local want="$TRIFLEX_PY"
+    if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ] \
+        && [ -z "$(find "$ws/src" -newer "$stamp" -print -quit)" ] \
+        && { [ -z "${VIRTUAL_ENV:-}" ] || [ "$VIRTUAL_ENV/.triflex-requirements" -ot "$stamp" ]; }; then
+        return 0
+    fi
+    triflex_log "building ros_ws (colcon)"
+    (cd "$ws" && "$TRIFLEX_PY" -m colcon build --event-handlers console_cohesion- \
+        >"$ws/colcon-build.log" 2>&1) \
+        || { cat "$ws/colcon-build.log" >&2; triflex_die "colcon build failed (log: $ws/colcon-build.log)"; }
+    printf '%s' "$want" >"$stamp"
+}
+
+_triflex_lock
+if _triflex_system_ros; then
+    TRIFLEX_PY=python3
+    for mod in numpy pytest colcon; do
+        python3 -c "import $mod" >/dev/null 2>&1 || triflex_die \
+            "ROS 2 Jazzy is sourced but python3 has no $mod (apt install python3-numpy python3-pytest python3-colcon-common-extensions)"
+    done
+    triflex_log "using the sourced ROS 2 Jazzy"
+else
+    _triflex_venv
+fi
+export TRIFLEX_PY
+_triflex_build
+flock -u 9 2>/dev/null || true
+exec 9>&-
+
+# colcon's setup scripts read unset variables: source them leniently.
+case $- in *u*) set +u; _triflex_u=1 ;; *) _triflex_u= ;; esac
+# shellcheck disable=SC1091
+. "$TRIFLEX_ROOT/ros_ws/install/setup.bash"
+[ -n "$_triflex_u" ] && set -u
+unset _triflex_u
+
+export RMW_IMPLEMENTATION="${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}"
+export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
+export PYTHONUNBUFFERED=1
