@@ -37,8 +37,8 @@ LINK_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
 AGENT_PARAMS = (
     ParamSpec('agent_id', 1, '', 'Which agent this node is: 1, 2 or 3', bounds=(1, 3), read_only=True),
-    ParamSpec('d1', 30.0, 'm', 'Desired length of link z1 = p1 - p2', bounds=(0.0, MAX_DISTANCE)),
-    ParamSpec('d2', 10.0, 'm', 'Desired length of link z2 = p2 - p3', bounds=(0.0, MAX_DISTANCE)),
+    ParamSpec('d1', 30.0, 'm', 'Desired length of link z1 = p1 - p2, > 0', bounds=(0.0, MAX_DISTANCE)),
+    ParamSpec('d2', 10.0, 'm', 'Desired length of link z2 = p2 - p3, > 0', bounds=(0.0, MAX_DISTANCE)),
     ParamSpec('law', 'triangle', '', "Agent 2's law: flexible (eq. 3flex), biased (eq. 3flexmu), "
               'triangle (eq. 3flexW3); agents 1 and 3 always run eq. 3flex', choices=LAWS),
     ParamSpec('c', 1.0, 'm/s', 'Gain c of the triangle law', bounds=(-MAX_GAIN, MAX_GAIN)),

@@ -26,12 +26,12 @@ EXECUTOR_ENV = 'TRIFLEX_EXECUTOR'
 
 
 def make_executor(context=None, kind: Optional[str] = None):
-    """A SingleThreadedExecutor, or rclpy's EventsExecutor if asked for.
+    """rclpy's EventsExecutor, or a SingleThreadedExecutor if asked for.
 
     ``kind`` defaults to the ``TRIFLEX_EXECUTOR`` environment variable
-    (``single`` when unset).
+    (``events`` when unset).
     """
-    kind = kind or os.environ.get(EXECUTOR_ENV, 'single')
+    kind = kind or os.environ.get(EXECUTOR_ENV, 'events')
     if kind == 'events':
         from rclpy.experimental import EventsExecutor
         return EventsExecutor(context=context)

@@ -27,7 +27,7 @@ from sensor_msgs.msg import JointState
 
 from triflex_agents.control import MAX_DISTANCE
 from triflex_agents.messages import fill_named, stamp_to_ns
-from triflex_agents.params import ParamSpec, declare
+from triflex_agents.params import ParamSpec, StartupError, declare
 from triflex_agents.runner import run_node
 from triflex_sim.metrics import (COLUMNS, METRIC_NAMES, ConvergenceTracker, formation_metrics,
                                  third_side)
@@ -39,8 +39,8 @@ NAN = float('nan')
 
 MONITOR_PARAMS = (
     ParamSpec('scenario', '', '', 'Name of the scenario, for the summary'),
-    ParamSpec('d1', 30.0, 'm', 'Desired length of link z1', bounds=(0.0, MAX_DISTANCE)),
-    ParamSpec('d2', 10.0, 'm', 'Desired length of link z2', bounds=(0.0, MAX_DISTANCE)),
+    ParamSpec('d1', 30.0, 'm', 'Desired length of link z1, > 0', bounds=(0.0, MAX_DISTANCE)),
+    ParamSpec('d2', 10.0, 'm', 'Desired length of link z2, > 0', bounds=(0.0, MAX_DISTANCE)),
     ParamSpec('target_angle_deg', NAN, 'deg', 'Angle from z1 to z2 that defines the third side '
               'd3 (and e3)', bounds=(-180.0, 180.0), allow_nan=True),
     ParamSpec('expect_e1', NAN, 'm', 'Expected final e1 for convergence', bounds=(-1e4, 1e4),
@@ -100,6 +100,9 @@ class MonitorNode(Node):
         v = declare(self, MONITOR_PARAMS)
         self.params = v
         self.d1, self.d2 = v['d1'], v['d2']
+        for name in ('d1', 'd2'):
+            if not v[name] > 0.0:
+                raise StartupError(f'parameter {name!r} must be > 0 m, got {v[name]!r}')
         self.d3_target = (third_side(self.d1, self.d2, v['target_angle_deg'])
                           if math.isfinite(v['target_angle_deg']) else NAN)
         tolerances = {'e1': v['tolerance_m'], 'e2': v['tolerance_m'],

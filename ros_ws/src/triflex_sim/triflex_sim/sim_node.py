@@ -58,7 +58,7 @@ SIM_PARAMS = (
     ParamSpec('rate_hz', 100.0, 'Hz', 'Steps per wall-clock second in free mode', bounds=(0.1, 10000.0)),
     ParamSpec('duration', 0.0, 's', 'Simulated time after which stepping stops; 0 for no limit',
               bounds=(0.0, 1e9)),
-    ParamSpec('initial_positions', [-10.0, 15.0, 0.0, 0.0, 8.0, -4.0], 'm',
+    ParamSpec('initial_positions', [-20.0, 10.0, 0.0, 0.0, 5.0, 12.0], 'm',
               'World positions x1 y1 x2 y2 x3 y3 at t = 0', bounds=(-1e6, 1e6), length=6),
     ParamSpec('frame_mode', 'random', '', "Agents' local frames: random (drawn from frame_seed), "
               'given (frame_rotation_deg, frame_translation) or identity',

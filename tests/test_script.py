@@ -1,0 +1,61 @@
+"""scripts/run.sh as a user runs it: separate processes, a real DDS graph."""
+
+import csv
+import json
+import os
+import pathlib
+import subprocess
+
+import pytest
+
+from triflex_sim.metrics import COLUMNS
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.timeout(120)
+
+
+def alive(pid):
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    # a zombie is not running; the script reaps its children, so none should remain
+    try:
+        with open(f'/proc/{pid}/stat') as fh:
+            return fh.read().split(')')[-1].split()[0] != 'Z'
+    except OSError:
+        return False
+
+
+def test_run_script_runs_a_short_scenario_and_stops_everything(tmp_path):
+    """The plain flexible scenario (eq. 3flex) converges in about 10 s of
+    simulated time; the script must exit 0, stop all five processes, and
+    leave a CSV with the documented columns and a summary."""
+    out = tmp_path / 'run'
+    env = dict(os.environ)
+    env.pop('ROS_DOMAIN_ID', None)   # the script picks a free one
+    proc = subprocess.run([str(ROOT / 'scripts' / 'run.sh'), 'flexible', '--out', str(out), '--timeout', '90'],
+                          env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=110)
+    assert proc.returncode == 0, proc.stdout
+    assert 'ROS_DOMAIN_ID=' in proc.stdout and 'summary of flexible: converged' in proc.stdout, proc.stdout
+
+    pids = [int(line.split()[0]) for line in (out / 'pids').read_text().splitlines()]
+    names = [line.split()[1] for line in (out / 'pids').read_text().splitlines()]
+    assert names == ['simulator', 'agent1', 'agent2', 'agent3', 'monitor']
+    assert not [p for p in pids if alive(p)], 'processes left running'
+
+    with open(out / 'metrics.csv', newline='') as fh:
+        rows = list(csv.reader(fh))
+    assert tuple(rows[0]) == COLUMNS
+    assert len(rows) > 100 and all(len(r) == len(COLUMNS) for r in rows)
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['converged'] and summary['samples'] == len(rows) - 1
+    assert abs(summary['final']['e1']) < 0.01 and abs(summary['final']['e2']) < 0.01
+    assert summary['csv'] == str(out / 'metrics.csv')
+
+
+def test_run_script_refuses_an_unknown_scenario():
+    proc = subprocess.run([str(ROOT / 'scripts' / 'run.sh'), 'no_such_scenario'],
+                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=60)
+    assert proc.returncode == 2
+    assert "no scenario 'no_such_scenario'" in proc.stdout and 'fig4_triangle' in proc.stdout
