@@ -254,7 +254,7 @@ def agent_command(agent_id: int, measurements: Mapping[int, Tuple[float, float]]
     return _agent2(b1, np.asarray(r1 - gains.d1), -b3, np.asarray(r3 - gains.d2), gains)
 
 
-def formation_velocity(positions, gains: FormationGains) -> np.ndarray:
+def formation_velocity(positions, gains: FormationGains, range_bias=None) -> np.ndarray:
     """World-frame velocities of the three agents, eqs. 3flex/3flexmu/3flexW3.
 
     Parameters
@@ -263,6 +263,11 @@ def formation_velocity(positions, gains: FormationGains) -> np.ndarray:
         World positions of agents 1, 2, 3, m; any leading axes are a batch.
     gains : FormationGains
         Controller parameters.
+    range_bias : sequence of 4 float, optional
+        Constant bias of the range each agent reads, m, for the links
+        (agent 1 of 2, agent 2 of 1, agent 2 of 3, agent 3 of 2): agent i
+        uses ``|z_k| + bias`` where an unbiased agent uses ``|z_k|``
+        (eqs. ukib, ukjb).
 
     Returns
     -------
@@ -270,7 +275,9 @@ def formation_velocity(positions, gains: FormationGains) -> np.ndarray:
         ``p_i' = u_i`` for each agent, m/s.
     """
     p = np.asarray(positions, dtype=float)
+    b12, b21, b23, b32 = (0.0, 0.0, 0.0, 0.0) if range_bias is None else range_bias
     zh1, n1 = _unit_and_norm(p[..., 0, :] - p[..., 1, :])
     zh2, n2 = _unit_and_norm(p[..., 1, :] - p[..., 2, :])
     e1, e2 = n1 - gains.d1, n2 - gains.d2
-    return np.stack([_agent1(zh1, e1), _agent2(zh1, e1, zh2, e2, gains), _agent3(zh2, e2)], -2)
+    return np.stack([_agent1(zh1, e1 + b12), _agent2(zh1, e1 + b21, zh2, e2 + b23, gains),
+                     _agent3(zh2, e2 + b32)], -2)

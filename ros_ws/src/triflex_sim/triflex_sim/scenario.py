@@ -1,0 +1,86 @@
+"""Reading a scenario (a ROS 2 parameter YAML file) without ROS.
+
+The nodes read scenarios through rcl (``--params-file``); tools that need the
+same values offline (the reference model, the reproduction script) use
+:func:`node_parameters`, which merges the sections that apply to a node the
+way rcl does for the patterns triflex uses: ``/**`` first, then
+``/**/<node>``, then ``<node>`` or ``/<node>``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Dict
+
+import yaml
+
+from triflex_agents.agent_node import AGENT_PARAMS, gains_from
+from triflex_agents.control import FormationGains
+from triflex_sim.monitor_node import MONITOR_PARAMS
+from triflex_sim.sim_node import SIM_PARAMS
+
+__all__ = ['node_parameters', 'ScenarioValues', 'load']
+
+_DEFAULTS = {
+    'simulator': {s.name: s.default for s in SIM_PARAMS},
+    'agent': {s.name: s.default for s in AGENT_PARAMS},
+    'monitor': {s.name: s.default for s in MONITOR_PARAMS},
+}
+
+
+def node_parameters(path: str, node: str) -> Dict[str, Any]:
+    """Parameters the file sets for ``node`` (a name such as ``agent2``)."""
+    with open(path, encoding='utf-8') as fh:
+        doc = yaml.safe_load(fh) or {}
+    out: Dict[str, Any] = {}
+    for key in ('/**', f'/**/{node}', node, f'/{node}'):
+        section = doc.get(key) or {}
+        out.update(section.get('ros__parameters') or {})
+    return out
+
+
+class ScenarioValues:
+    """The values a scenario gives each node, over the nodes' defaults.
+
+    Attributes
+    ----------
+    simulator, monitor : dict
+        Parameters of those nodes.
+    agents : dict
+        ``{1: {...}, 2: {...}, 3: {...}}``.
+    gains : FormationGains
+        Agent 2's controller (agents 1 and 3 use its d1 and d2).
+    """
+
+    def __init__(self, path: str):
+        self.path = path
+        self.simulator = dict(_DEFAULTS['simulator'], **node_parameters(path, 'simulator'))
+        self.monitor = dict(_DEFAULTS['monitor'], **node_parameters(path, 'monitor'))
+        self.agents = {i: dict(_DEFAULTS['agent'], **node_parameters(path, f'agent{i}'), agent_id=i)
+                       for i in (1, 2, 3)}
+        self.gains: FormationGains = gains_from(self.agents[2])
+
+    @property
+    def dt(self) -> float:
+        return float(self.simulator['dt'])
+
+    @property
+    def initial_positions(self):
+        return [float(v) for v in self.simulator['initial_positions']]
+
+    @property
+    def range_bias(self):
+        return [float(v) for v in self.simulator['range_bias']]
+
+    @property
+    def noisy(self) -> bool:
+        return self.simulator['range_noise_std'] > 0 or self.simulator['bearing_noise_std_deg'] > 0
+
+    @property
+    def target_angle_deg(self) -> float:
+        return float(self.monitor.get('expect_angle_deg', math.nan))
+
+
+def load(path: str) -> ScenarioValues:
+    """:class:`ScenarioValues` of the file at ``path``."""
+    return ScenarioValues(path)
