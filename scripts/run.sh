@@ -2,7 +2,8 @@
 # Run a triflex scenario: the simulator, three agents and the monitor, each
 # in its own process, on a fresh ROS domain with discovery on this machine.
 # Stops when the monitor reports convergence or its time limit, then stops
-# every process it started and prints the summary and the CSV's path.
+# every process it started and prints the summary, the CSV's path and a
+# picture of the run (formation.png, like the paper's Figs. 2-4).
 #
 #   scripts/run.sh [SCENARIO] [--timeout SECONDS] [--out DIR]
 #
@@ -13,7 +14,7 @@
 # (or any topic in the README) in another shell on the same domain shows it.
 set -euo pipefail
 
-usage() { sed -n '2,13p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,14p' "$0" | sed 's/^# \{0,1\}//'; }
 
 scenario=fig4_triangle
 timeout=900
@@ -138,6 +139,12 @@ print(f"  final inter-angle = {f['angle_deg']:+.4f} deg, speed = {f['speed']:.6f
 print(f"  {s['samples']} samples over {s['t_end']:.2f} s simulated, {sys.argv[2]} s wall")
 print(f"  CSV: {s['csv']}")
 EOF
+    if png=$("$TRIFLEX_PY" -m triflex_sim.plotting "$run_dir/metrics.csv" -o "$run_dir/formation.png" \
+            2>"$run_dir/plot.log"); then
+        echo "  picture: $png"
+    else
+        echo "[triflex] warning: no picture ($(tail -n 1 "$run_dir/plot.log"))" >&2
+    fi
 else
     echo "[triflex] error: the monitor wrote no summary (log: $run_dir/monitor.log)" >&2
     [ $status -ne 0 ] || status=1

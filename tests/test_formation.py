@@ -123,3 +123,25 @@ def test_noisy_triangle_stays_in_a_band(formation, tmp_path):
     err = data['angle_deg'][window] - 60.0
     assert abs(np.mean(err)) < 0.35, np.mean(err)
     assert math.sqrt(np.mean(err ** 2)) < 0.4, math.sqrt(np.mean(err ** 2))
+
+
+def test_biased_flexible_formation_drifts_to_collinear(formation, tmp_path):
+    """Section 3, first remark: the plain flexible formation (eq. 3flex)
+    with an unintended range bias (eqs. ukib/ukjb; here agent 2 reads its
+    range to agent 1 0.5 m long) does not stay flexible: it drifts to the
+    collinear shape with agent 2 between (angle 0 within 1 deg), e1 = -mu/3,
+    e2 = +mu/3, travelling at mu/3 (closed form, tests/test_analysis.py),
+    after about 74 m s / mu = 150 s."""
+    mu = 0.5
+    f = formation('bias_drift', simulator={'range_bias': [0.0, mu, 0.0, 0.0]},
+                  monitor={'output_dir': str(tmp_path), 'expect_e1': -mu / 3, 'expect_e2': mu / 3,
+                           'expect_speed': mu / 3})
+    s = f.run(timeout_sec=90)
+    assert s['converged'], s
+    fin = s['final']
+    assert abs(fin['angle_deg']) < 1.0
+    assert fin['e1'] == pytest.approx(-mu / 3, abs=0.005) and fin['e2'] == pytest.approx(mu / 3, abs=0.005)
+    assert fin['speed'] == pytest.approx(mu / 3, abs=0.005)
+    data = read_csv(s['csv'])
+    assert abs(data['angle_deg'][0]) > 45.0          # it started far from collinear
+    assert 100.0 < s['settling_time'] < 250.0

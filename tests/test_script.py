@@ -52,6 +52,8 @@ def test_run_script_runs_a_short_scenario_and_stops_everything(tmp_path):
     assert summary['converged'] and summary['samples'] == len(rows) - 1
     assert abs(summary['final']['e1']) < 0.01 and abs(summary['final']['e2']) < 0.01
     assert summary['csv'] == str(out / 'metrics.csv')
+    assert f'picture: {out / "formation.png"}' in proc.stdout
+    assert (out / 'formation.png').stat().st_size > 20000
 
 
 def test_run_script_refuses_an_unknown_scenario():

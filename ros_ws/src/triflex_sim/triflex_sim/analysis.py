@@ -263,12 +263,16 @@ def basin_study(gains: FormationGains, target, n: int = 1000, box: float = 50.0,
     ok = ~np.isnan(res.converge_time)
     labels = []
     for i in range(n):
+        a = float(wrap_deg(ang[i]))
+        near = (abs(e1[i] - target[0]) < 0.1 and abs(e2[i] - target[1]) < 0.1
+                and (math.isnan(target[2]) or abs(float(wrap_deg(a - target[2]))) < 5.0))
         if ok[i]:
             labels.append('target')
+        elif near:
+            labels.append(f'approaching the target, not yet in band at t = {t_end:g} s')
         elif rel[i] > 1e-3:
-            labels.append('still changing shape')
+            labels.append(f'still changing shape at t = {t_end:g} s')
         else:
-            a = float(wrap_deg(ang[i]))
             kind = 'collinear' if min(abs(a), 180 - abs(a)) < 1.0 else 'triangle'
             moving = 'travelling' if speed[i] > 1e-3 else 'stationary'
             labels.append(f'{kind} {moving}: e1={e1[i]:+.2f} m e2={e2[i]:+.2f} m angle={round(a):+d} deg')
@@ -392,7 +396,7 @@ def _write_map(args) -> None:
         w.writerow(['theta_deg', 'c', 'slowest_rate'])
         for i, th in enumerate(thetas):
             for j, c in enumerate(cs):
-                w.writerow([repr(float(th)), repr(float(c)), repr(float(rates[i, j]))])
+                w.writerow([f'{th:.6g}', f'{c:.6g}', f'{rates[i, j]:.6g}'])
     print(f'stability map: {len(thetas)} x {len(cs)} points, slowest rate in '
           f'[{rates.min():.4g}, {rates.max():.4g}] 1/s; Hurwitz everywhere: {bool((rates > 0).all())}')
     print(f'CSV: {args.csv}')
@@ -415,10 +419,21 @@ def paper_settings(d1: float = 30.0, d2: float = 10.0):
     ]
 
 
+def extra_settings(d1: float = 30.0, d2: float = 10.0):
+    """Settings beyond the paper's figures: a wide angle at the default gain,
+    and the same angle at ten times the gain."""
+    return [
+        ('triangle, c = 1, 160 deg', FormationGains(d1=d1, d2=d2, law='triangle', c=1.0,
+                                                    theta=math.radians(160.0)), (0.0, 0.0, 160.0, 0.0)),
+        ('triangle, c = 10, 160 deg', FormationGains(d1=d1, d2=d2, law='triangle', c=10.0,
+                                                     theta=math.radians(160.0)), (0.0, 0.0, 160.0, 0.0)),
+    ]
+
+
 def basin_studies(d1, d2, n, box, seed, dt, t_end):
-    """:func:`basin_study` for each of :func:`paper_settings`."""
+    """:func:`basin_study` for each of :func:`paper_settings` and :func:`extra_settings`."""
     out = []
-    for name, g, target in paper_settings(d1, d2):
+    for name, g, target in paper_settings(d1, d2) + extra_settings(d1, d2):
         r = basin_study(g, target, n=n, box=box, seed=seed, dt=dt, t_end=t_end,
                         tol_deg=0.5 if name.startswith('Fig. 3') else 0.1)
         r['name'] = name

@@ -138,15 +138,14 @@ def plot_stability_map(cs: Sequence[float], thetas_deg: Sequence[float], rates: 
         ax.contourf(cs, thetas, (rates <= 0).astype(float), levels=[0.5, 1.5], colors='red', alpha=0.6)
     cont = ax.contour(cs, thetas, rates, levels=[0.01, 0.1, 0.5, 0.9], colors='w', linewidths=0.8)
     ax.clabel(cont, fmt='%g', fontsize=8)
-    best = cs[np.argmax(rates, axis=1)]
-    ax.plot(best, thetas, 'w--', lw=1.2, label='c of the fastest rate for each theta')
     ax.set_xscale('log')
     ax.set_xlabel('gain c [m/s]')
     ax.set_ylabel('theta [deg]')
-    hurwitz = 'Hurwitz at every point' if (rates > 0).all() else 'red: not Hurwitz'
+    hurwitz = ('J_e Hurwitz at every point: stable for every gain shown' if (rates > 0).all()
+               else 'red: J_e not Hurwitz')
     ax.set_title(f'Triangle law (eq. 3flexW3), d1 = {d1:g} m, d2 = {d2:g} m: {hurwitz}.\n'
-                 "Theorem 1 asks only for a 'sufficiently small' c")
-    ax.legend(loc='lower right', fontsize=9)
+                 "Theorem 1 asks only for a 'sufficiently small' c > 0; white: rate contours",
+                 fontsize=10)
     fig.savefig(png_path, dpi=110)
     plt.close(fig)
     return png_path
