@@ -96,4 +96,10 @@ unset _triflex_u
 
 export RMW_IMPLEMENTATION="${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}"
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
+# On this machine only, Fast DDS also binds its sockets to the loopback
+# interface (scripts/lib/fastdds_localhost.xml), so nothing from another host
+# reaches the nodes either.  Another range, or a profile of your own, lifts it.
+if [ "$ROS_AUTOMATIC_DISCOVERY_RANGE" = LOCALHOST ] && [ -z "${FASTRTPS_DEFAULT_PROFILES_FILE:-}" ]; then
+    export FASTRTPS_DEFAULT_PROFILES_FILE="$TRIFLEX_ROOT/scripts/lib/fastdds_localhost.xml"
+fi
 export PYTHONUNBUFFERED=1

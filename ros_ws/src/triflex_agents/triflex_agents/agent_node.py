@@ -7,6 +7,15 @@ frame, stamped with the measurement's stamp so a lockstep simulator can match
 it).  The node never sees ground truth or another agent's frame: the control
 law (triflex_agents.control) is evaluated on the message alone.
 
+Bad input never stops the node: a message with a non-finite value, a
+negative range, a missing or unexpected neighbour, or a stamp too far in the
+future or the past (in the clock the node runs on) is dropped, counted by
+kind, and reported with a throttled warning.  A range of exactly zero
+(coincident agents) makes that link contribute nothing.  A watchdog commands
+zero velocity once no fresh measurement has arrived for ``watchdog_timeout``
+and resumes with the next fresh one.  Counters go out once a second on
+``diagnostics`` (diagnostic_msgs/DiagnosticArray).
+
 Topic names are relative, so ``-r __ns:=/f1`` moves a formation into a
 namespace.  Run three times: ``agent --ros-args -r __node:=agent2 -p
 agent_id:=2 ...``.
@@ -17,17 +26,17 @@ from __future__ import annotations
 import math
 from collections import Counter
 
-import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import TwistStamped
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.node import Node
+from rclpy.clock import Clock, ClockType
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from triflex_agents.control import (LAWS, MAX_DISTANCE, MAX_GAIN, FormationGains, MeasurementError,
                                     ParameterError, agent_command)
-from triflex_agents.messages import decode_range_bearing, frame_name
-from triflex_agents.params import ParamSpec, declare, StartupError
+from triflex_agents.messages import decode_range_bearing, frame_name, stamp_to_ns
+from triflex_agents.params import CheckedNode, ParamSpec, StartupError, declare
 from triflex_agents.runner import run_node
 
 __all__ = ['AgentNode', 'AGENT_PARAMS', 'main']
@@ -46,6 +55,12 @@ AGENT_PARAMS = (
     ParamSpec('mu2', 0.0, 'm/s', 'Bias mu2 of the biased law', bounds=(-MAX_GAIN, MAX_GAIN)),
     ParamSpec('theta_deg', 60.0, 'deg', 'Desired signed angle from z1 to z2 (triangle law), '
               'open interval (-180, 180)', bounds=(-180.0, 180.0)),
+    ParamSpec('watchdog_timeout', 1.0, 's', 'Command zero velocity when the newest measurement is '
+              'older than this (node clock); 0 disables', bounds=(0.0, 3600.0), read_only=True),
+    ParamSpec('max_age', 1.0, 's', 'Drop a measurement stamped more than this before now; 0 disables',
+              bounds=(0.0, 3600.0), read_only=True),
+    ParamSpec('max_future', 0.5, 's', 'Drop a measurement stamped more than this after now; 0 disables',
+              bounds=(0.0, 3600.0), read_only=True),
 )
 
 _GAIN_NAMES = ('d1', 'd2', 'law', 'c', 'mu1', 'mu2', 'theta_deg')
@@ -58,15 +73,19 @@ def gains_from(values) -> FormationGains:
                           theta=math.radians(values['theta_deg']))
 
 
-class AgentNode(Node):
+class AgentNode(CheckedNode):
     """A formation agent; see the module docstring.
 
     Attributes
     ----------
     dropped : collections.Counter
-        Measurements dropped, by reason.
+        Measurements dropped, by kind (see MeasurementError).
+    coincident : int
+        Measurements with a neighbour at range 0.
     commands_sent : int
         Commands published.
+    stopped_by_watchdog : bool
+        Whether the watchdog has stopped the agent and no fresh data came since.
     """
 
     def __init__(self, node_name: str = 'agent', **kwargs):
@@ -82,14 +101,26 @@ class AgentNode(Node):
         self.add_post_set_parameters_callback(self._apply_gains)
 
         self.dropped = Counter()
+        self.coincident = 0
         self.commands_sent = 0
+        self.stopped_by_watchdog = False
+        self.watchdog_trips = 0
+        self._watchdog_timeout = values['watchdog_timeout']
+        self._max_age_ns = int(values['max_age'] * 1e9)
+        self._max_future_ns = int(values['max_future'] * 1e9)
+        self._last_fresh_ns = None              # node-clock time of the newest usable measurement
         self._frame = frame_name(self.agent_id)
         prefix = f'agent{self.agent_id}'
         self._pub = self.create_publisher(TwistStamped, f'{prefix}/cmd_vel', LINK_QOS)
         self._sub = self.create_subscription(
             JointState, f'{prefix}/range_bearing', self._on_measurement, LINK_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
         self._cmd = TwistStamped()
         self._cmd.header.frame_id = self._frame
+        if self._watchdog_timeout > 0:
+            self._watchdog = self.create_timer(min(self._watchdog_timeout / 4.0, 0.25), self._check_watchdog)
+        self._diag_timer = self.create_timer(1.0, self._publish_diagnostics,
+                                             clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
             f'agent {self.agent_id} up: law={self.gains.law if self.agent_id == 2 else "flexible"} '
             f'd1={self.gains.d1:g} m d2={self.gains.d2:g} m c={self.gains.c:g} '
@@ -117,28 +148,84 @@ class AgentNode(Node):
                 'parameters changed: ' + ', '.join(f'{p.name}={p.value}' for p in params))
 
     # -- measurements -------------------------------------------------------
-    def _drop(self, reason: str, detail: str) -> None:
-        self.dropped[reason] += 1
+    def _drop(self, kind: str, detail: str) -> None:
+        self.dropped[kind] += 1
         self.get_logger().warning(
-            f'dropped a measurement ({reason}: {detail}); {sum(self.dropped.values())} dropped so far',
+            f'dropped a measurement ({kind}: {detail}); {sum(self.dropped.values())} dropped so far',
             throttle_duration_sec=5.0)
+
+    def _check_stamp(self, stamp_ns: int, now_ns: int) -> None:
+        if self._max_future_ns and stamp_ns - now_ns > self._max_future_ns:
+            raise MeasurementError(f'stamped {(stamp_ns - now_ns) * 1e-9:.3f} s in the future',
+                                   'future stamp')
+        if self._max_age_ns and now_ns - stamp_ns > self._max_age_ns:
+            raise MeasurementError(f'stamped {(now_ns - stamp_ns) * 1e-9:.3f} s ago', 'stale stamp')
 
     def _on_measurement(self, msg: JointState) -> None:
         try:
+            now_ns = self.get_clock().now().nanoseconds
             try:
+                self._check_stamp(stamp_to_ns(msg.header.stamp), now_ns)
                 measurements = decode_range_bearing(msg)
                 u = agent_command(self.agent_id, measurements, self.gains)
             except MeasurementError as exc:
-                self._drop('malformed', str(exc))
+                self._drop(exc.kind, str(exc))
                 return
-            cmd = self._cmd
-            cmd.header.stamp = msg.header.stamp
-            cmd.twist.linear.x = float(u[0])
-            cmd.twist.linear.y = float(u[1])
-            self._pub.publish(cmd)
-            self.commands_sent += 1
+            if any(r == 0.0 for r, _ in measurements.values()):
+                self.coincident += 1
+                self.get_logger().warning('a neighbour at range 0 (coincident): that link contributes '
+                                          'nothing', throttle_duration_sec=5.0)
+            self._last_fresh_ns = now_ns
+            if self.stopped_by_watchdog:
+                self.stopped_by_watchdog = False
+                self.get_logger().info('fresh measurements again: resuming')
+            self._send(msg.header.stamp, u[0], u[1])
         except Exception as exc:  # a node never raises out of a callback
             self._drop('error', repr(exc))
+
+    def _send(self, stamp, vx: float, vy: float) -> None:
+        cmd = self._cmd
+        cmd.header.stamp = stamp
+        cmd.twist.linear.x = float(vx)
+        cmd.twist.linear.y = float(vy)
+        self._pub.publish(cmd)
+        self.commands_sent += 1
+
+    # -- watchdog and diagnostics ---------------------------------------------
+    def _check_watchdog(self) -> None:
+        try:
+            now = self.get_clock().now()
+            if self._last_fresh_ns is None:
+                self._last_fresh_ns = now.nanoseconds       # the timeout runs from start-up
+                return
+            age = (now.nanoseconds - self._last_fresh_ns) * 1e-9
+            if age > self._watchdog_timeout and not self.stopped_by_watchdog:
+                self.stopped_by_watchdog = True
+                self.watchdog_trips += 1
+                self._send(now.to_msg(), 0.0, 0.0)
+                self.get_logger().warning(
+                    f'no fresh measurement for {age:.2f} s (timeout {self._watchdog_timeout:g} s): '
+                    'commanding zero velocity')
+        except Exception as exc:
+            self.get_logger().error(f'watchdog: {exc!r}', throttle_duration_sec=5.0)
+
+    def diagnostics(self) -> dict:
+        """Counters of this node, by name."""
+        out = {f'dropped {k}': v for k, v in sorted(self.dropped.items())}
+        out.update({'commands sent': self.commands_sent, 'coincident neighbour': self.coincident,
+                    'watchdog trips': self.watchdog_trips,
+                    'stopped by watchdog': self.stopped_by_watchdog})
+        return out
+
+    def _publish_diagnostics(self) -> None:
+        status = DiagnosticStatus(
+            level=DiagnosticStatus.WARN if (self.stopped_by_watchdog or self.dropped) else DiagnosticStatus.OK,
+            name=f'{self.get_fully_qualified_name()}', hardware_id=self._frame,
+            message='stopped by watchdog' if self.stopped_by_watchdog else 'running',
+            values=[KeyValue(key=k, value=str(v)) for k, v in self.diagnostics().items()])
+        arr = DiagnosticArray(status=[status])
+        arr.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(arr)
 
 
 def main(args=None):

@@ -54,7 +54,19 @@ class ParameterError(ValueError):
 
 
 class MeasurementError(ValueError):
-    """A measurement cannot be used by the control law."""
+    """A measurement cannot be used by the control law.
+
+    Attributes
+    ----------
+    kind : str
+        A short category for counting: ``non-finite``, ``negative range``,
+        ``unexpected neighbour``, ``missing neighbour``, ``malformed``,
+        ``future stamp``, ``stale stamp``.
+    """
+
+    def __init__(self, message: str, kind: str = 'malformed'):
+        super().__init__(message)
+        self.kind = kind
 
 
 def _finite(name: str, value: float) -> float:
@@ -200,9 +212,10 @@ def link_from_range_bearing(rng: float, bearing: float) -> Tuple[np.ndarray, flo
     rng = float(rng)
     bearing = float(bearing)
     if not (math.isfinite(rng) and math.isfinite(bearing)):
-        raise MeasurementError(f'non-finite measurement: range={rng!r}, bearing={bearing!r}')
+        raise MeasurementError(f'non-finite measurement: range={rng!r}, bearing={bearing!r}',
+                               'non-finite')
     if rng < 0.0:
-        raise MeasurementError(f'negative range {rng!r} m')
+        raise MeasurementError(f'negative range {rng!r} m', 'negative range')
     if rng == 0.0:
         return np.zeros(2), 0.0
     return np.array([math.cos(bearing), math.sin(bearing)]), rng
@@ -237,9 +250,10 @@ def agent_command(agent_id: int, measurements: Mapping[int, Tuple[float, float]]
     except KeyError:
         raise ParameterError(f'agent_id must be 1, 2 or 3, got {agent_id!r}') from None
     if set(measurements) != set(expected):
+        extra = set(measurements) - set(expected)
         raise MeasurementError(
             f'agent {agent_id} needs measurements of {sorted(expected)}, '
-            f'got {sorted(measurements)}')
+            f'got {sorted(measurements)}', 'unexpected neighbour' if extra else 'missing neighbour')
     links = {j: link_from_range_bearing(*measurements[j]) for j in expected}
     if agent_id == 1:
         # z1 = p1 - p2 points from agent 2 to agent 1: minus the bearing to 2.

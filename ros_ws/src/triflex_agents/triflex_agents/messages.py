@@ -87,13 +87,13 @@ def decode_range_bearing(msg: JointState) -> Mapping[int, Tuple[float, float]]:
         if not head.startswith('agent') or not head[5:].isdigit() or kind not in ('range_m', 'bearing_rad'):
             raise MeasurementError(f'unknown channel {name!r}')
         if not math.isfinite(value):
-            raise MeasurementError(f'non-finite value {value!r} in {name!r}')
+            raise MeasurementError(f'non-finite value {value!r} in {name!r}', 'non-finite')
         out.setdefault(int(head[5:]), [None, None])[0 if kind == 'range_m' else 1] = value
     result = {}
     for j, (rng, bearing) in out.items():
         if rng is None or bearing is None:
             raise MeasurementError(f'agent{j} needs both range_m and bearing_rad')
         if rng < 0.0:
-            raise MeasurementError(f'negative range {rng!r} m to agent{j}')
+            raise MeasurementError(f'negative range {rng!r} m to agent{j}', 'negative range')
         result[j] = (rng, bearing)
     return result

@@ -17,9 +17,10 @@ from typing import Any, Dict, Optional, Sequence, Tuple
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-__all__ = ['ParamSpec', 'StartupError', 'declare', 'check_value']
+__all__ = ['ParamSpec', 'StartupError', 'CheckedNode', 'declare', 'check_value']
 
 
 class StartupError(ValueError):
@@ -128,6 +129,45 @@ def _coerce(spec: ParamSpec, param: Parameter) -> Parameter:
     return param
 
 
+_TYPE_NAMES = {
+    Parameter.Type.BOOL: 'a bool', Parameter.Type.INTEGER: 'an integer',
+    Parameter.Type.DOUBLE: 'a number', Parameter.Type.STRING: 'a string',
+    Parameter.Type.DOUBLE_ARRAY: 'a list of numbers', Parameter.Type.INTEGER_ARRAY: 'a list of integers',
+    Parameter.Type.BOOL_ARRAY: 'a list of bools', Parameter.Type.STRING_ARRAY: 'a list of strings',
+}
+
+
+class CheckedNode(Node):
+    """A Node whose ``set_parameters`` refuse a value of the wrong type with
+    a reason that names the parameter and the allowed values (rclpy's own
+    refusal names neither).  Used with :func:`declare`."""
+
+    def _type_refusal(self, params) -> Optional[str]:
+        specs = getattr(self, '_triflex_specs', {})
+        for p in params:
+            spec = specs.get(p.name)
+            if spec is None or p.type_ == Parameter.Type.NOT_SET:
+                continue
+            if _coerce(spec, p).type_ != spec.type:
+                return (f'parameter {p.name!r} must be {_TYPE_NAMES.get(spec.type, spec.type.name)}, '
+                        f'got {p.value!r}; allowed: {spec.range_text()}')
+        return None
+
+    def set_parameters(self, parameter_list):
+        results = []
+        for p in parameter_list:
+            reason = self._type_refusal([p])
+            results.append(SetParametersResult(successful=False, reason=reason) if reason
+                           else super().set_parameters([p])[0])
+        return results
+
+    def set_parameters_atomically(self, parameter_list):
+        reason = self._type_refusal(parameter_list)
+        if reason:
+            return SetParametersResult(successful=False, reason=reason)
+        return super().set_parameters_atomically(parameter_list)
+
+
 def declare(node, specs: Sequence[ParamSpec]) -> Dict[str, Any]:
     """Declare ``specs`` on ``node`` and return their values by name.
 
@@ -143,6 +183,7 @@ def declare(node, specs: Sequence[ParamSpec]) -> Dict[str, Any]:
         the allowed values.
     """
     by_name = {s.name: s for s in specs}
+    node._triflex_specs = by_name
     # Start-up overrides (command line, YAML) do not pass the pre-set callback.
     overrides = getattr(node, '_parameter_overrides', {})
     for name, param in list(overrides.items()):

@@ -37,7 +37,8 @@ from triflex_sim.reference import batch_metrics, integrate_batch, wrap_deg
 __all__ = [
     'AnalysisError', 'a_collinear', 'jacobian_Ud', 'charpoly_Ud', 'triangle_coefficients',
     'jacobian_triangle', 'error_dynamics', 'numerical_error_jacobian', 'position_jacobian',
-    'shape_eigenvalues', 'Equilibrium', 'equilibria', 'slowest_rate', 'stability_map',
+    'shape_eigenvalues', 'Equilibrium', 'equilibria', 'delay_margin_steps', 'slowest_rate',
+    'stability_map',
     'random_initial_positions', 'basin_study', 'bias_drift_times', 'report', 'main',
 ]
 
@@ -213,6 +214,41 @@ def equilibria(d1: float, d2: float, c: float, theta: float) -> List[Equilibrium
     return out
 
 
+def delay_margin_steps(eigenvalues, dt: float, max_steps: int = 100000) -> int:
+    """Largest measurement delay d (steps) for which the linearised Euler
+    loop ``x_{k+1} = x_k + dt J x_{k-d}`` stays stable.
+
+    Each eigenvalue l of J gives the characteristic equation
+    ``z^(d+1) - z^d - dt l = 0``; the loop is stable while all its roots lie
+    inside the unit circle.  Zero eigenvalues (rigid motions) are ignored.
+    For a real l < 0 the continuous-time limit is ``d dt < pi / (2 |l|)``.
+    """
+    lams = [complex(l) for l in np.atleast_1d(eigenvalues) if abs(l) > 1e-9]
+    if not lams:
+        return max_steps
+
+    def stable(d):
+        for lam in lams:
+            coef = np.zeros(d + 2, dtype=complex)
+            coef[0], coef[1] = 1.0, -1.0
+            coef[-1] -= dt * lam
+            if np.max(np.abs(np.roots(coef))) >= 1.0:
+                return False
+        return True
+
+    if not stable(0):
+        return -1
+    lo, hi = 0, 1
+    while hi <= max_steps and stable(hi):
+        lo, hi = hi, hi * 2
+    if hi > max_steps:
+        return max_steps
+    while hi - lo > 1:               # stable(lo), not stable(hi)
+        mid = (lo + hi) // 2
+        lo, hi = (mid, hi) if stable(mid) else (lo, mid)
+    return lo
+
+
 def slowest_rate(d1: float, d2: float, c: float, theta: float) -> float:
     """The slowest local convergence rate of the triangle law,
     ``-max Re eig(J_e)`` of eq. Je2, 1/s (negative: unstable)."""
@@ -382,7 +418,9 @@ def report(d1: float, d2: float, c: float, theta_deg: float) -> str:
                       f'J_e computed numerically from the position dynamics:\n'
                       f'{_fmt(numerical_error_jacobian(g))}',
                       f'position linearisation, shape eigenvalues: {_fmt(shape)}',
-                      f'slowest local rate: {slowest_rate(d1, d2, g.c, g.theta):.6g} 1/s']
+                      f'slowest local rate: {slowest_rate(d1, d2, g.c, g.theta):.6g} 1/s',
+                      f'largest measurement delay the loop tolerates at dt = 0.01 s: '
+                      f'{delay_margin_steps(shape, 0.01)} steps']
         lines += [f'position linearisation (6 x 6, 1/s):\n{_fmt(jac6)}', '']
     return '\n'.join(lines)
 

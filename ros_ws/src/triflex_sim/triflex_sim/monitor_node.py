@@ -21,13 +21,12 @@ import os
 from typing import Optional
 
 from geometry_msgs.msg import PoseArray
-from rclpy.node import Node
 from rclpy.task import Future
 from sensor_msgs.msg import JointState
 
 from triflex_agents.control import MAX_DISTANCE
 from triflex_agents.messages import fill_named, stamp_to_ns
-from triflex_agents.params import ParamSpec, StartupError, declare
+from triflex_agents.params import CheckedNode, ParamSpec, StartupError, declare
 from triflex_agents.runner import run_node
 from triflex_sim.metrics import (COLUMNS, METRIC_NAMES, ConvergenceTracker, formation_metrics,
                                  third_side)
@@ -78,7 +77,7 @@ def open_new_csv(folder: str, stem: str = 'metrics'):
             n += 1
 
 
-class MonitorNode(Node):
+class MonitorNode(CheckedNode):
     """The monitor; see the module docstring.
 
     Attributes
@@ -182,12 +181,13 @@ class MonitorNode(Node):
         if converged or t >= self.params['max_time']:
             self._finish(converged, t)
 
-    def _finish(self, converged: bool, t: float) -> None:
+    def _finish(self, converged: bool, t: float, interrupted: bool = False) -> None:
         since = self.tracker.in_band_since if any(
             math.isfinite(x) for x in self.expected.values()) else self.tracker.settled_since
         self.summary = {
             'scenario': self.params['scenario'],
             'converged': bool(converged),
+            'interrupted': interrupted,
             't_end': t,
             'settling_time': since if (converged and since is not None) else None,
             'samples': self.samples,
@@ -198,7 +198,7 @@ class MonitorNode(Node):
             'csv': self.csv_path,
         }
         verdict = (f'converged within tolerance at t={since:.2f} s (held {self.params["hold_time"]:g} s)'
-                   if converged else f'NOT converged by t={t:.2f} s')
+                   if converged else f'NOT converged by t={t:.2f} s' + (' (interrupted)' if interrupted else ''))
         f = self.summary['final']
         self.get_logger().info(
             f'summary: {verdict}; final e1={f["e1"]:+.6f} m e2={f["e2"]:+.6f} m '
@@ -214,8 +214,12 @@ class MonitorNode(Node):
             self.done.set_result(self.summary)
 
     def destroy_node(self):
-        if self._csv is not None and not self._csv.closed:
-            self._csv.close()
+        try:
+            if self.summary is None and self.samples > 0:
+                self._finish(False, self.last['t'], interrupted=True)   # stopped before the end
+        finally:
+            if self._csv is not None and not self._csv.closed:
+                self._csv.close()
         return super().destroy_node()
 
 

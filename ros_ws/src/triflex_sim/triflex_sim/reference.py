@@ -28,7 +28,7 @@ __all__ = ['simulate', 'BatchResult', 'integrate_batch', 'batch_metrics', 'wrap_
 
 
 def simulate(initial_positions, gains: FormationGains, dt: float, steps: int,
-             range_bias: Optional[Sequence[float]] = None) -> np.ndarray:
+             range_bias: Optional[Sequence[float]] = None, delay_steps: int = 0) -> np.ndarray:
     """Positions of one formation at every step.
 
     Parameters
@@ -46,6 +46,9 @@ def simulate(initial_positions, gains: FormationGains, dt: float, steps: int,
         :func:`~triflex_agents.control.formation_velocity`.  (The simulator
         clips a biased range at 0 m; with biases smaller than the distances
         that never happens.)
+    delay_steps : int
+        Every agent acts on measurements this many steps old, and stays still
+        until the first one arrives (the simulator's ``delay_steps``).
 
     Returns
     -------
@@ -56,7 +59,8 @@ def simulate(initial_positions, gains: FormationGains, dt: float, steps: int,
     out = np.empty((steps + 1, 3, 2))
     out[0] = p
     for k in range(steps):
-        p = p + dt * formation_velocity(p, gains, range_bias)
+        if k >= delay_steps:
+            p = p + dt * formation_velocity(out[k - delay_steps], gains, range_bias)
         out[k + 1] = p
     return out
 

@@ -16,7 +16,16 @@ Stepping modes
     goes as fast as the graph allows and is deterministic.
 ``free``
     Steps on a steady wall-clock timer at ``rate_hz`` and applies the latest
-    command of each agent (zero-order hold), as a real system would.
+    command of each agent (zero-order hold), as a real system would.  An
+    agent silent for ``command_timeout`` (simulated time) is treated as
+    stopped until it speaks again.
+
+Lossy and slow links: each measurement message can be dropped with
+probability ``drop_probability`` and every measurement can arrive
+``delay_steps`` steps late (it then carries the stamp of the step it was
+taken at), both seeded by ``link_seed``.  An agent that was sent nothing in
+a step keeps its previous command (zero-order hold); in lockstep the step
+waits only for the agents that were sent a measurement.
 
 Topics (relative names): publishes ``agent<i>/range_bearing``
 (sensor_msgs/JointState, agent i's frame), ``ground_truth``
@@ -28,12 +37,13 @@ from __future__ import annotations
 
 import math
 import time
-from collections import Counter
+from collections import Counter, deque
+
+import numpy as np
 
 from geometry_msgs.msg import Pose, PoseArray, TwistStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -41,7 +51,7 @@ from sensor_msgs.msg import JointState
 
 from triflex_agents.agent_node import LINK_QOS
 from triflex_agents.messages import encode_range_bearing, frame_name, ns_to_stamp, stamp_to_ns
-from triflex_agents.params import ParamSpec, StartupError, declare
+from triflex_agents.params import CheckedNode, ParamSpec, StartupError, declare
 from triflex_agents.runner import run_node
 from triflex_sim.world import LINKS, LocalFrame, SensorModel, World, WorldError, random_frames
 
@@ -81,6 +91,13 @@ SIM_PARAMS = (
     ParamSpec('wait_for_monitor', True, '', 'Start only once ground_truth has a subscriber'),
     ParamSpec('resend_after', 1.0, 's', 'Lockstep: wall time without progress after which the '
               "step's measurements are sent again", bounds=(0.01, 3600.0)),
+    ParamSpec('command_timeout', 1.0, 's', 'Free mode: an agent whose newest command is older than '
+              'this (simulated time) is treated as stopped; 0 disables', bounds=(0.0, 3600.0)),
+    ParamSpec('drop_probability', 0.0, '', 'Probability that a measurement message is lost',
+              bounds=(0.0, 0.99)),
+    ParamSpec('delay_steps', 0, 'steps', 'Steps by which every measurement arrives late',
+              bounds=(0, 100000)),
+    ParamSpec('link_seed', 0, '', 'Seed of the message losses', bounds=(0, 2**31 - 1)),
 )
 
 #: Parameters fixed at start-up: the world they describe exists from t = 0.
@@ -97,7 +114,7 @@ def _frames(values):
     return tuple(LocalFrame(math.radians(rot[i]), (tr[2 * i], tr[2 * i + 1])) for i in range(3))
 
 
-class SimulatorNode(Node):
+class SimulatorNode(CheckedNode):
     """The simulator; see the module docstring.
 
     Attributes
@@ -128,14 +145,23 @@ class SimulatorNode(Node):
         self.max_steps = int(round(values['duration'] / values['dt'])) if values['duration'] > 0 else None
         self._wait_for_monitor = values['wait_for_monitor']
         self._resend_after = values['resend_after']
+        self._timeout_ns = int(values['command_timeout'] * 1e9)
+        self._drop_p = values['drop_probability']
+        self._delay = values['delay_steps']
+        self._link_rng = np.random.default_rng(values['link_seed'])
 
         self.step = 0
         self.started = False
         self.finished = Future()
         self.rejected = Counter()
+        self.dropped = Counter()                # measurement messages lost on purpose, by agent
         self.resends = 0
-        self._commands = [(0.0, 0.0)] * 3       # latest command of each agent (free mode)
-        self._pending = [None] * 3              # step k's command of each agent (lockstep)
+        self.silent = set()                     # free mode: agents treated as stopped
+        self._latest = [(0.0, 0.0)] * 3         # newest command of each agent
+        self._latest_ns = [None] * 3            # simulated time it arrived
+        self._pending = {}                      # lockstep: agent -> command for the awaited stamp
+        self._awaiting = {}                     # lockstep: agent -> stamp (ns) it was sent
+        self._history = deque(maxlen=self._delay + 1)   # (stamp_ns, measurements) of recent steps
         self._meas_msgs = [JointState() for _ in AGENTS]
         for i, msg in zip(AGENTS, self._meas_msgs):
             msg.header.frame_id = frame_name(i)
@@ -166,8 +192,10 @@ class SimulatorNode(Node):
                 min(self._resend_after, 0.5), self._maybe_resend, clock=steady)
         frames = ', '.join(f'agent{i}: {math.degrees(f.angle):.1f} deg, tau=({f.translation[0]:.2f}, '
                            f'{f.translation[1]:.2f}) m' for i, f in zip(AGENTS, self.world.frames))
+        links = (f'; links: drop {self._drop_p:g}, delay {self._delay} steps'
+                 if (self._drop_p or self._delay) else '')
         self.get_logger().info(
-            f'simulator up: mode={self.mode} dt={values["dt"]:g} s frames [{frames}]; '
+            f'simulator up: mode={self.mode} dt={values["dt"]:g} s frames [{frames}]{links}; '
             'waiting for the agents' + (' and the monitor' if self._wait_for_monitor else ''))
 
     # -- parameters ---------------------------------------------------------
@@ -192,9 +220,11 @@ class SimulatorNode(Node):
         self.started = True
         self._wait_timer.cancel()
         self.get_logger().info('all agents connected: stepping')
-        self._publish_step()
         if self._tick_timer is not None:
+            self._publish_step()
             self._tick_timer.reset()
+        else:
+            self._run_lockstep()
 
     # -- stepping -------------------------------------------------------------
     @property
@@ -202,45 +232,67 @@ class SimulatorNode(Node):
         """Simulated time of the current step, ns."""
         return self.step * self.dt_ns
 
-    def _publish_step(self) -> None:
-        """Publish clock, ground truth and measurements of the current step."""
-        ns = self.stamp_ns
-        if self._clock_pub is not None:
-            ns_to_stamp(ns, self._clock_msg.clock)
-            self._clock_pub.publish(self._clock_msg)
-        self._publish_truth()
-        for msg, pub, (_, meas) in zip(self._meas_msgs, self._meas_pubs,
-                                       sorted(self.world.measure().items())):
-            ns_to_stamp(ns, msg.header.stamp)
-            encode_range_bearing(msg, meas)
-            pub.publish(msg)
-        self._last_progress = time.monotonic()
-
-    def _advance(self, commands) -> None:
-        self.world.step(commands)
-        self.step += 1
-        if self.max_steps is not None and self.step >= self.max_steps:
-            self._stop()
-            return
-        self._publish_step()
-
-    def _stop(self) -> None:
-        if self._tick_timer is not None:
-            self._tick_timer.cancel()
-        if self._resend_timer is not None:
-            self._resend_timer.cancel()
-        # The final state still reaches the monitor.
-        self._publish_truth()
-        self.get_logger().info(f'duration reached after {self.step} steps')
-        if not self.finished.done():
-            self.finished.set_result(self.step)
-
     def _publish_truth(self) -> None:
         truth = self._truth
         ns_to_stamp(self.stamp_ns, truth.header.stamp)
         for pose, (x, y) in zip(truth.poses, self.world.positions):
             pose.position.x, pose.position.y = float(x), float(y)
         self._truth_pub.publish(truth)
+
+    def _publish_step(self) -> None:
+        """Publish clock, ground truth and the measurements due at this step;
+        in lockstep, note which agents are awaited."""
+        ns = self.stamp_ns
+        if self._clock_pub is not None:
+            ns_to_stamp(ns, self._clock_msg.clock)
+            self._clock_pub.publish(self._clock_msg)
+        self._publish_truth()
+        # Noise is drawn every step, whatever is lost, so a run's noise does
+        # not depend on its losses.
+        self._history.append((ns, self.world.measure()))
+        self._awaiting = {}
+        if len(self._history) <= self._delay:
+            return                              # nothing has arrived yet
+        src_ns, measurements = self._history[0]
+        for i, msg, pub in zip(AGENTS, self._meas_msgs, self._meas_pubs):
+            if self._drop_p and self._link_rng.random() < self._drop_p:
+                self.dropped[i] += 1
+                continue
+            ns_to_stamp(src_ns, msg.header.stamp)
+            encode_range_bearing(msg, measurements[i])
+            pub.publish(msg)
+            self._awaiting[i] = src_ns
+        self._last_progress = time.monotonic()
+
+    def _integrate(self, commands) -> bool:
+        """One Euler step; False once the duration is reached."""
+        self.world.step(commands)
+        self.step += 1
+        if self.max_steps is not None and self.step >= self.max_steps:
+            self._stop()
+            return False
+        return True
+
+    def _run_lockstep(self, commands=None) -> None:
+        """Integrate (if given commands) and publish steps until one awaits
+        an agent's answer."""
+        while True:
+            if commands is not None and not self._integrate(commands):
+                return
+            self._publish_step()
+            if self._awaiting:
+                return
+            commands = list(self._latest)       # nobody was sent anything: zero-order hold
+
+    def _stop(self) -> None:
+        if self._tick_timer is not None:
+            self._tick_timer.cancel()
+        if self._resend_timer is not None:
+            self._resend_timer.cancel()
+        self._publish_truth()                   # the final state still reaches the monitor
+        self.get_logger().info(f'duration reached after {self.step} steps')
+        if not self.finished.done():
+            self.finished.set_result(self.step)
 
     def _on_command(self, agent: int, msg: TwistStamped) -> None:
         try:
@@ -250,42 +302,64 @@ class SimulatorNode(Node):
                 self.get_logger().warning(f'agent{agent}: non-finite command dropped',
                                           throttle_duration_sec=5.0)
                 return
-            if self.finished.done():
+            if self.finished.done() or not self.started:
                 return
             if self.mode == 'free':
-                self._commands[agent - 1] = u
+                self._latest[agent - 1] = u
+                self._latest_ns[agent - 1] = self.stamp_ns
+                if agent in self.silent:
+                    self.silent.discard(agent)
+                    self.get_logger().info(f'agent{agent} speaks again')
                 return
-            if not self.started or stamp_to_ns(msg.header.stamp) != self.stamp_ns:
+            if self._awaiting.get(agent) != stamp_to_ns(msg.header.stamp):
                 self.rejected['stale'] += 1
                 return
-            self._pending[agent - 1] = u
-            if all(c is not None for c in self._pending):
-                commands, self._pending = self._pending, [None] * 3
-                self._advance(commands)
+            self._pending[agent] = u
+            if len(self._pending) == len(self._awaiting):
+                for i, cmd in self._pending.items():
+                    self._latest[i - 1] = cmd
+                self._pending = {}
+                self._run_lockstep(list(self._latest))
         except Exception as exc:  # never raise out of a callback
             self.rejected['error'] += 1
             self.get_logger().error(f'command from agent{agent} not used: {exc!r}',
                                     throttle_duration_sec=5.0)
 
+    def _free_commands(self):
+        """Latest commands, zero for agents silent longer than the timeout."""
+        out = []
+        for i, (u, t) in zip(AGENTS, zip(self._latest, self._latest_ns)):
+            silent = self._timeout_ns > 0 and (t is None or self.stamp_ns - t > self._timeout_ns)
+            if silent and t is not None and i not in self.silent:
+                self.silent.add(i)
+                self.get_logger().warning(
+                    f'agent{i} silent for more than {self._timeout_ns * 1e-9:g} s: treated as stopped')
+            out.append((0.0, 0.0) if silent else u)
+        return out
+
     def _tick(self) -> None:
-        if self.finished.done():
-            return
-        self._advance(list(self._commands))
+        try:
+            if self.finished.done():
+                return
+            if self._integrate(self._free_commands()):
+                self._publish_step()
+        except Exception as exc:  # never raise out of a callback
+            self.get_logger().error(f'step {self.step} failed: {exc!r}', throttle_duration_sec=5.0)
 
     def _maybe_resend(self) -> None:
-        if not self.started or self.finished.done():
+        if not self.started or self.finished.done() or not self._awaiting:
             return
         if time.monotonic() - self._last_progress < self._resend_after:
             return
         # Same step, same messages: the noise is not drawn again.
-        for msg, pub in zip(self._meas_msgs, self._meas_pubs):
-            pub.publish(msg)
+        missing = [i for i in self._awaiting if i not in self._pending]
+        for i in missing:
+            self._meas_pubs[i - 1].publish(self._meas_msgs[i - 1])
         self.resends += 1
         self._last_progress = time.monotonic()
         self.get_logger().warning(
-            f'step {self.step}: no command from agents '
-            f'{[i for i, c in zip(AGENTS, self._pending) if c is None]} for '
-            f'{self._resend_after:g} s, measurements sent again', throttle_duration_sec=5.0)
+            f'step {self.step}: no command from agents {missing} for {self._resend_after:g} s, '
+            'measurements sent again', throttle_duration_sec=5.0)
 
 
 def main(args=None):

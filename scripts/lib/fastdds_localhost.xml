@@ -1,0 +1,29 @@
+<?xml version="1.0" encoding="UTF-8"?>
+<!-- triflex's default Fast DDS profile: DDS traffic stays on this machine.
+     Shared memory and UDP on the loopback interface only (no socket is
+     bound to another interface).  scripts/lib/env.sh selects it unless
+     TRIFLEX_NETWORK=1 (see the README, "Running across hosts"). -->
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <transport_descriptors>
+    <transport_descriptor>
+      <transport_id>triflex_shm</transport_id>
+      <type>SHM</type>
+    </transport_descriptor>
+    <transport_descriptor>
+      <transport_id>triflex_loopback_udp</transport_id>
+      <type>UDPv4</type>
+      <interfaceWhiteList>
+        <address>127.0.0.1</address>
+      </interfaceWhiteList>
+    </transport_descriptor>
+  </transport_descriptors>
+  <participant profile_name="triflex_localhost" is_default_profile="true">
+    <rtps>
+      <userTransports>
+        <transport_id>triflex_shm</transport_id>
+        <transport_id>triflex_loopback_udp</transport_id>
+      </userTransports>
+      <useBuiltinTransports>false</useBuiltinTransports>
+    </rtps>
+  </participant>
+</profiles>
