@@ -33,8 +33,8 @@ from rclpy.clock import Clock, ClockType
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
-from triflex_agents.control import (LAWS, MAX_DISTANCE, MAX_GAIN, FormationGains, MeasurementError,
-                                    ParameterError, agent_command)
+from triflex_agents.control import (LAWS, MAX_DISTANCE, MAX_GAIN, NEIGHBOURS, FormationGains,
+                                    MeasurementError, ParameterError, agent_command)
 from triflex_agents.messages import decode_range_bearing, frame_name, stamp_to_ns
 from triflex_agents.params import CheckedNode, ParamSpec, StartupError, declare
 from triflex_agents.runner import run_node
@@ -110,6 +110,7 @@ class AgentNode(CheckedNode):
         self._max_future_ns = int(values['max_future'] * 1e9)
         self._last_fresh_ns = None              # node-clock time of the newest usable measurement
         self._frame = frame_name(self.agent_id)
+        self._neighbours = list(NEIGHBOURS[self.agent_id])
         prefix = f'agent{self.agent_id}'
         self._pub = self.create_publisher(TwistStamped, f'{prefix}/cmd_vel', LINK_QOS)
         self._sub = self.create_subscription(
@@ -166,7 +167,7 @@ class AgentNode(CheckedNode):
             now_ns = self.get_clock().now().nanoseconds
             try:
                 self._check_stamp(stamp_to_ns(msg.header.stamp), now_ns)
-                measurements = decode_range_bearing(msg)
+                measurements = decode_range_bearing(msg, self._neighbours)
                 u = agent_command(self.agent_id, measurements, self.gains)
             except MeasurementError as exc:
                 self._drop(exc.kind, str(exc))

@@ -17,8 +17,9 @@ law changes.  Every law is equivariant under rotations of the plane (the
 Lemma after eq. 3flexW), so each agent evaluates it on its own measurements
 in its own frame, :func:`agent_command`, and the world sees ``R_i^T u_i``.
 :func:`formation_velocity` evaluates the same laws on world positions, for
-all three agents at once and vectorised over any leading axes; both go
-through the same per-agent functions.
+all three agents at once and vectorised over any leading axes (the
+centralised reference and the batch studies); :func:`agent_command` is the
+scalar form of the same expressions, for one message at a time.
 
 Units: distances in metres, angles in radians, velocities in m/s.
 """
@@ -134,6 +135,11 @@ class FormationGains:
         if self.law not in LAWS:
             raise ParameterError(f'law must be one of {", ".join(LAWS)}, got {self.law!r}')
 
+    @property
+    def half_angle(self) -> Tuple[float, float]:
+        """``(cos, sin)`` of ``theta / 2``, the rotation W(theta/2) of eq. 3flexW3."""
+        return (math.cos(self.theta / 2.0), math.sin(self.theta / 2.0))
+
     def with_changes(self, **changes) -> 'FormationGains':
         """Return a validated copy with some fields changed."""
         return replace(self, **changes)
@@ -184,7 +190,7 @@ def _agent3(zh2, e2):
     return zh2 * e2[..., None]
 
 
-def link_from_range_bearing(rng: float, bearing: float) -> Tuple[np.ndarray, float]:
+def link_from_range_bearing(rng: float, bearing: float) -> Tuple[Tuple[float, float], float]:
     """Unit vector and range of a neighbour seen at ``(rng, bearing)``.
 
     Parameters
@@ -198,7 +204,7 @@ def link_from_range_bearing(rng: float, bearing: float) -> Tuple[np.ndarray, flo
 
     Returns
     -------
-    unit : ndarray, shape (2,)
+    unit : tuple of 2 float
         Unit vector from the measuring agent towards the neighbour, in the
         measuring agent's frame.
     rng : float
@@ -217,12 +223,12 @@ def link_from_range_bearing(rng: float, bearing: float) -> Tuple[np.ndarray, flo
     if rng < 0.0:
         raise MeasurementError(f'negative range {rng!r} m', 'negative range')
     if rng == 0.0:
-        return np.zeros(2), 0.0
-    return np.array([math.cos(bearing), math.sin(bearing)]), rng
+        return (0.0, 0.0), 0.0
+    return (math.cos(bearing), math.sin(bearing)), rng
 
 
 def agent_command(agent_id: int, measurements: Mapping[int, Tuple[float, float]],
-                  gains: FormationGains) -> np.ndarray:
+                  gains: FormationGains) -> Tuple[float, float]:
     """Velocity command of one agent from its own measurements.
 
     Parameters
@@ -237,13 +243,20 @@ def agent_command(agent_id: int, measurements: Mapping[int, Tuple[float, float]]
 
     Returns
     -------
-    ndarray, shape (2,)
+    tuple of 2 float
         The velocity command in the agent's own frame, m/s.
 
     Raises
     ------
     MeasurementError
         If a neighbour is missing or unexpected, or a value is unusable.
+
+    Notes
+    -----
+    Scalar arithmetic: it runs once per message in every agent, where NumPy's
+    per-call overhead on 2-vectors would dominate.  It is the same law as
+    :func:`formation_velocity` (tests hold them equal to 1e-12 m/s, and the
+    distributed run equal to the world-frame reference to 1e-9 m).
     """
     try:
         expected = NEIGHBOURS[agent_id]
@@ -256,16 +269,31 @@ def agent_command(agent_id: int, measurements: Mapping[int, Tuple[float, float]]
             f'got {sorted(measurements)}', 'unexpected neighbour' if extra else 'missing neighbour')
     links = {j: link_from_range_bearing(*measurements[j]) for j in expected}
     if agent_id == 1:
-        # z1 = p1 - p2 points from agent 2 to agent 1: minus the bearing to 2.
-        b, r = links[2]
-        return _agent1(-b, np.asarray(r - gains.d1))
+        # z1 = p1 - p2 points from agent 2 to agent 1: minus the bearing to 2;
+        # u1 = -zh1 e1 = b e1.
+        (bx, by), r = links[2]
+        e1 = r - gains.d1
+        return (bx * e1, by * e1)
     if agent_id == 3:
-        # z2 = p2 - p3 points from agent 3 to agent 2: the bearing to 2.
-        b, r = links[2]
-        return _agent3(b, np.asarray(r - gains.d2))
-    (b1, r1), (b3, r3) = links[1], links[3]
+        # z2 = p2 - p3 points from agent 3 to agent 2: the bearing to 2; u3 = zh2 e2.
+        (bx, by), r = links[2]
+        e2 = r - gains.d2
+        return (bx * e2, by * e2)
     # At agent 2: z1 = p1 - p2 points to agent 1, z2 = p2 - p3 away from agent 3.
-    return _agent2(b1, np.asarray(r1 - gains.d1), -b3, np.asarray(r3 - gains.d2), gains)
+    (x1, y1), r1 = links[1]
+    (b3x, b3y), r3 = links[3]
+    x2, y2 = -b3x, -b3y
+    e1, e2 = r1 - gains.d1, r3 - gains.d2
+    ux, uy = x1 * e1 - x2 * e2, y1 * e1 - y2 * e2
+    if gains.law == 'biased':
+        ux += gains.mu1 * x1 + gains.mu2 * x2
+        uy += gains.mu1 * y1 + gains.mu2 * y2
+    elif gains.law == 'triangle':
+        ch, sh = gains.half_angle
+        # c (W(theta/2) zh1 - W(theta/2)^T zh2)
+        ux += gains.c * ((ch * x1 - sh * y1) - (ch * x2 + sh * y2))
+        uy += gains.c * ((sh * x1 + ch * y1) - (-sh * x2 + ch * y2))
+    return (ux, uy)
 
 
 def formation_velocity(positions, gains: FormationGains, range_bias=None) -> np.ndarray:

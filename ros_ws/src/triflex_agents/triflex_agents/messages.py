@@ -17,14 +17,25 @@ echoed.
 from __future__ import annotations
 
 import math
+from array import array
 from typing import Dict, Iterable, Mapping, Tuple
 
 from sensor_msgs.msg import JointState
 
 from triflex_agents.control import MeasurementError
 
+_NAMES = {}
+
+
+def _names_cache(neighbours):
+    names = _NAMES.get(neighbours)
+    if names is None:
+        names = _NAMES[neighbours] = range_bearing_names(neighbours)
+    return names
+
+
 __all__ = [
-    'encode_range_bearing', 'decode_range_bearing', 'named_values', 'fill_named',
+    'range_bearing_names', 'encode_range_bearing', 'decode_range_bearing', 'named_values', 'fill_named',
     'stamp_to_ns', 'ns_to_stamp', 'frame_name',
 ]
 
@@ -62,17 +73,29 @@ def named_values(msg: JointState) -> Dict[str, float]:
     return out
 
 
+def range_bearing_names(neighbours: Iterable[int]):
+    """Channel names of a measurement message for these neighbours, in order."""
+    return [name for j in neighbours for name in (f'agent{j}/range_m', f'agent{j}/bearing_rad')]
+
+
 def encode_range_bearing(msg: JointState, measurements: Iterable[Tuple[int, float, float]]) -> JointState:
-    """Fill ``msg`` with ``[(neighbour, range_m, bearing_rad), ...]``."""
-    names, values = [], []
-    for j, rng, bearing in measurements:
-        names += [f'agent{j}/range_m', f'agent{j}/bearing_rad']
-        values += [rng, bearing]
-    return fill_named(msg, names, values)
+    """Fill ``msg`` with ``[(neighbour, range_m, bearing_rad), ...]``.
+
+    The names are only rebuilt when the neighbours change, so a message
+    object reused every step costs one array of four floats."""
+    measurements = list(measurements)
+    names = _names_cache(tuple(m[0] for m in measurements))
+    if msg.name is not names:
+        msg.name = names
+    msg.position = array('d', [v for m in measurements for v in m[1:]])
+    return msg
 
 
-def decode_range_bearing(msg: JointState) -> Mapping[int, Tuple[float, float]]:
+def decode_range_bearing(msg: JointState, expected=None) -> Mapping[int, Tuple[float, float]]:
     """``{neighbour: (range_m, bearing_rad)}`` from a measurement message.
+
+    ``expected`` (a list of neighbour ids) enables a fast path for the usual
+    message: names exactly ``range_bearing_names(expected)``.
 
     Raises
     ------
@@ -80,6 +103,20 @@ def decode_range_bearing(msg: JointState) -> Mapping[int, Tuple[float, float]]:
         If channels are unpaired, unknown, repeated or not finite, or a
         range is negative.
     """
+    if expected is not None:
+        names = msg.name
+        pos = msg.position
+        if len(pos) == 2 * len(expected) and names == _names_cache(tuple(expected)):
+            out = {}
+            for k, j in enumerate(expected):
+                rng, bearing = pos[2 * k], pos[2 * k + 1]
+                if not (math.isfinite(rng) and math.isfinite(bearing)):
+                    raise MeasurementError(
+                        f'non-finite value in the measurement of agent{j}: {rng!r}, {bearing!r}', 'non-finite')
+                if rng < 0.0:
+                    raise MeasurementError(f'negative range {rng!r} m to agent{j}', 'negative range')
+                out[j] = (rng, bearing)
+            return out
     channels = named_values(msg)
     out: Dict[int, list] = {}
     for name, value in channels.items():

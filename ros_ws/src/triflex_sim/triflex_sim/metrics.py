@@ -20,8 +20,6 @@ import math
 from dataclasses import dataclass
 from typing import Dict, Optional
 
-import numpy as np
-
 __all__ = [
     'COLUMNS', 'METRIC_NAMES', 'third_side', 'inter_angle_deg', 'formation_metrics',
     'angle_difference_deg', 'ConvergenceTracker',
@@ -32,7 +30,6 @@ METRIC_NAMES = ('e1', 'e2', 'd3', 'e3', 'angle_deg', 'speed')
 #: Columns of the monitor's CSV file.
 COLUMNS = ('t', 'x1', 'y1', 'x2', 'y2', 'x3', 'y3') + METRIC_NAMES
 
-
 def third_side(d1: float, d2: float, theta_deg: float) -> float:
     """Desired ``|z3|`` for link lengths d1, d2 (m) and angle theta (deg).
 
@@ -42,37 +39,34 @@ def third_side(d1: float, d2: float, theta_deg: float) -> float:
     th = math.radians(theta_deg)
     return math.sqrt(max(d1 * d1 + d2 * d2 + 2.0 * d1 * d2 * math.cos(th), 0.0))
 
-
 def inter_angle_deg(z1, z2) -> float:
     """Signed angle from z1 to z2, degrees in (-180, 180]."""
     cross = z1[0] * z2[1] - z1[1] * z2[0]
     dot = z1[0] * z2[0] + z1[1] * z2[1]
     return math.degrees(math.atan2(cross, dot))
 
-
 def angle_difference_deg(a: float, b: float) -> float:
     """``a - b`` wrapped to [-180, 180] degrees."""
     return math.remainder(a - b, 360.0)
 
-
 def formation_metrics(positions, d1: float, d2: float, d3_target: float = math.nan,
                       speed: float = math.nan) -> Dict[str, float]:
-    """The metrics of :data:`METRIC_NAMES` for world positions (3, 2), m.
+    """The metrics of :data:`METRIC_NAMES` for world positions ((x, y) of
+    agents 1, 2, 3), m.
 
     ``e3`` is NaN where ``d3_target`` is NaN; ``speed`` is passed through.
     """
-    p = np.asarray(positions, dtype=float).reshape(3, 2)
-    z1, z2, z3 = p[0] - p[1], p[1] - p[2], p[2] - p[0]
-    d3 = math.hypot(z3[0], z3[1])
+    (x1, y1), (x2, y2), (x3, y3) = positions
+    z1, z2 = (x1 - x2, y1 - y2), (x2 - x3, y2 - y3)
+    d3 = math.hypot(x3 - x1, y3 - y1)
     return {
-        'e1': math.hypot(z1[0], z1[1]) - d1,
-        'e2': math.hypot(z2[0], z2[1]) - d2,
+        'e1': math.hypot(*z1) - d1,
+        'e2': math.hypot(*z2) - d2,
         'd3': d3,
         'e3': d3 - d3_target,
         'angle_deg': inter_angle_deg(z1, z2),
         'speed': speed,
     }
-
 
 @dataclass
 class ConvergenceTracker:

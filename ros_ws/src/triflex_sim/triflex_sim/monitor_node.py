@@ -18,6 +18,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import time
 from typing import Optional
 
 from geometry_msgs.msg import PoseArray
@@ -118,6 +119,7 @@ class MonitorNode(CheckedNode):
         # The process ends with the run unless asked to keep publishing.
         self.finished = self.done if v['exit_on_done'] else None
         self._prev = None  # (t, centroid) of the previous sample
+        self._wall_first = self._wall_last = None
         self._next_log = 0.0
 
         self.csv_path = None
@@ -161,15 +163,21 @@ class MonitorNode(CheckedNode):
         self._prev = (t_ns, cx, cy)
         m = formation_metrics(xy, self.d1, self.d2, self.d3_target, speed)
         self.samples += 1
+        self._wall_last = time.monotonic()
+        if self._wall_first is None:
+            self._wall_first = self._wall_last
         self.last = dict(m, t=t)
         self.last_positions = xy
 
         values = [m[k] for k in METRIC_NAMES]
-        self._msg.header.stamp = msg.header.stamp
-        self._pub.publish(fill_named(self._msg, METRIC_NAMES, values))
+        if self._pub.get_subscription_count() > 0:     # nobody listening: skip the serialisation
+            self._msg.header.stamp = msg.header.stamp
+            self._pub.publish(fill_named(self._msg, METRIC_NAMES, values))
         if self._csv is not None:
-            row = [t, *xy[0], *xy[1], *xy[2], *values]
-            self._csv.write(','.join(repr(float(x)) for x in row) + '\n')
+            row = (t, *xy[0], *xy[1], *xy[2], *values)
+            # One write per row, straight to the file: a row is on disk (and whole)
+            # before the next sample is handled.
+            self._csv.write(','.join(map(repr, row)) + '\n')
             self._csv.flush()
 
         if self.params['log_period'] > 0 and t >= self._next_log:
@@ -191,6 +199,7 @@ class MonitorNode(CheckedNode):
             't_end': t,
             'settling_time': since if (converged and since is not None) else None,
             'samples': self.samples,
+            'wall_s': (self._wall_last - self._wall_first) if self._wall_first is not None else None,
             'out_of_order': self.out_of_order,
             'final': {k: self.last[k] for k in METRIC_NAMES},
             'final_positions': self.last_positions,

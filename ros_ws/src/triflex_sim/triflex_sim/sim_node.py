@@ -35,6 +35,7 @@ Topics (relative names): publishes ``agent<i>/range_bearing``
 
 from __future__ import annotations
 
+import json
 import math
 import time
 from collections import Counter, deque
@@ -53,6 +54,7 @@ from triflex_agents.agent_node import LINK_QOS
 from triflex_agents.messages import encode_range_bearing, frame_name, ns_to_stamp, stamp_to_ns
 from triflex_agents.params import CheckedNode, ParamSpec, StartupError, declare
 from triflex_agents.runner import run_node
+from triflex_sim.timing import Ring, percentiles
 from triflex_sim.world import LINKS, LocalFrame, SensorModel, World, WorldError, random_frames
 
 __all__ = ['SimulatorNode', 'SIM_PARAMS', 'main']
@@ -88,6 +90,9 @@ SIM_PARAMS = (
               bounds=(-1e3, 1e3), length=4),
     ParamSpec('noise_seed', 0, '', 'Seed of the sensor noise', bounds=(0, 2**31 - 1)),
     ParamSpec('publish_clock', True, '', 'Publish /clock (one simulator per ROS graph should)'),
+    ParamSpec('clock_period', 0.05, 's', 'Simulated time between /clock messages (0: every step); '
+              'the nodes on simulated time only need it for their watchdogs and stamp checks',
+              bounds=(0.0, 10.0)),
     ParamSpec('wait_for_monitor', True, '', 'Start only once ground_truth has a subscriber'),
     ParamSpec('resend_after', 1.0, 's', 'Lockstep: wall time without progress after which the '
               "step's measurements are sent again", bounds=(0.01, 3600.0)),
@@ -98,6 +103,8 @@ SIM_PARAMS = (
     ParamSpec('delay_steps', 0, 'steps', 'Steps by which every measurement arrives late',
               bounds=(0, 100000)),
     ParamSpec('link_seed', 0, '', 'Seed of the message losses', bounds=(0, 2**31 - 1)),
+    ParamSpec('stats_file', '', '', 'Write step timing and command ages (JSON) here at the end; '
+              'empty: do not record'),
 )
 
 #: Parameters fixed at start-up: the world they describe exists from t = 0.
@@ -162,6 +169,11 @@ class SimulatorNode(CheckedNode):
         self._pending = {}                      # lockstep: agent -> command for the awaited stamp
         self._awaiting = {}                     # lockstep: agent -> stamp (ns) it was sent
         self._history = deque(maxlen=self._delay + 1)   # (stamp_ns, measurements) of recent steps
+        # Benchmark records (constant memory), only when asked for.
+        self._stats_file = values['stats_file']
+        self._step_times = Ring() if self._stats_file else None     # wall time of each step, s
+        self._ages = Ring() if self._stats_file else None           # measurement sent -> command in, s
+        self._sent_at = {}                                          # stamp_ns -> wall time sent
         self._meas_msgs = [JointState() for _ in AGENTS]
         for i, msg in zip(AGENTS, self._meas_msgs):
             msg.header.frame_id = frame_name(i)
@@ -178,6 +190,7 @@ class SimulatorNode(CheckedNode):
         self._truth_pub = self.create_publisher(PoseArray, 'ground_truth', TRUTH_QOS)
         self._clock_pub = (self.create_publisher(ClockMsg, '/clock', 10)
                            if values['publish_clock'] else None)
+        self._clock_every = max(1, int(round(values['clock_period'] / values['dt'])))
 
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._last_progress = time.monotonic()
@@ -243,7 +256,7 @@ class SimulatorNode(CheckedNode):
         """Publish clock, ground truth and the measurements due at this step;
         in lockstep, note which agents are awaited."""
         ns = self.stamp_ns
-        if self._clock_pub is not None:
+        if self._clock_pub is not None and self.step % self._clock_every == 0:
             ns_to_stamp(ns, self._clock_msg.clock)
             self._clock_pub.publish(self._clock_msg)
         self._publish_truth()
@@ -254,6 +267,12 @@ class SimulatorNode(CheckedNode):
         if len(self._history) <= self._delay:
             return                              # nothing has arrived yet
         src_ns, measurements = self._history[0]
+        if self._step_times is not None:
+            now = time.perf_counter()
+            self._step_times.record(now)
+            self._sent_at[src_ns] = now
+            if len(self._sent_at) > 64:
+                self._sent_at.pop(next(iter(self._sent_at)))
         for i, msg, pub in zip(AGENTS, self._meas_msgs, self._meas_pubs):
             if self._drop_p and self._link_rng.random() < self._drop_p:
                 self.dropped[i] += 1
@@ -291,8 +310,34 @@ class SimulatorNode(CheckedNode):
             self._resend_timer.cancel()
         self._publish_truth()                   # the final state still reaches the monitor
         self.get_logger().info(f'duration reached after {self.step} steps')
+        self.write_stats()
         if not self.finished.done():
             self.finished.set_result(self.step)
+
+    def timing(self) -> dict:
+        """Step periods and command ages recorded so far (ms), if recording."""
+        if self._step_times is None:
+            return {}
+        t = np.sort(self._step_times.values())
+        period = np.diff(t)
+        return {'mode': self.mode, 'steps': self.step,
+                'rate_hz': float((t.size - 1) / (t[-1] - t[0])) if t.size > 1 else float('nan'),
+                'period_ms': percentiles(period, 1e3), 'command_age_ms': percentiles(self._ages.values(), 1e3)}
+
+    def write_stats(self) -> None:
+        """Write :meth:`timing` to ``stats_file`` (if set)."""
+        if not self._stats_file:
+            return
+        try:
+            with open(self._stats_file, 'w', encoding='utf-8') as fh:
+                json.dump(self.timing(), fh, indent=2)
+        except OSError as exc:
+            self.get_logger().error(f'cannot write {self._stats_file}: {exc}')
+
+    def destroy_node(self):
+        if self._stats_file and not self.finished.done():
+            self.write_stats()
+        return super().destroy_node()
 
     def _on_command(self, agent: int, msg: TwistStamped) -> None:
         try:
@@ -304,6 +349,10 @@ class SimulatorNode(CheckedNode):
                 return
             if self.finished.done() or not self.started:
                 return
+            if self._ages is not None:
+                sent = self._sent_at.get(stamp_to_ns(msg.header.stamp))
+                if sent is not None:
+                    self._ages.record(time.perf_counter() - sent)
             if self.mode == 'free':
                 self._latest[agent - 1] = u
                 self._latest_ns[agent - 1] = self.stamp_ns

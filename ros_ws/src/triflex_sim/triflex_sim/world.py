@@ -123,6 +123,7 @@ class SensorModel:
                 f'range_bias needs {len(LINKS)} finite values (links {LINKS}), got {bias!r}')
         self.range_bias = bias
         self._rng = np.random.default_rng(self.seed)
+        self._active = self.noisy or any(bias)
 
     @property
     def noisy(self) -> bool:
@@ -131,6 +132,8 @@ class SensorModel:
 
     def corrupt(self, link: int, rng_true: float, bearing_true: float) -> Tuple[float, float]:
         """Measured ``(range, bearing)`` of link number ``link``; range >= 0."""
+        if not self._active:
+            return rng_true, bearing_true
         rng_m = rng_true + self.range_bias[link]
         bearing = bearing_true
         if self.range_noise_std > 0.0:
@@ -171,6 +174,7 @@ class World:
         self.sensors = sensors if sensors is not None else SensorModel()
         self.step_count = 0
         self._rotations = np.stack([f.matrix for f in self.frames])
+        self._cs = [(math.cos(f.angle), math.sin(f.angle)) for f in self.frames]
 
     def measure(self) -> Dict[int, List[Tuple[int, float, float]]]:
         """Every agent's measurements of its neighbours in its own frame.
@@ -182,10 +186,13 @@ class World:
             neighbours in the order of :data:`NEIGHBOURS`.
         """
         out: Dict[int, List[Tuple[int, float, float]]] = {i: [] for i in NEIGHBOURS}
+        p = self.positions.tolist()
         for link, (i, j) in enumerate(LINKS):
-            rel = self._rotations[i - 1] @ (self.positions[j - 1] - self.positions[i - 1])
-            out[i].append((j,) + self.sensors.corrupt(
-                link, math.hypot(rel[0], rel[1]), math.atan2(rel[1], rel[0])))
+            # R_i (p_j - p_i), in scalars: this runs every step
+            c, s = self._cs[i - 1]
+            dx, dy = p[j - 1][0] - p[i - 1][0], p[j - 1][1] - p[i - 1][1]
+            x, y = c * dx - s * dy, s * dx + c * dy
+            out[i].append((j,) + self.sensors.corrupt(link, math.hypot(x, y), math.atan2(y, x)))
         return out
 
     def world_velocities(self, local_commands) -> np.ndarray:

@@ -1,0 +1,553 @@
+"""Benchmarks of the distributed loop against the transport's own limit.
+
+``scripts/benchmark.sh`` (``python -m triflex_sim.benchmark``) measures, in
+one run on this machine:
+
+* the transport limit: a bare rclpy ping-pong (JointState out, TwistStamped
+  back: the message pair of the control loop) in one process and across two,
+  with the SingleThreadedExecutor and the EventsExecutor (driven by
+  ``spin_once``);
+* lockstep throughput of the full system (simulator, three agents, monitor),
+  all in one process and as five processes, as a multiple of the fastest
+  round trip of the same kind;
+* the free-running loop at 100 Hz and 1 kHz: achieved rate, period jitter,
+  command age;
+* the centralised reference and the batch integrator against a per-sample
+  loop over scipy's ``solve_ivp``;
+* the cost per step with 1, 4 and 16 formations in one graph;
+* resident memory of each node process over a long lockstep run.
+
+Every timing is printed with its baseline and ratio and written to
+``<out>/benchmark.json`` and ``<out>/benchmark.md``.  A benchmark measures;
+it asserts nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from typing import Dict, List
+
+import numpy as np
+
+from triflex_sim.timing import percentiles
+
+ROOT = os.environ.get('TRIFLEX_ROOT') or os.path.abspath(
+    os.path.join(os.path.dirname(__file__), '..', '..', '..', '..'))
+INSTALL = os.path.join(ROOT, 'ros_ws', 'install')
+SCENARIOS = os.path.join(ROOT, 'ros_ws', 'src', 'triflex_sim', 'scenarios')
+BIN = {
+    'simulator': os.path.join(INSTALL, 'triflex_sim', 'lib', 'triflex_sim', 'simulator'),
+    'monitor': os.path.join(INSTALL, 'triflex_sim', 'lib', 'triflex_sim', 'monitor'),
+    'agent': os.path.join(INSTALL, 'triflex_agents', 'lib', 'triflex_agents', 'agent'),
+}
+EXECUTORS = ('single', 'events')
+
+
+def log(text: str) -> None:
+    print(text, flush=True)
+
+
+# -- transport limit -------------------------------------------------------------
+
+def _ping_messages():
+    from geometry_msgs.msg import TwistStamped
+    from sensor_msgs.msg import JointState
+
+    from triflex_agents.messages import encode_range_bearing
+    ping = JointState()
+    ping.header.frame_id = 'agent2'
+    encode_range_bearing(ping, [(1, 30.0, 0.5), (3, 10.0, 2.0)])
+    return ping, TwistStamped()
+
+
+def _pong_node(context):
+    """A node that answers every ping with a pong carrying its stamp."""
+    import rclpy
+    from geometry_msgs.msg import TwistStamped
+    from sensor_msgs.msg import JointState
+
+    from triflex_agents.agent_node import LINK_QOS
+    node = rclpy.create_node('bench_pong', context=context)
+    pub = node.create_publisher(TwistStamped, 'bench/pong', LINK_QOS)
+    pong = TwistStamped()
+
+    def answer(msg):
+        pong.header.stamp = msg.header.stamp
+        pub.publish(pong)
+    node.create_subscription(JointState, 'bench/ping', answer, LINK_QOS)
+    return node
+
+
+def _ping_client(context, executor, n: int, warmup: int = 200, timeout: float = 60.0) -> Dict:
+    """Send n pings one after another; round-trip statistics."""
+    import rclpy
+    from geometry_msgs.msg import TwistStamped
+    from sensor_msgs.msg import JointState
+
+    from triflex_agents.agent_node import LINK_QOS
+    node = rclpy.create_node('bench_ping', context=context)
+    pub = node.create_publisher(JointState, 'bench/ping', LINK_QOS)
+    ping, _ = _ping_messages()
+    rts: List[float] = []
+    state = {'k': 0, 'sent': 0.0}
+
+    def send():
+        state['k'] += 1
+        ping.header.stamp.sec = state['k']
+        state['sent'] = time.perf_counter()
+        pub.publish(ping)
+
+    def on_pong(msg):
+        if msg.header.stamp.sec != state['k']:
+            return
+        rts.append(time.perf_counter() - state['sent'])
+        if len(rts) < n + warmup:
+            send()
+    node.create_subscription(TwistStamped, 'bench/pong', on_pong, LINK_QOS)
+    executor.add_node(node)
+    deadline = time.monotonic() + timeout
+    while (pub.get_subscription_count() == 0 or node.count_publishers('bench/pong') == 0) \
+            and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.05)
+    t_wait = time.monotonic() + 0.5          # let both sides finish matching
+    while time.monotonic() < t_wait:
+        executor.spin_once(timeout_sec=0.05)
+    send()
+    t0 = time.perf_counter()
+    while len(rts) < n + warmup and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.5)
+        if len(rts) == warmup:
+            t0 = time.perf_counter()
+    wall = time.perf_counter() - t0
+    executor.remove_node(node)
+    node.destroy_node()
+    v = np.array(rts[warmup:])
+    return {'round_trips': int(v.size), 'rt_per_s': float(v.size / wall) if wall > 0 else math.nan,
+            'latency_us': percentiles(v, 1e6)}
+
+
+def pingpong_one_process(kind: str, n: int) -> Dict:
+    import rclpy
+    from rclpy.context import Context
+
+    from triflex_agents.domain import free_domain_id
+    from triflex_agents.runner import make_executor
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=free_domain_id())
+    try:
+        ex = make_executor(ctx, kind)
+        pong = _pong_node(ctx)
+        ex.add_node(pong)
+        out = _ping_client(ctx, ex, n)
+        ex.shutdown(timeout_sec=1.0)
+        pong.destroy_node()
+        return out
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
+def pingpong_two_processes(kind: str, n: int) -> Dict:
+    import rclpy
+    from rclpy.context import Context
+
+    from triflex_agents.domain import free_domain_id
+    from triflex_agents.runner import make_executor
+    domain = free_domain_id()
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), TRIFLEX_EXECUTOR=kind)
+    server = subprocess.Popen([sys.executable, '-m', 'triflex_sim.benchmark', 'pong'], env=env,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    try:
+        ex = make_executor(ctx, kind)
+        out = _ping_client(ctx, ex, n)
+        ex.shutdown(timeout_sec=1.0)
+        return out
+    finally:
+        rclpy.try_shutdown(context=ctx)
+        server.terminate()
+        server.wait(timeout=10)
+
+
+def serve_pong() -> int:
+    """Body of the pong process (``python -m triflex_sim.benchmark pong``)."""
+    import rclpy
+
+    from triflex_agents.runner import make_executor, spin
+    rclpy.init()
+    ex = make_executor()
+    node = _pong_node(None)
+    ex.add_node(node)
+    try:
+        spin(ex)
+    except Exception:
+        pass
+    finally:
+        rclpy.try_shutdown()
+    return 0
+
+
+# -- the full system ---------------------------------------------------------------
+
+def _bench_scenario(tmp: str, steps: int, mode: str = 'lockstep', rate: float = 100.0,
+                    namespace_count: int = 1) -> str:
+    """A fig4 copy that runs a fixed number of steps (the monitor ends it)."""
+    path = os.path.join(tmp, f'bench_{mode}_{rate:g}.yaml')
+    with open(os.path.join(SCENARIOS, 'fig4_triangle.yaml'), encoding='utf-8') as fh:
+        text = fh.read()
+    text = text.replace('    mode: lockstep\n', f'    mode: {mode}\n    rate_hz: {rate}\n'
+                        f'    stats_file: {os.path.join(tmp, f"stats_{mode}_{rate:g}.json")}\n')
+    text = text.replace('    max_time: 300.0\n', f'    max_time: {steps * 0.01 - 1e-9}\n    hold_time: 1.0e6\n'
+                        '    log_period: 0.0\n')
+    with open(path, 'w', encoding='utf-8') as fh:
+        fh.write(text)
+    return path
+
+
+def lockstep_one_process(steps: int, formations: int = 1, kind: str = 'events') -> Dict:
+    """Steps per second of ``formations`` complete formations in one process
+    (each in its own namespace, one executor)."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.parameter import Parameter
+
+    from triflex_agents.agent_node import AgentNode
+    from triflex_agents.domain import free_domain_id
+    from triflex_agents.runner import make_executor
+    from triflex_sim.monitor_node import MonitorNode
+    from triflex_sim.sim_node import SimulatorNode
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=free_domain_id())
+    yaml = os.path.join(SCENARIOS, 'fig4_triangle.yaml')
+    nodes = []
+    try:
+        ex = make_executor(ctx, kind)
+        sims, mons = [], []
+        for f in range(formations):
+            kw = dict(context=ctx, cli_args=['--ros-args', '--params-file', yaml],
+                      namespace=f'/f{f}' if formations > 1 else '')
+            sims.append(SimulatorNode(parameter_overrides=[
+                Parameter('publish_clock', value=(f == 0))], **kw))
+            for i in (1, 2, 3):
+                nodes.append(AgentNode(f'agent{i}', parameter_overrides=[
+                    Parameter('agent_id', value=i), Parameter('use_sim_time', value=True)], **kw))
+            mons.append(MonitorNode(parameter_overrides=[
+                Parameter('max_time', value=steps * 0.01 - 1e-9), Parameter('hold_time', value=1e6),
+                Parameter('log_period', value=0.0), Parameter('use_sim_time', value=True)], **kw))
+        nodes += sims + mons
+        for n in nodes:
+            ex.add_node(n)
+        while not all(s.started for s in sims):
+            ex.spin_once(timeout_sec=0.05)
+        t0 = time.perf_counter()
+        s0 = sum(s.step for s in sims)
+        while not all(m.done.done() for m in mons):
+            ex.spin_once(timeout_sec=0.5)
+        wall = time.perf_counter() - t0
+        total = sum(s.step for s in sims) - s0
+        ex.shutdown(timeout_sec=1.0)
+        return {'formations': formations, 'executor': kind, 'steps': total, 'wall_s': wall,
+                'steps_per_s': total / wall, 'us_per_step': wall / total * 1e6,
+                'us_per_formation_step': wall / total * 1e6}
+    finally:
+        for n in nodes:
+            n.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+
+
+class Processes:
+    """The five nodes as separate processes (as scripts/run.sh starts them)."""
+
+    def __init__(self, yaml: str, tmp: str):
+        from triflex_agents.domain import free_domain_id
+        self.env = dict(os.environ, ROS_DOMAIN_ID=str(free_domain_id()), ROS_LOG_DIR=os.path.join(tmp, 'log'))
+        self.tmp = tmp
+        self.out = os.path.join(tmp, 'run')
+        self.procs = {}
+        common = ['--params-file', yaml]
+        spec = [('simulator', BIN['simulator'], []),
+                ('agent1', BIN['agent'], ['-p', 'agent_id:=1', '-p', 'use_sim_time:=true']),
+                ('agent2', BIN['agent'], ['-p', 'agent_id:=2', '-p', 'use_sim_time:=true']),
+                ('agent3', BIN['agent'], ['-p', 'agent_id:=3', '-p', 'use_sim_time:=true']),
+                ('monitor', BIN['monitor'], ['-p', 'use_sim_time:=true', '-p', f'output_dir:={self.out}'])]
+        for name, binary, extra in spec:
+            logf = open(os.path.join(tmp, f'{name}.log'), 'w')
+            self.procs[name] = subprocess.Popen(
+                [binary, '--ros-args', '-r', f'__node:={name}'] + common + extra,
+                env=self.env, stdout=logf, stderr=subprocess.STDOUT)
+
+    def rss_kib(self) -> Dict[str, Dict[str, int]]:
+        out = {}
+        for name, p in self.procs.items():
+            try:
+                with open(f'/proc/{p.pid}/status', encoding='ascii') as fh:
+                    fields = dict(line.split(':', 1) for line in fh if ':' in line)
+                out[name] = {'rss': int(fields['VmRSS'].split()[0]), 'hwm': int(fields['VmHWM'].split()[0])}
+            except (OSError, KeyError):
+                pass
+        return out
+
+    def wait_monitor(self, timeout: float) -> dict:
+        self.procs['monitor'].wait(timeout=timeout)
+        with open(os.path.join(self.out, 'summary.json'), encoding='utf-8') as fh:
+            return json.load(fh)
+
+    def close(self):
+        for p in self.procs.values():
+            if p.poll() is None:
+                p.terminate()
+        for p in self.procs.values():
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+
+
+def lockstep_processes(steps: int) -> Dict:
+    tmp = tempfile.mkdtemp(prefix='triflex-bench-')
+    try:
+        procs = Processes(_bench_scenario(tmp, steps), tmp)
+        try:
+            s = procs.wait_monitor(timeout=steps / 50.0 + 120)
+        finally:
+            procs.close()
+        return {'steps': s['samples'], 'wall_s': s['wall_s'], 'steps_per_s': s['samples'] / s['wall_s'],
+                'us_per_step': s['wall_s'] / s['samples'] * 1e6}
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def free_running(rate: float, seconds: float) -> Dict:
+    tmp = tempfile.mkdtemp(prefix='triflex-bench-')
+    try:
+        steps = int(rate * seconds)
+        yaml = _bench_scenario(tmp, steps, mode='free', rate=rate)
+        procs = Processes(yaml, tmp)
+        try:
+            procs.wait_monitor(timeout=seconds * 3 + 120)
+        finally:
+            procs.close()
+        with open(os.path.join(tmp, f'stats_free_{rate:g}.json'), encoding='utf-8') as fh:
+            return dict(json.load(fh), requested_hz=rate)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def memory(steps: int, samples: int = 5) -> Dict:
+    """RSS of each node process at the start and the end of a long lockstep run."""
+    tmp = tempfile.mkdtemp(prefix='triflex-bench-')
+    try:
+        procs = Processes(_bench_scenario(tmp, steps), tmp)
+        csv_path = os.path.join(procs.out, 'metrics.csv')
+        trace = []
+        try:
+            deadline = time.monotonic() + steps / 50.0 + 300
+            # "start": once 2 % of the steps have run (imports and discovery done)
+            while time.monotonic() < deadline and procs.procs['monitor'].poll() is None:
+                size = os.path.getsize(csv_path) if os.path.exists(csv_path) else 0
+                done = size / 150.0                       # about 150 bytes a row
+                if (not trace and done > 0.02 * steps) or (trace and done > (len(trace)) * steps / samples):
+                    trace.append({'rows': int(done), 'rss_kib': procs.rss_kib()})
+                time.sleep(0.5)
+            final = procs.rss_kib() if procs.procs['monitor'].poll() is None else None
+            s = procs.wait_monitor(timeout=60)
+        finally:
+            procs.close()
+        return {'steps': s['samples'], 'trace': trace, 'final': final}
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+# -- pure NumPy ---------------------------------------------------------------------
+
+def reference_and_batch(n_batch: int = 10000, horizon: float = 100.0, n_ivp: int = 20) -> Dict:
+    from scipy.integrate import solve_ivp
+
+    from triflex_agents.control import FormationGains, formation_velocity
+    from triflex_sim.analysis import random_initial_positions
+    from triflex_sim.reference import integrate_batch, simulate
+    g = FormationGains(law='triangle', c=1.0, theta=math.radians(60.0))
+    dt = 0.01
+    steps = int(round(horizon / dt))
+    t0 = time.perf_counter()
+    simulate([-20, 10, 0, 0, 5, 12], g, dt, steps)
+    ref_wall = time.perf_counter() - t0
+    p0 = random_initial_positions(n_batch, 50.0, seed=0)
+    t0 = time.perf_counter()
+    integrate_batch(p0, g, dt, steps)
+    batch_wall = time.perf_counter() - t0
+
+    def rhs(_t, y):
+        return formation_velocity(y.reshape(3, 2), g).ravel()
+    t0 = time.perf_counter()
+    for i in range(n_ivp):
+        solve_ivp(rhs, (0.0, horizon), p0[i].ravel(), rtol=1e-6, atol=1e-9)
+    ivp_wall = time.perf_counter() - t0
+    return {
+        'horizon_s': horizon, 'dt': dt,
+        'reference_steps_per_s': steps / ref_wall,
+        'batch_n': n_batch, 'batch_formation_steps_per_s': n_batch * steps / batch_wall,
+        'batch_s_per_formation': batch_wall / n_batch,
+        'ivp_n': n_ivp, 'ivp_s_per_formation': ivp_wall / n_ivp,
+        'batch_speedup_vs_ivp': (ivp_wall / n_ivp) / (batch_wall / n_batch),
+    }
+
+
+# -- report -------------------------------------------------------------------------
+
+def machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open('/proc/cpuinfo', encoding='ascii', errors='replace') as fh:
+            for line in fh:
+                if line.startswith('model name'):
+                    cpu = line.split(':', 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    return f'{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, {platform.system()} {platform.release()}'
+
+
+def run_all(args) -> Dict:
+    res: Dict = {'date': time.strftime('%Y-%m-%d %H:%M'), 'machine': machine(),
+                 'rmw': os.environ.get('RMW_IMPLEMENTATION', '')}
+    log(f'[bench] {res["machine"]}')
+    want = set(args.only.split(',')) if args.only else None
+
+    def on(section):
+        return want is None or section in want
+
+    res['pingpong'] = {}
+    for where, fn in (('one_process', pingpong_one_process), ('two_processes', pingpong_two_processes)):
+        for kind in EXECUTORS:
+            r = fn(kind, args.round_trips)
+            res['pingpong'][f'{where}/{kind}'] = r
+            log(f'[bench] ping-pong {where:13s} {kind:6s}: {r["rt_per_s"]:8.0f} round trips/s, '
+                f'p50 {r["latency_us"]["p50"]:7.1f} us, p99 {r["latency_us"]["p99"]:7.1f} us')
+    one = min(res['pingpong'][f'one_process/{k}']['latency_us']['mean'] for k in EXECUTORS)
+    two = min(res['pingpong'][f'two_processes/{k}']['latency_us']['mean'] for k in EXECUTORS)
+    res['baseline_us'] = {'one_process': one, 'two_processes': two}
+    log(f'[bench] baselines: one-process round trip {one:.1f} us, two-process {two:.1f} us')
+
+    res['lockstep'] = {}
+    for kind in (EXECUTORS if on('lockstep') else ()):
+        r = lockstep_one_process(args.steps, 1, kind)
+        r['round_trips_per_step'] = r['us_per_step'] / one
+        res['lockstep'][f'one_process/{kind}'] = r
+        log(f'[bench] lockstep, one process, {kind:6s}: {r["steps_per_s"]:7.0f} steps/s = '
+            f'{r["us_per_step"]:6.1f} us/step = {r["round_trips_per_step"]:.2f} x baseline')
+    if on('processes'):
+        r = lockstep_processes(args.steps)
+        r['round_trips_per_step'] = r['us_per_step'] / two
+        res['lockstep']['processes'] = r
+        log(f'[bench] lockstep, five processes: {r["steps_per_s"]:7.0f} steps/s = {r["us_per_step"]:6.1f} '
+            f'us/step = {r["round_trips_per_step"]:.2f} x two-process baseline')
+
+    res['free'] = {}
+    for rate in ((100.0, 1000.0) if on('free') else ()):
+        r = free_running(rate, args.free_seconds)
+        res['free'][f'{rate:g}'] = r
+        log(f'[bench] free-running {rate:6g} Hz: achieved {r["rate_hz"]:7.1f} Hz; period p50 '
+            f'{r["period_ms"]["p50"]:.3f} ms p99 {r["period_ms"]["p99"]:.3f} ms max {r["period_ms"]["max"]:.3f} ms; '
+            f'jitter p99 {abs(r["period_ms"]["p99"] - 1e3 / rate):.3f} ms; command age p50 '
+            f'{r["command_age_ms"]["p50"]:.3f} ms p99 {r["command_age_ms"]["p99"]:.3f} ms')
+
+    r = reference_and_batch(args.batch_n) if on('numpy') else None
+    res['numpy'] = r
+    r and log(f'[bench] reference model: {r["reference_steps_per_s"]:.0f} steps/s; batch of {r["batch_n"]}: '
+        f'{r["batch_formation_steps_per_s"]:.3g} formation-steps/s = {r["batch_s_per_formation"] * 1e3:.3f} '
+        f'ms per formation over {r["horizon_s"]:g} s; solve_ivp loop: {r["ivp_s_per_formation"] * 1e3:.1f} ms '
+        f'per formation; speed-up {r["batch_speedup_vs_ivp"]:.0f} x')
+
+    res['scale'] = {}
+    for n in ((1, 4, 16) if on('scale') else ()):
+        r = lockstep_one_process(max(args.steps // n, 500), n, 'events')
+        r['us_per_formation_step'] = r['wall_s'] / r['steps'] * 1e6
+        r['round_trips_per_formation_step'] = r['us_per_formation_step'] / one
+        res['scale'][str(n)] = r
+        log(f'[bench] {n:2d} formations in one graph: {r["us_per_formation_step"]:6.1f} us per formation-step '
+            f'= {r["round_trips_per_formation_step"]:.2f} x baseline')
+
+    if args.memory_steps and on('memory'):
+        r = memory(args.memory_steps)
+        res['memory'] = r
+        first, last = r['trace'][0], r['trace'][-1]
+        for name in first['rss_kib']:
+            log(f'[bench] memory {name:9s}: RSS {first["rss_kib"][name]["rss"] / 1024:.1f} MiB at row '
+                f'{first["rows"]} -> {last["rss_kib"][name]["rss"] / 1024:.1f} MiB at row {last["rows"]} '
+                f'(peak {last["rss_kib"][name]["hwm"] / 1024:.1f} MiB)')
+    return res
+
+
+def markdown(res: Dict) -> str:
+    one, two = res['baseline_us']['one_process'], res['baseline_us']['two_processes']
+    lines = [f'Benchmark of {res["date"]} on {res["machine"]} ({res["rmw"]}); '
+             '`scripts/benchmark.sh` regenerates it.', '',
+             '| measurement | figure | baseline | ratio |', '|---|---|---|---|']
+    for key, r in res['pingpong'].items():
+        base = one if key.startswith('one') else two
+        lines.append(f'| ping-pong {key} | {r["rt_per_s"]:.0f} round trips/s, p50 {r["latency_us"]["p50"]:.0f} us, '
+                     f'p99 {r["latency_us"]["p99"]:.0f} us | {base:.0f} us | {r["latency_us"]["mean"] / base:.2f} |')
+    for key, r in res['lockstep'].items():
+        base = two if key == 'processes' else one
+        lines.append(f'| lockstep step, {key} | {r["steps_per_s"]:.0f} steps/s = {r["us_per_step"]:.0f} us | '
+                     f'{base:.0f} us round trip | {r["round_trips_per_step"]:.2f} round trips |')
+    for rate, r in res['free'].items():
+        lines.append(f'| free-running {rate} Hz | achieved {r["rate_hz"]:.1f} Hz; period p50 {r["period_ms"]["p50"]:.2f}'
+                     f' / p99 {r["period_ms"]["p99"]:.2f} / max {r["period_ms"]["max"]:.2f} ms; command age p50 '
+                     f'{r["command_age_ms"]["p50"]:.2f} / p99 {r["command_age_ms"]["p99"]:.2f} ms | '
+                     f'{1e3 / float(rate):.2f} ms period | jitter p99 '
+                     f'{abs(r["period_ms"]["p99"] - 1e3 / float(rate)):.2f} ms |')
+    r = res['numpy'] or {}
+    r and lines.append(f'| reference model, one formation | {r["reference_steps_per_s"]:.0f} steps/s | — | — |')
+    r and lines.append(f'| batch integrator, {r["batch_n"]} formations | {r["batch_formation_steps_per_s"]:.3g} '
+                 f'formation-steps/s, {r["batch_s_per_formation"] * 1e3:.3f} ms per formation | solve_ivp loop '
+                 f'{r["ivp_s_per_formation"] * 1e3:.1f} ms per formation | {r["batch_speedup_vs_ivp"]:.0f} x faster |')
+    for n, r in res['scale'].items():
+        lines.append(f'| {n} formations in one graph | {r["us_per_formation_step"]:.0f} us per formation-step | '
+                     f'{one:.0f} us | {r["round_trips_per_formation_step"]:.2f} |')
+    if 'memory' in res:
+        m = res['memory']
+        first, last = m['trace'][0], m['trace'][-1]
+        for name in first['rss_kib']:
+            lines.append(f'| memory of {name}, {m["steps"]} lockstep steps | RSS {first["rss_kib"][name]["rss"] / 1024:.1f}'
+                         f' MiB at step {first["rows"]} -> {last["rss_kib"][name]["rss"] / 1024:.1f} MiB at step '
+                         f'{last["rows"]} | — | {last["rss_kib"][name]["rss"] / first["rss_kib"][name]["rss"]:.3f} |')
+    return '\n'.join(lines) + '\n'
+
+
+def main(argv=None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ['pong']:
+        return serve_pong()
+    parser = argparse.ArgumentParser(prog='triflex-benchmark', description=__doc__.split('\n\n')[0])
+    parser.add_argument('--round-trips', type=int, default=5000)
+    parser.add_argument('--steps', type=int, default=5000, help='lockstep steps per measurement')
+    parser.add_argument('--free-seconds', type=float, default=10.0, help='wall seconds per free-running rate')
+    parser.add_argument('--batch-n', type=int, default=10000)
+    parser.add_argument('--memory-steps', type=int, default=100000, help='0 skips the memory run')
+    parser.add_argument('--out', default=os.path.join(ROOT, 'docs'))
+    parser.add_argument('--only', default='', help='comma-separated sections: lockstep, processes, free, '
+                        'numpy, scale, memory (the ping-pong baselines always run)')
+    args = parser.parse_args(argv)
+    res = run_all(args)
+    os.makedirs(args.out, exist_ok=True)
+    with open(os.path.join(args.out, 'benchmark.json'), 'w', encoding='utf-8') as fh:
+        json.dump(res, fh, indent=2)
+    with open(os.path.join(args.out, 'benchmark.md'), 'w', encoding='utf-8') as fh:
+        fh.write(markdown(res))
+    log(f'[bench] wrote {os.path.join(args.out, "benchmark.md")} and benchmark.json')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
