@@ -117,6 +117,27 @@ def test_batch_integrator_matches_the_single_formation_reference():
         np.testing.assert_allclose(res.final[i], simulate(p0[i], g, 0.01, 500)[-1], rtol=0, atol=1e-12)
 
 
+@pytest.mark.parametrize('gains, bias', [
+    (FormationGains(law='flexible'), None),
+    (FormationGains(law='flexible'), (0.1, 0.0, 0.0, 0.0)),
+    (FormationGains(law='biased', mu1=0.3, mu2=-0.7), (0.1, 0.2, -0.3, 0.05)),
+    (FormationGains(law='triangle', c=2.0, theta=math.radians(120.0)), (0.0, 0.05, 0.05, 0.0)),
+])
+def test_batch_kernel_equals_the_law_for_every_controller_and_bias(gains, bias):
+    """The batch integrator's in-place kernel is a separate implementation of
+    eqs. 3flex/3flexmu/3flexW3 with the biases of eqs. ukib/ukjb; one step
+    must equal p + dt formation_velocity(p) to 1e-12 m, a coincident pair
+    (zero link) included, and 300 steps must follow simulate() to 1e-11 m."""
+    p0 = an.random_initial_positions(40, 40.0, seed=5)
+    p0[0, 1] = p0[0, 0]                      # agents 1 and 2 coincide
+    one = integrate_batch(p0, gains, 0.01, 1, range_bias=bias).final
+    np.testing.assert_allclose(one, p0 + 0.01 * formation_velocity(p0, gains, bias), rtol=0, atol=1e-12)
+    res = integrate_batch(p0, gains, 0.01, 300, range_bias=bias)
+    for i in range(1, 40):
+        np.testing.assert_allclose(res.final[i], simulate(p0[i], gains, 0.01, 300, range_bias=bias)[-1],
+                                   rtol=0, atol=1e-11)
+
+
 def test_basin_of_the_triangle_law_and_its_end_states():
     """Fig. 4's law from 200 random starts (each agent uniform in a 100 m
     square): at least 90 % reach the 60 deg triangle within 1 cm and 0.1 deg

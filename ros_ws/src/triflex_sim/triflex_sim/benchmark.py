@@ -388,17 +388,25 @@ def reference_and_batch(n_batch: int = 10000, horizon: float = 100.0, n_ivp: int
 
     def rhs(_t, y):
         return formation_velocity(y.reshape(3, 2), g).ravel()
-    t0 = time.perf_counter()
-    for i in range(n_ivp):
-        solve_ivp(rhs, (0.0, horizon), p0[i].ravel(), rtol=1e-6, atol=1e-9)
-    ivp_wall = time.perf_counter() - t0
+
+    ivp = {}
+    for name, tol in (('default', {}), ('tight', {'rtol': 1e-6, 'atol': 1e-9})):
+        t0 = time.perf_counter()
+        nfev = 0
+        for i in range(n_ivp):
+            nfev += solve_ivp(rhs, (0.0, horizon), p0[i].ravel(), **tol).nfev
+        wall = time.perf_counter() - t0
+        ivp[name] = {'tolerances': tol or 'scipy defaults (RK45, rtol 1e-3, atol 1e-6)',
+                     's_per_formation': wall / n_ivp, 'rhs_evaluations': nfev / n_ivp,
+                     'batch_speedup': (wall / n_ivp) / (batch_wall / n_batch)}
     return {
         'horizon_s': horizon, 'dt': dt,
         'reference_steps_per_s': steps / ref_wall,
         'batch_n': n_batch, 'batch_formation_steps_per_s': n_batch * steps / batch_wall,
         'batch_s_per_formation': batch_wall / n_batch,
-        'ivp_n': n_ivp, 'ivp_s_per_formation': ivp_wall / n_ivp,
-        'batch_speedup_vs_ivp': (ivp_wall / n_ivp) / (batch_wall / n_batch),
+        'ivp_n': n_ivp, 'ivp': ivp,
+        'ivp_s_per_formation': ivp['default']['s_per_formation'],
+        'batch_speedup_vs_ivp': ivp['default']['batch_speedup'],
     }
 
 
@@ -463,10 +471,13 @@ def run_all(args) -> Dict:
 
     r = reference_and_batch(args.batch_n) if on('numpy') else None
     res['numpy'] = r
-    r and log(f'[bench] reference model: {r["reference_steps_per_s"]:.0f} steps/s; batch of {r["batch_n"]}: '
-        f'{r["batch_formation_steps_per_s"]:.3g} formation-steps/s = {r["batch_s_per_formation"] * 1e3:.3f} '
-        f'ms per formation over {r["horizon_s"]:g} s; solve_ivp loop: {r["ivp_s_per_formation"] * 1e3:.1f} ms '
-        f'per formation; speed-up {r["batch_speedup_vs_ivp"]:.0f} x')
+    if r:
+        log(f'[bench] reference model: {r["reference_steps_per_s"]:.0f} steps/s; batch of {r["batch_n"]}: '
+            f'{r["batch_formation_steps_per_s"]:.3g} formation-steps/s = {r["batch_s_per_formation"] * 1e3:.3f} '
+            f'ms per formation over {r["horizon_s"]:g} s')
+        for name, v in r['ivp'].items():
+            log(f'[bench] solve_ivp loop, {name} tolerances: {v["s_per_formation"] * 1e3:.1f} ms per formation '
+                f'({v["rhs_evaluations"]:.0f} evaluations); batch speed-up {v["batch_speedup"]:.0f} x')
 
     res['scale'] = {}
     for n in ((1, 4, 16) if on('scale') else ()):
@@ -509,9 +520,11 @@ def markdown(res: Dict) -> str:
                      f'{abs(r["period_ms"]["p99"] - 1e3 / float(rate)):.2f} ms |')
     r = res['numpy'] or {}
     r and lines.append(f'| reference model, one formation | {r["reference_steps_per_s"]:.0f} steps/s | — | — |')
-    r and lines.append(f'| batch integrator, {r["batch_n"]} formations | {r["batch_formation_steps_per_s"]:.3g} '
-                 f'formation-steps/s, {r["batch_s_per_formation"] * 1e3:.3f} ms per formation | solve_ivp loop '
-                 f'{r["ivp_s_per_formation"] * 1e3:.1f} ms per formation | {r["batch_speedup_vs_ivp"]:.0f} x faster |')
+    for name, v in (r.get('ivp') or {}).items():
+        lines.append(f'| batch integrator, {r["batch_n"]} formations, {r["horizon_s"]:g} s at dt {r["dt"]:g} s | '
+                     f'{r["batch_formation_steps_per_s"]:.3g} formation-steps/s, {r["batch_s_per_formation"] * 1e3:.3f}'
+                     f' ms per formation | solve_ivp loop ({name} tolerances, {v["rhs_evaluations"]:.0f} evaluations)'
+                     f' {v["s_per_formation"] * 1e3:.1f} ms per formation | {v["batch_speedup"]:.0f} x faster |')
     for n, r in res['scale'].items():
         lines.append(f'| {n} formations in one graph | {r["us_per_formation_step"]:.0f} us per formation-step | '
                      f'{one:.0f} us | {r["round_trips_per_formation_step"]:.2f} |')

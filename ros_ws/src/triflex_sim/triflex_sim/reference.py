@@ -133,13 +133,30 @@ def integrate_batch(initial_positions, gains: FormationGains, dt: float, steps: 
     -------
     BatchResult
     """
-    p = np.array(initial_positions, dtype=float)
-    if p.ndim != 3 or p.shape[1:] != (3, 2):
-        raise ValueError(f'initial_positions must have shape (N, 3, 2), got {p.shape}')
-    since = np.full(p.shape[0], np.nan)   # start of each sample's current stretch in band
+    p0 = np.array(initial_positions, dtype=float)
+    if p0.ndim != 3 or p0.shape[1:] != (3, 2):
+        raise ValueError(f'initial_positions must have shape (N, 3, 2), got {p0.shape}')
+    since = np.full(p0.shape[0], np.nan)   # start of each sample's current stretch in band
+    final = np.empty_like(p0)
+    # The samples are independent: advance them in blocks, so that the
+    # buffers of a huge batch stay bounded (on the benchmark machine a block
+    # of 10,000 was as fast per sample as any smaller one).
+    for lo in range(0, p0.shape[0], BLOCK):
+        hi = min(lo + BLOCK, p0.shape[0])
+        final[lo:hi] = _integrate_block(p0[lo:hi], gains, dt, steps, target, tol_m, tol_deg,
+                                        check_every, range_bias, since[lo:hi])
+    return BatchResult(final, formation_velocity(final, gains, range_bias), since, steps * dt)
+
+
+BLOCK = 16384
+"""Samples advanced together by :func:`integrate_batch`."""
+
+
+def _integrate_block(p0, gains, dt, steps, target, tol_m, tol_deg, check_every, range_bias, since):
+    kernel = _EulerKernel(p0, gains, dt, range_bias)
 
     def check(t):
-        e1, e2, ang = batch_metrics(p, gains.d1, gains.d2)
+        e1, e2, ang = batch_metrics(kernel.positions(), gains.d1, gains.d2)
         ok = (np.abs(e1 - target[0]) <= tol_m) & (np.abs(e2 - target[1]) <= tol_m)
         if not math.isnan(target[2]):
             ok &= np.abs(wrap_deg(ang - target[2])) <= tol_deg
@@ -149,7 +166,91 @@ def integrate_batch(initial_positions, gains: FormationGains, dt: float, steps: 
     if target is not None:
         check(0.0)
     for k in range(1, steps + 1):
-        p += dt * formation_velocity(p, gains, range_bias)
+        kernel.step()
         if target is not None and (k % check_every == 0 or k == steps):
             check(k * dt)
-    return BatchResult(p, formation_velocity(p, gains, range_bias), since, steps * dt)
+    return kernel.positions()
+
+
+class _EulerKernel:
+    """One explicit Euler step of N formations, in place.
+
+    The same law as :func:`~triflex_agents.control.formation_velocity`
+    (the tests hold them equal to rounding), written for speed: the state is
+    six contiguous rows (x1, y1, x2, y2, x3, y3) of N values, so both links
+    are formed, normalised and scaled by single NumPy operations on (2, 2, N)
+    blocks; every intermediate has a preallocated buffer and ``dt`` and the
+    gains are folded into the per-link factors.  A step is about twenty
+    operations and allocates nothing.  A zero-length link gives a zero unit
+    vector (the norm is clamped at 1e-300 m and 0 / 1e-300 is 0), as in the
+    agents.
+    """
+
+    TINY = 1e-300
+
+    def __init__(self, p0: np.ndarray, gains: FormationGains, dt: float, range_bias=None):
+        n = p0.shape[0]
+        self.state = np.ascontiguousarray(p0.reshape(n, 6).T)      # (6, N)
+        self.dt = float(dt)
+        b12, b21, b23, b32 = (0.0,) * 4 if range_bias is None else tuple(float(v) for v in range_bias)
+        d = np.array([gains.d1, gains.d2])
+        # |z_k| + bias - d_k = |z_k| - offset; agents 1 and 3 use (b12, b32), agent 2 (b21, b23)
+        self.off_ends = (d - [b12, b32])[:, None]
+        self.off_mid = None if (b21, b23) == (b12, b32) else (d - [b21, b23])[:, None]
+        self.z = np.empty((2, 2, n))       # [link][x, y]
+        self.sq = np.empty((2, 2, n))
+        self.norm = np.empty((2, n))
+        self.inv = np.empty((2, n))
+        self.h = np.empty((2, 2, n))       # unit vectors
+        self.f = np.empty((2, n))
+        self.w = np.empty((2, 2, n))       # displacements along the links
+        self.w2 = np.empty((2, 2, n)) if self.off_mid is not None else self.w
+        self.f2 = np.empty((2, n)) if self.off_mid is not None else self.f
+        self.mid = np.empty((2, n))        # agent 2's displacement
+        self.tmp = np.empty((2, n))
+        # agent 2's extra term, times dt: biased mu1 zh1 + mu2 zh2;
+        # triangle c (W(theta/2) zh1 - W(theta/2)^T zh2)
+        self.law = gains.law
+        self.mu = (dt * gains.mu1, dt * gains.mu2)
+        ch, sh = gains.half_angle
+        self.cw = (dt * gains.c * ch, dt * gains.c * sh)
+
+    def positions(self) -> np.ndarray:
+        return self.state.T.reshape(-1, 3, 2).copy()
+
+    def step(self) -> None:
+        st, z, h, w, mid, tmp = self.state, self.z, self.h, self.w, self.mid, self.tmp
+        np.subtract(st[0:4], st[2:6], out=z.reshape(4, -1))   # z1 = p1 - p2, z2 = p2 - p3
+        np.multiply(z, z, out=self.sq)
+        np.add(self.sq[:, 0], self.sq[:, 1], out=self.norm)
+        np.sqrt(self.norm, out=self.norm)
+        np.maximum(self.norm, self.TINY, out=self.norm)
+        np.divide(1.0, self.norm, out=self.inv)
+        np.multiply(z, self.inv[:, None, :], out=h)
+        np.subtract(self.norm, self.off_ends, out=self.f)
+        np.multiply(self.f, self.dt, out=self.f)
+        np.multiply(h, self.f[:, None, :], out=w)
+        if self.off_mid is not None:
+            np.subtract(self.norm, self.off_mid, out=self.f2)
+            np.multiply(self.f2, self.dt, out=self.f2)
+            np.multiply(h, self.f2[:, None, :], out=self.w2)
+        # agent 2: zh1 e1 - zh2 e2 + extra
+        np.subtract(self.w2[0], self.w2[1], out=mid)
+        if self.law == 'biased':
+            for k in (0, 1):
+                if self.mu[k]:
+                    np.multiply(h[k], self.mu[k], out=tmp)
+                    np.add(mid, tmp, out=mid)
+        elif self.law == 'triangle' and any(self.cw):
+            a, b = self.cw
+            # x: a (h1x - h2x) - b (h1y + h2y);  y: b (h1x + h2x) + a (h1y - h2y)
+            np.subtract(h[0], h[1], out=tmp)
+            np.multiply(tmp, a, out=tmp)
+            np.add(mid, tmp, out=mid)
+            np.add(h[0], h[1], out=tmp)
+            np.multiply(tmp, b, out=tmp)
+            np.subtract(mid[0], tmp[1], out=mid[0])
+            np.add(mid[1], tmp[0], out=mid[1])
+        np.subtract(st[0:2], w[0], out=st[0:2])     # agent 1: -zh1 e1
+        np.add(st[4:6], w[1], out=st[4:6])          # agent 3: zh2 e2
+        np.add(st[2:4], mid, out=st[2:4])
