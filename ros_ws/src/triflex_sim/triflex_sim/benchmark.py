@@ -198,14 +198,106 @@ def serve_pong() -> int:
 
 # -- the full system ---------------------------------------------------------------
 
+def skeleton_one_process(steps: int, kind: str = 'events', timeout: float = 120.0) -> Dict:
+    """The message pattern of one lockstep step with no triflex logic.
+
+    A bare "simulator" publishes three JointState measurements (the real
+    messages, reused) and a PoseArray of three poses; three bare "agents"
+    each answer with a TwistStamped carrying the stamp; a bare "monitor"
+    takes the PoseArray; the next step starts when all three answers are
+    in.  Same QoS and executor as the real nodes, in one process.  Its cost
+    per step is the floor of the step's message pattern with rclpy; what
+    the full system costs above it is triflex's own Python work.
+    """
+    import rclpy
+    from geometry_msgs.msg import Pose, PoseArray, TwistStamped
+    from rclpy.context import Context
+    from sensor_msgs.msg import JointState
+
+    from triflex_agents.agent_node import LINK_QOS
+    from triflex_agents.domain import free_domain_id
+    from triflex_agents.runner import make_executor
+    from triflex_sim.sim_node import TRUTH_QOS
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=free_domain_id())
+    nodes = []
+    try:
+        ex = make_executor(ctx, kind)
+        sim = rclpy.create_node('skel_sim', context=ctx)
+        nodes.append(sim)
+        meas = []
+        for i in (1, 2, 3):
+            msg, _ = _ping_messages()
+            meas.append((sim.create_publisher(JointState, f'agent{i}/range_bearing', LINK_QOS), msg))
+        truth_pub = sim.create_publisher(PoseArray, 'ground_truth', TRUTH_QOS)
+        truth = PoseArray(poses=[Pose(), Pose(), Pose()])
+        state = {'k': 0, 'got': 0, 'seen': 0}
+
+        def publish_step():
+            state['k'] += 1
+            state['got'] = 0
+            truth.header.stamp.sec = state['k']
+            truth_pub.publish(truth)
+            for pub, msg in meas:
+                msg.header.stamp.sec = state['k']
+                pub.publish(msg)
+
+        def on_cmd(msg):
+            if msg.header.stamp.sec == state['k']:
+                state['got'] += 1
+                if state['got'] == 3 and state['k'] < steps:
+                    publish_step()
+        for i in (1, 2, 3):
+            sim.create_subscription(TwistStamped, f'agent{i}/cmd_vel', on_cmd, LINK_QOS)
+            agent = rclpy.create_node(f'skel_agent{i}', context=ctx)
+            nodes.append(agent)
+            pub = agent.create_publisher(TwistStamped, f'agent{i}/cmd_vel', LINK_QOS)
+            cmd = TwistStamped()
+
+            def answer(msg, pub=pub, cmd=cmd):
+                cmd.header.stamp = msg.header.stamp
+                pub.publish(cmd)
+            agent.create_subscription(JointState, f'agent{i}/range_bearing', answer, LINK_QOS)
+        mon = rclpy.create_node('skel_monitor', context=ctx)
+        nodes.append(mon)
+
+        def seen(_msg):
+            state['seen'] += 1
+        mon.create_subscription(PoseArray, 'ground_truth', seen, TRUTH_QOS)
+        for n in nodes:
+            ex.add_node(n)
+        deadline = time.monotonic() + timeout
+        while (truth_pub.get_subscription_count() == 0 or any(p.get_subscription_count() == 0 for p, _ in meas)
+               or any(sim.count_publishers(f'agent{i}/cmd_vel') == 0 for i in (1, 2, 3))) \
+                and time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.05)
+        t_wait = time.monotonic() + 0.5
+        while time.monotonic() < t_wait:
+            ex.spin_once(timeout_sec=0.05)
+        t0 = time.perf_counter()
+        publish_step()
+        while (state['got'] < 3 or state['k'] < steps or state['seen'] < steps) and time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.5)
+        wall = time.perf_counter() - t0
+        ex.shutdown(timeout_sec=1.0)
+        done = state['k']
+        return {'executor': kind, 'steps': done, 'wall_s': wall, 'steps_per_s': done / wall,
+                'us_per_step': wall / done * 1e6}
+    finally:
+        for n in nodes:
+            n.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+
+
 def _bench_scenario(tmp: str, steps: int, mode: str = 'lockstep', rate: float = 100.0,
-                    namespace_count: int = 1) -> str:
-    """A fig4 copy that runs a fixed number of steps (the monitor ends it)."""
+                    stats: bool = True) -> str:
+    """A fig4 copy that runs a fixed number of steps (the monitor ends it);
+    with ``stats`` the simulator records step timing."""
     path = os.path.join(tmp, f'bench_{mode}_{rate:g}.yaml')
     with open(os.path.join(SCENARIOS, 'fig4_triangle.yaml'), encoding='utf-8') as fh:
         text = fh.read()
-    text = text.replace('    mode: lockstep\n', f'    mode: {mode}\n    rate_hz: {rate}\n'
-                        f'    stats_file: {os.path.join(tmp, f"stats_{mode}_{rate:g}.json")}\n')
+    stats_line = f'    stats_file: {os.path.join(tmp, f"stats_{mode}_{rate:g}.json")}\n' if stats else ''
+    text = text.replace('    mode: lockstep\n', f'    mode: {mode}\n    rate_hz: {rate}\n' + stats_line)
     text = text.replace('    max_time: 300.0\n', f'    max_time: {steps * 0.01 - 1e-9}\n    hold_time: 1.0e6\n'
                         '    log_period: 0.0\n')
     with open(path, 'w', encoding='utf-8') as fh:
@@ -233,7 +325,7 @@ def lockstep_one_process(steps: int, formations: int = 1, kind: str = 'events') 
         ex = make_executor(ctx, kind)
         sims, mons = [], []
         for f in range(formations):
-            kw = dict(context=ctx, cli_args=['--ros-args', '--params-file', yaml],
+            kw = dict(context=ctx, cli_args=['--ros-args', '--params-file', yaml, '--log-level', 'warn'],
                       namespace=f'/f{f}' if formations > 1 else '')
             sims.append(SimulatorNode(parameter_overrides=[
                 Parameter('publish_clock', value=(f == 0))], **kw))
@@ -310,6 +402,7 @@ class Processes:
                 p.wait(timeout=10)
             except subprocess.TimeoutExpired:
                 p.kill()
+                p.wait()
 
 
 def lockstep_processes(steps: int) -> Dict:
@@ -342,27 +435,34 @@ def free_running(rate: float, seconds: float) -> Dict:
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-def memory(steps: int, samples: int = 5) -> Dict:
-    """RSS of each node process at the start and the end of a long lockstep run."""
+def memory(steps: int, samples: int = 10) -> Dict:
+    """RSS of each node process through a long lockstep run (no timing
+    records, so nothing is kept per step by design)."""
     tmp = tempfile.mkdtemp(prefix='triflex-bench-')
     try:
-        procs = Processes(_bench_scenario(tmp, steps), tmp)
+        procs = Processes(_bench_scenario(tmp, steps, stats=False), tmp)
         csv_path = os.path.join(procs.out, 'metrics.csv')
         trace = []
         try:
             deadline = time.monotonic() + steps / 50.0 + 300
-            # "start": once 2 % of the steps have run (imports and discovery done)
+            # the CSV grows by about the same number of bytes a row: its size
+            # says how far the run is; the first sample once 2 % is done
+            # (imports and discovery over), then every 1/samples of the run
+            row_bytes = None
             while time.monotonic() < deadline and procs.procs['monitor'].poll() is None:
                 size = os.path.getsize(csv_path) if os.path.exists(csv_path) else 0
-                done = size / 150.0                       # about 150 bytes a row
-                if (not trace and done > 0.02 * steps) or (trace and done > (len(trace)) * steps / samples):
+                if row_bytes is None and size > 64 * 1024:
+                    with open(csv_path, encoding='utf-8') as fh:
+                        lines = fh.read(64 * 1024).splitlines()[1:-1]
+                    row_bytes = sum(len(x) + 1 for x in lines) / len(lines)
+                done = size / row_bytes if row_bytes else 0.0
+                if (not trace and done > 0.02 * steps) or (trace and done > len(trace) * steps / samples):
                     trace.append({'rows': int(done), 'rss_kib': procs.rss_kib()})
-                time.sleep(0.5)
-            final = procs.rss_kib() if procs.procs['monitor'].poll() is None else None
+                time.sleep(0.2)
             s = procs.wait_monitor(timeout=60)
         finally:
             procs.close()
-        return {'steps': s['samples'], 'trace': trace, 'final': final}
+        return {'steps': s['samples'], 'trace': trace}
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
@@ -390,7 +490,7 @@ def reference_and_batch(n_batch: int = 10000, horizon: float = 100.0, n_ivp: int
         return formation_velocity(y.reshape(3, 2), g).ravel()
 
     ivp = {}
-    for name, tol in (('default', {}), ('tight', {'rtol': 1e-6, 'atol': 1e-9})):
+    for name, tol in ((('default', {}), ('tight', {'rtol': 1e-6, 'atol': 1e-9})) if n_ivp else ()):
         t0 = time.perf_counter()
         nfev = 0
         for i in range(n_ivp):
@@ -405,9 +505,69 @@ def reference_and_batch(n_batch: int = 10000, horizon: float = 100.0, n_ivp: int
         'batch_n': n_batch, 'batch_formation_steps_per_s': n_batch * steps / batch_wall,
         'batch_s_per_formation': batch_wall / n_batch,
         'ivp_n': n_ivp, 'ivp': ivp,
-        'ivp_s_per_formation': ivp['default']['s_per_formation'],
-        'batch_speedup_vs_ivp': ivp['default']['batch_speedup'],
+        'ivp_s_per_formation': ivp['default']['s_per_formation'] if ivp else math.nan,
+        'batch_speedup_vs_ivp': ivp['default']['batch_speedup'] if ivp else math.nan,
     }
+
+
+# -- before and after ---------------------------------------------------------------
+
+def _core_sections(steps: int, round_trips: int, batch_n: int) -> Dict:
+    """The one-process figures that a code change moves: the round trip,
+    lockstep with the EventsExecutor, and the batch integrator."""
+    rt = pingpong_one_process('events', round_trips)
+    lock = lockstep_one_process(steps, 1, 'events')
+    num = reference_and_batch(batch_n, 100.0, 0)
+    return {'round_trip_us': rt['latency_us']['mean'], 'lockstep_us_per_step': lock['us_per_step'],
+            'lockstep_round_trips': lock['us_per_step'] / rt['latency_us']['mean'],
+            'reference_steps_per_s': num['reference_steps_per_s'],
+            'batch_ms_per_formation': num['batch_s_per_formation'] * 1e3}
+
+
+def before_and_after(rev: str, steps: int, round_trips: int, batch_n: int) -> Dict:
+    """The core figures of the code at git revision ``rev`` and of this code,
+    measured alternately in the same run.
+
+    The old revision is checked out into a temporary git worktree; its
+    ``triflex_agents`` and ``triflex_sim`` sources are imported directly
+    (with this module and ``timing`` copied in), so no build is needed.
+    """
+    tmp = tempfile.mkdtemp(prefix='triflex-before-')
+    tree = os.path.join(tmp, 'tree')
+    subprocess.run(['git', '-C', ROOT, 'worktree', 'add', '--detach', tree, rev], check=True,
+                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        old_sim = os.path.join(tree, 'ros_ws', 'src', 'triflex_sim', 'triflex_sim')
+        for name in ('benchmark.py', 'timing.py'):
+            shutil.copy(os.path.join(os.path.dirname(__file__), name), old_sim)
+        old_path = os.pathsep.join([os.path.join(tree, 'ros_ws', 'src', 'triflex_agents'),
+                                    os.path.join(tree, 'ros_ws', 'src', 'triflex_sim')])
+        code = ('import json, sys; from triflex_sim.benchmark import _core_sections; '
+                f'print("RESULT " + json.dumps(_core_sections({steps}, {round_trips}, {batch_n})))')
+        out = {'rev': rev, 'before': [], 'after': []}
+        for _ in range(2):                      # alternate, to even out drifts of the machine
+            for key, extra in (('before', old_path), ('after', None)):
+                env = dict(os.environ)
+                if extra:
+                    env['PYTHONPATH'] = extra + os.pathsep + env.get('PYTHONPATH', '')
+                    env['TRIFLEX_ROOT'] = tree
+                p = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True, text=True,
+                                   timeout=900)
+                line = [x for x in p.stdout.splitlines() if x.startswith('RESULT ')]
+                if p.returncode != 0 or not line:
+                    raise RuntimeError(f'{key} run failed: {p.stderr[-2000:]}')
+                out[key].append(json.loads(line[0][7:]))
+        for key in ('before', 'after'):
+            runs = out[key]
+            best = dict(min(runs, key=lambda r: r['lockstep_us_per_step']))   # with its own round trip
+            best['reference_steps_per_s'] = max(r['reference_steps_per_s'] for r in runs)
+            best['batch_ms_per_formation'] = min(r['batch_ms_per_formation'] for r in runs)
+            out[key] = best
+        return out
+    finally:
+        subprocess.run(['git', '-C', ROOT, 'worktree', 'remove', '--force', tree],
+                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        shutil.rmtree(tmp, ignore_errors=True)
 
 
 # -- report -------------------------------------------------------------------------
@@ -447,7 +607,13 @@ def run_all(args) -> Dict:
     log(f'[bench] baselines: one-process round trip {one:.1f} us, two-process {two:.1f} us')
 
     res['lockstep'] = {}
+    res['skeleton'] = {}
     for kind in (EXECUTORS if on('lockstep') else ()):
+        r = skeleton_one_process(args.steps, kind)
+        r['round_trips_per_step'] = r['us_per_step'] / one
+        res['skeleton'][f'one_process/{kind}'] = r
+        log(f'[bench] message pattern of a step alone, one process, {kind:6s}: {r["steps_per_s"]:7.0f} steps/s = '
+            f'{r["us_per_step"]:6.1f} us/step = {r["round_trips_per_step"]:.2f} x baseline')
         r = lockstep_one_process(args.steps, 1, kind)
         r['round_trips_per_step'] = r['us_per_step'] / one
         res['lockstep'][f'one_process/{kind}'] = r
@@ -466,7 +632,8 @@ def run_all(args) -> Dict:
         res['free'][f'{rate:g}'] = r
         log(f'[bench] free-running {rate:6g} Hz: achieved {r["rate_hz"]:7.1f} Hz; period p50 '
             f'{r["period_ms"]["p50"]:.3f} ms p99 {r["period_ms"]["p99"]:.3f} ms max {r["period_ms"]["max"]:.3f} ms; '
-            f'jitter p99 {abs(r["period_ms"]["p99"] - 1e3 / rate):.3f} ms; command age p50 '
+            f'jitter p50 {r["jitter_ms"]["p50"]:.3f} ms p99 {r["jitter_ms"]["p99"]:.3f} ms max '
+            f'{r["jitter_ms"]["max"]:.3f} ms; command age p50 '
             f'{r["command_age_ms"]["p50"]:.3f} ms p99 {r["command_age_ms"]["p99"]:.3f} ms')
 
     r = reference_and_batch(args.batch_n) if on('numpy') else None
@@ -488,14 +655,20 @@ def run_all(args) -> Dict:
         log(f'[bench] {n:2d} formations in one graph: {r["us_per_formation_step"]:6.1f} us per formation-step '
             f'= {r["round_trips_per_formation_step"]:.2f} x baseline')
 
+    if args.before:
+        r = before_and_after(args.before, args.steps, args.round_trips, args.batch_n)
+        res['before_after'] = r
+        for k in r['before']:
+            log(f'[bench] {k:24s}: before ({args.before}) {r["before"][k]:10.3f}, after {r["after"][k]:10.3f}')
+
     if args.memory_steps and on('memory'):
         r = memory(args.memory_steps)
         res['memory'] = r
         first, last = r['trace'][0], r['trace'][-1]
         for name in first['rss_kib']:
-            log(f'[bench] memory {name:9s}: RSS {first["rss_kib"][name]["rss"] / 1024:.1f} MiB at row '
-                f'{first["rows"]} -> {last["rss_kib"][name]["rss"] / 1024:.1f} MiB at row {last["rows"]} '
-                f'(peak {last["rss_kib"][name]["hwm"] / 1024:.1f} MiB)')
+            log(f'[bench] memory {name:9s}: RSS {first["rss_kib"][name]["rss"] / 1024:.1f} MiB at step '
+                f'{first["rows"]} -> {last["rss_kib"][name]["rss"] / 1024:.1f} MiB at step {last["rows"]} '
+                f'(peak {last["rss_kib"][name]["hwm"] / 1024:.1f} MiB; {len(r["trace"])} samples)')
     return res
 
 
@@ -508,6 +681,9 @@ def markdown(res: Dict) -> str:
         base = one if key.startswith('one') else two
         lines.append(f'| ping-pong {key} | {r["rt_per_s"]:.0f} round trips/s, p50 {r["latency_us"]["p50"]:.0f} us, '
                      f'p99 {r["latency_us"]["p99"]:.0f} us | {base:.0f} us | {r["latency_us"]["mean"] / base:.2f} |')
+    for key, r in res.get('skeleton', {}).items():
+        lines.append(f'| message pattern of a step alone (bare rclpy), {key} | {r["steps_per_s"]:.0f} steps/s = '
+                     f'{r["us_per_step"]:.0f} us | {one:.0f} us round trip | {r["round_trips_per_step"]:.2f} round trips |')
     for key, r in res['lockstep'].items():
         base = two if key == 'processes' else one
         lines.append(f'| lockstep step, {key} | {r["steps_per_s"]:.0f} steps/s = {r["us_per_step"]:.0f} us | '
@@ -516,8 +692,8 @@ def markdown(res: Dict) -> str:
         lines.append(f'| free-running {rate} Hz | achieved {r["rate_hz"]:.1f} Hz; period p50 {r["period_ms"]["p50"]:.2f}'
                      f' / p99 {r["period_ms"]["p99"]:.2f} / max {r["period_ms"]["max"]:.2f} ms; command age p50 '
                      f'{r["command_age_ms"]["p50"]:.2f} / p99 {r["command_age_ms"]["p99"]:.2f} ms | '
-                     f'{1e3 / float(rate):.2f} ms period | jitter p99 '
-                     f'{abs(r["period_ms"]["p99"] - 1e3 / float(rate)):.2f} ms |')
+                     f'{1e3 / float(rate):.2f} ms period | jitter p50 {r["jitter_ms"]["p50"]:.2f} / p99 '
+                     f'{r["jitter_ms"]["p99"]:.2f} / max {r["jitter_ms"]["max"]:.2f} ms |')
     r = res['numpy'] or {}
     r and lines.append(f'| reference model, one formation | {r["reference_steps_per_s"]:.0f} steps/s | — | — |')
     for name, v in (r.get('ivp') or {}).items():
@@ -535,7 +711,50 @@ def markdown(res: Dict) -> str:
             lines.append(f'| memory of {name}, {m["steps"]} lockstep steps | RSS {first["rss_kib"][name]["rss"] / 1024:.1f}'
                          f' MiB at step {first["rows"]} -> {last["rss_kib"][name]["rss"] / 1024:.1f} MiB at step '
                          f'{last["rows"]} | — | {last["rss_kib"][name]["rss"] / first["rss_kib"][name]["rss"]:.3f} |')
+    if 'before_after' in res:
+        b = res['before_after']
+        lines += ['', f'Before and after (one process, EventsExecutor; before = git revision `{b["rev"]}`, '
+                  'the faster of two alternating runs each):', '',
+                  '| figure | before | after |', '|---|---|---|']
+        names = {'round_trip_us': 'bare round trip, us (the baseline: unchanged code)',
+                 'lockstep_us_per_step': 'lockstep step, us', 'lockstep_round_trips': 'lockstep step, round trips',
+                 'reference_steps_per_s': 'reference model, steps/s',
+                 'batch_ms_per_formation': 'batch integrator, ms per formation (100 s at dt 0.01 s)'}
+        for k, label in names.items():
+            lines.append(f'| {label} | {b["before"][k]:.3f} | {b["after"][k]:.3f} |')
+    lines += ['', 'Targets (ratios from this run):', '', '| target | measured | met |', '|---|---|---|']
+    for text, value, ok in targets(res):
+        lines.append(f'| {text} | {value} | {"yes" if ok else "no"} |')
     return '\n'.join(lines) + '\n'
+
+
+def targets(res: Dict):
+    """(target, measured, met) for the targets of the performance issue."""
+    out = []
+    lock = res['lockstep']
+    if 'one_process/events' in lock:
+        v = lock['one_process/events']['round_trips_per_step']
+        out.append(('lockstep step, one process: at most 4 round trips', f'{v:.2f}', v <= 4.0))
+    if 'processes' in lock:
+        v = lock['processes']['round_trips_per_step']
+        out.append(('lockstep step, five processes: at most 2 two-process round trips', f'{v:.2f}', v <= 2.0))
+    if '100' in res['free']:
+        f = res['free']['100']
+        out.append(('free-running 100 Hz: p99 period jitter under 2 ms', f'{f["jitter_ms"]["p99"]:.2f} ms',
+                    f['jitter_ms']['p99'] < 2.0))
+        out.append(('free-running 100 Hz: p99 command age under 5 ms', f'{f["command_age_ms"]["p99"]:.2f} ms',
+                    f['command_age_ms']['p99'] < 5.0))
+    if res.get('numpy') and res['numpy'].get('ivp'):
+        v = res['numpy']['ivp']['default']['batch_speedup']
+        out.append(('batch integrator at least 100 x faster per formation than a solve_ivp loop '
+                    '(scipy default tolerances)', f'{v:.0f} x', v >= 100.0))
+    if 'memory' in res:
+        m = res['memory']
+        growth = max(m['trace'][-1]['rss_kib'][n]['rss'] - m['trace'][0]['rss_kib'][n]['rss']
+                     for n in m['trace'][0]['rss_kib'])
+        out.append((f'resident memory of every node flat over {m["steps"]} lockstep steps (growth under 1 MiB)',
+                    f'largest growth {growth / 1024:.2f} MiB', growth < 1024))
+    return out
 
 
 def main(argv=None) -> int:
@@ -548,6 +767,8 @@ def main(argv=None) -> int:
     parser.add_argument('--free-seconds', type=float, default=10.0, help='wall seconds per free-running rate')
     parser.add_argument('--batch-n', type=int, default=10000)
     parser.add_argument('--memory-steps', type=int, default=100000, help='0 skips the memory run')
+    parser.add_argument('--before', default='', metavar='REV',
+                        help='also measure the code at this git revision (one process), alternating with this code')
     parser.add_argument('--out', default=os.path.join(ROOT, 'docs'))
     parser.add_argument('--only', default='', help='comma-separated sections: lockstep, processes, free, '
                         'numpy, scale, memory (the ping-pong baselines always run)')

@@ -148,6 +148,7 @@ class SimulatorNode(CheckedNode):
         except WorldError as exc:
             raise StartupError(str(exc)) from None
         self.mode = values['mode']
+        self._rate_hz = values['rate_hz']
         self.dt_ns = int(round(values['dt'] * 1e9))
         self.max_steps = int(round(values['duration'] / values['dt'])) if values['duration'] > 0 else None
         self._wait_for_monitor = values['wait_for_monitor']
@@ -320,9 +321,13 @@ class SimulatorNode(CheckedNode):
             return {}
         t = np.sort(self._step_times.values())
         period = np.diff(t)
-        return {'mode': self.mode, 'steps': self.step,
-                'rate_hz': float((t.size - 1) / (t[-1] - t[0])) if t.size > 1 else float('nan'),
-                'period_ms': percentiles(period, 1e3), 'command_age_ms': percentiles(self._ages.values(), 1e3)}
+        out = {'mode': self.mode, 'steps': self.step,
+               'rate_hz': float((t.size - 1) / (t[-1] - t[0])) if t.size > 1 else float('nan'),
+               'period_ms': percentiles(period, 1e3), 'command_age_ms': percentiles(self._ages.values(), 1e3)}
+        if self.mode == 'free':
+            # jitter: how far each step period is from the requested one
+            out['jitter_ms'] = percentiles(np.abs(period - 1.0 / self._rate_hz), 1e3)
+        return out
 
     def write_stats(self) -> None:
         """Write :meth:`timing` to ``stats_file`` (if set)."""

@@ -1,0 +1,40 @@
+"""scripts/benchmark.sh from the command line, with small sizes.
+
+A benchmark measures and asserts no time; this test only keeps the command
+working: it must exit 0 and write a report with every baseline, the
+sections asked for, their ratios and the table of targets.
+"""
+
+import json
+import os
+import pathlib
+import subprocess
+
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.timeout(180)
+
+
+def test_benchmark_script_writes_a_complete_report(tmp_path):
+    env = dict(os.environ)
+    env.pop('ROS_DOMAIN_ID', None)
+    proc = subprocess.run(
+        [str(ROOT / 'scripts' / 'benchmark.sh'), '--round-trips', '200', '--steps', '300',
+         '--batch-n', '200', '--only', 'lockstep,numpy', '--out', str(tmp_path)],
+        env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=170)
+    assert proc.returncode == 0, proc.stdout[-4000:]
+    res = json.loads((tmp_path / 'benchmark.json').read_text())
+    assert set(res['pingpong']) == {'one_process/single', 'one_process/events',
+                                    'two_processes/single', 'two_processes/events'}
+    for r in res['pingpong'].values():
+        assert r['round_trips'] == 200 and 0 < r['latency_us']['p50'] <= r['latency_us']['p99']
+    for key in ('one_process/single', 'one_process/events'):
+        assert res['lockstep'][key]['steps'] >= 299
+        assert res['skeleton'][key]['steps'] == 300
+        assert res['lockstep'][key]['round_trips_per_step'] > 0
+    assert res['numpy']['batch_n'] == 200 and set(res['numpy']['ivp']) == {'default', 'tight'}
+    md = (tmp_path / 'benchmark.md').read_text()
+    assert 'message pattern of a step alone' in md and 'Targets' in md
+    assert '| lockstep step, one process: at most 4 round trips |' in md
+    assert 'free-running' not in md           # not asked for
