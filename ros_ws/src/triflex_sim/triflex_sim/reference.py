@@ -179,9 +179,9 @@ class _EulerKernel:
     (the tests hold them equal to rounding), written for speed: the state is
     six contiguous rows (x1, y1, x2, y2, x3, y3) of N values, so both links
     are formed, normalised and scaled by single NumPy operations on (2, 2, N)
-    blocks; every intermediate has a preallocated buffer and ``dt`` and the
-    gains are folded into the per-link factors.  A step is about twenty
-    operations and allocates nothing.  A zero-length link gives a zero unit
+    blocks; every intermediate has a preallocated buffer, and ``dt`` is
+    folded into the unit vectors.  A step is about twenty operations and
+    allocates nothing.  A zero-length link gives a zero unit
     vector (the norm is clamped at 1e-300 m and 0 / 1e-300 is 0), as in the
     agents.
     """
@@ -198,22 +198,21 @@ class _EulerKernel:
         self.off_ends = (d - [b12, b32])[:, None]
         self.off_mid = None if (b21, b23) == (b12, b32) else (d - [b21, b23])[:, None]
         self.z = np.empty((2, 2, n))       # [link][x, y]
-        self.sq = np.empty((2, 2, n))
         self.norm = np.empty((2, n))
         self.inv = np.empty((2, n))
-        self.h = np.empty((2, 2, n))       # unit vectors
+        self.h = np.empty((2, 2, n))       # unit vectors times dt
         self.f = np.empty((2, n))
         self.w = np.empty((2, 2, n))       # displacements along the links
         self.w2 = np.empty((2, 2, n)) if self.off_mid is not None else self.w
         self.f2 = np.empty((2, n)) if self.off_mid is not None else self.f
         self.mid = np.empty((2, n))        # agent 2's displacement
         self.tmp = np.empty((2, n))
-        # agent 2's extra term, times dt: biased mu1 zh1 + mu2 zh2;
-        # triangle c (W(theta/2) zh1 - W(theta/2)^T zh2)
+        # agent 2's extra term (the unit vectors carry dt): biased
+        # mu1 zh1 + mu2 zh2; triangle c (W(theta/2) zh1 - W(theta/2)^T zh2)
         self.law = gains.law
-        self.mu = (dt * gains.mu1, dt * gains.mu2)
+        self.mu = (gains.mu1, gains.mu2)
         ch, sh = gains.half_angle
-        self.cw = (dt * gains.c * ch, dt * gains.c * sh)
+        self.cw = (gains.c * ch, gains.c * sh)
 
     def positions(self) -> np.ndarray:
         return self.state.T.reshape(-1, 3, 2).copy()
@@ -221,18 +220,15 @@ class _EulerKernel:
     def step(self) -> None:
         st, z, h, w, mid, tmp = self.state, self.z, self.h, self.w, self.mid, self.tmp
         np.subtract(st[0:4], st[2:6], out=z.reshape(4, -1))   # z1 = p1 - p2, z2 = p2 - p3
-        np.multiply(z, z, out=self.sq)
-        np.add(self.sq[:, 0], self.sq[:, 1], out=self.norm)
+        np.einsum('kxn,kxn->kn', z, z, out=self.norm)          # |z_k|^2
         np.sqrt(self.norm, out=self.norm)
         np.maximum(self.norm, self.TINY, out=self.norm)
-        np.divide(1.0, self.norm, out=self.inv)
-        np.multiply(z, self.inv[:, None, :], out=h)
-        np.subtract(self.norm, self.off_ends, out=self.f)
-        np.multiply(self.f, self.dt, out=self.f)
+        np.divide(self.dt, self.norm, out=self.inv)
+        np.multiply(z, self.inv[:, None, :], out=h)             # dt zh_k
+        np.subtract(self.norm, self.off_ends, out=self.f)      # |z_k| + bias - d_k
         np.multiply(h, self.f[:, None, :], out=w)
         if self.off_mid is not None:
             np.subtract(self.norm, self.off_mid, out=self.f2)
-            np.multiply(self.f2, self.dt, out=self.f2)
             np.multiply(h, self.f2[:, None, :], out=self.w2)
         # agent 2: zh1 e1 - zh2 e2 + extra
         np.subtract(self.w2[0], self.w2[1], out=mid)
