@@ -260,12 +260,12 @@ class SimulatorNode(CheckedNode):
         if self._clock_pub is not None and self.step % self._clock_every == 0:
             ns_to_stamp(ns, self._clock_msg.clock)
             self._clock_pub.publish(self._clock_msg)
-        self._publish_truth()
         # Noise is drawn every step, whatever is lost, so a run's noise does
         # not depend on its losses.
         self._history.append((ns, self.world.measure()))
         self._awaiting = {}
         if len(self._history) <= self._delay:
+            self._publish_truth()
             return                              # nothing has arrived yet
         src_ns, measurements = self._history[0]
         if self._step_times is not None:
@@ -282,6 +282,9 @@ class SimulatorNode(CheckedNode):
             encode_range_bearing(msg, measurements[i])
             pub.publish(msg)
             self._awaiting[i] = src_ns
+        # The ground truth goes last: the agents' measurements are the
+        # critical path, the monitor only records.
+        self._publish_truth()
         self._last_progress = time.monotonic()
 
     def _integrate(self, commands) -> bool:
