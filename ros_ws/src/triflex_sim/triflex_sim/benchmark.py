@@ -342,8 +342,11 @@ def lockstep_one_process(steps: int, formations: int = 1, kind: str = 'events') 
             ex.spin_once(timeout_sec=0.05)
         t0 = time.perf_counter()
         s0 = sum(s.step for s in sims)
-        while not all(m.done.done() for m in mons):
+        pending = [m.done for m in mons]
+        while pending:                          # the driver loop costs one call a callback
             ex.spin_once(timeout_sec=0.5)
+            if pending[0].done():
+                pending = [f for f in pending if not f.done()]
         wall = time.perf_counter() - t0
         total = sum(s.step for s in sims) - s0
         ex.shutdown(timeout_sec=1.0)
