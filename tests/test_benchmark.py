@@ -21,7 +21,7 @@ def test_benchmark_script_writes_a_complete_report(tmp_path):
     env.pop('ROS_DOMAIN_ID', None)
     proc = subprocess.run(
         [str(ROOT / 'scripts' / 'benchmark.sh'), '--round-trips', '200', '--steps', '300',
-         '--batch-n', '200', '--only', 'lockstep,numpy', '--out', str(tmp_path)],
+         '--batch-n', '200', '--repeats', '2', '--only', 'lockstep,numpy', '--out', str(tmp_path)],
         env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=170)
     assert proc.returncode == 0, proc.stdout[-4000:]
     res = json.loads((tmp_path / 'benchmark.json').read_text())
@@ -32,7 +32,8 @@ def test_benchmark_script_writes_a_complete_report(tmp_path):
     for key in ('one_process/single', 'one_process/events'):
         assert res['lockstep'][key]['steps'] >= 299
         assert res['skeleton'][key]['steps'] == 300
-        assert res['lockstep'][key]['round_trips_per_step'] > 0
+        assert len(res['lockstep'][key]['ratios']) == 2          # each round with its own baseline
+        assert res['lockstep'][key]['round_trips_per_step'] in res['lockstep'][key]['ratios']
     assert res['numpy']['batch_n'] == 200 and set(res['numpy']['ivp']) == {'default', 'tight'}
     md = (tmp_path / 'benchmark.md').read_text()
     assert 'message pattern of a step alone' in md and 'Targets' in md

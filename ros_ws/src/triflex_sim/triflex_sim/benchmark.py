@@ -609,25 +609,35 @@ def run_all(args) -> Dict:
     res['baseline_us'] = {'one_process': one, 'two_processes': two}
     log(f'[bench] baselines: one-process round trip {one:.1f} us, two-process {two:.1f} us')
 
+    # Each measurement below runs ``repeats`` times, each time right after a
+    # fresh round trip of the same kind (EventsExecutor, the fastest above);
+    # the round with the median ratio is reported, with the spread.
+    def rounds(label, measure, base_fn, per='us_per_step'):
+        got = []
+        for _ in range(args.repeats):
+            base = base_fn('events', args.round_trips)['latency_us']['mean']
+            r = measure()
+            got.append((r[per] / base, base, r))
+        got.sort(key=lambda g: g[0])
+        ratio, base, r = got[len(got) // 2]
+        r.update(round_trips_per_step=ratio, baseline_us=base,
+                 ratios=[g[0] for g in got], us_all=[g[2][per] for g in got])
+        log(f'[bench] {label}: {r[per]:7.1f} us = {ratio:.2f} x a {base:.1f} us round trip '
+            f'(median of {len(got)}; ratios {min(r["ratios"]):.2f} to {max(r["ratios"]):.2f})')
+        return r
+
     res['lockstep'] = {}
     res['skeleton'] = {}
     for kind in (EXECUTORS if on('lockstep') else ()):
-        r = skeleton_one_process(args.steps, kind)
-        r['round_trips_per_step'] = r['us_per_step'] / one
-        res['skeleton'][f'one_process/{kind}'] = r
-        log(f'[bench] message pattern of a step alone, one process, {kind:6s}: {r["steps_per_s"]:7.0f} steps/s = '
-            f'{r["us_per_step"]:6.1f} us/step = {r["round_trips_per_step"]:.2f} x baseline')
-        r = lockstep_one_process(args.steps, 1, kind)
-        r['round_trips_per_step'] = r['us_per_step'] / one
-        res['lockstep'][f'one_process/{kind}'] = r
-        log(f'[bench] lockstep, one process, {kind:6s}: {r["steps_per_s"]:7.0f} steps/s = '
-            f'{r["us_per_step"]:6.1f} us/step = {r["round_trips_per_step"]:.2f} x baseline')
+        res['skeleton'][f'one_process/{kind}'] = rounds(
+            f'message pattern of a step alone, one process, {kind}',
+            lambda: skeleton_one_process(args.steps, kind), pingpong_one_process)
+        res['lockstep'][f'one_process/{kind}'] = rounds(
+            f'lockstep step, one process, {kind}', lambda: lockstep_one_process(args.steps, 1, kind),
+            pingpong_one_process)
     if on('processes'):
-        r = lockstep_processes(args.steps)
-        r['round_trips_per_step'] = r['us_per_step'] / two
-        res['lockstep']['processes'] = r
-        log(f'[bench] lockstep, five processes: {r["steps_per_s"]:7.0f} steps/s = {r["us_per_step"]:6.1f} '
-            f'us/step = {r["round_trips_per_step"]:.2f} x two-process baseline')
+        res['lockstep']['processes'] = rounds('lockstep step, five processes', lambda: lockstep_processes(args.steps),
+                                              pingpong_two_processes)
 
     res['free'] = {}
     for rate in ((100.0, 1000.0) if on('free') else ()):
@@ -639,7 +649,12 @@ def run_all(args) -> Dict:
             f'{r["jitter_ms"]["max"]:.3f} ms; command age p50 '
             f'{r["command_age_ms"]["p50"]:.3f} ms p99 {r["command_age_ms"]["p99"]:.3f} ms')
 
-    r = reference_and_batch(args.batch_n) if on('numpy') else None
+    r = None
+    if on('numpy'):
+        runs = sorted((reference_and_batch(args.batch_n) for _ in range(args.repeats)),
+                      key=lambda x: x['batch_speedup_vs_ivp'])
+        r = runs[len(runs) // 2]                 # the median speed-up, with the spread
+        r['speedups_default'] = [x['batch_speedup_vs_ivp'] for x in runs]
     res['numpy'] = r
     if r:
         log(f'[bench] reference model: {r["reference_steps_per_s"]:.0f} steps/s; batch of {r["batch_n"]}: '
@@ -651,12 +666,11 @@ def run_all(args) -> Dict:
 
     res['scale'] = {}
     for n in ((1, 4, 16) if on('scale') else ()):
-        r = lockstep_one_process(max(args.steps // n, 500), n, 'events')
-        r['us_per_formation_step'] = r['wall_s'] / r['steps'] * 1e6
-        r['round_trips_per_formation_step'] = r['us_per_formation_step'] / one
+        r = rounds(f'{n:2d} formations in one graph, per formation-step',
+                   lambda: lockstep_one_process(max(args.steps // n, 500), n, 'events'), pingpong_one_process,
+                   per='us_per_formation_step')
+        r['round_trips_per_formation_step'] = r['round_trips_per_step']
         res['scale'][str(n)] = r
-        log(f'[bench] {n:2d} formations in one graph: {r["us_per_formation_step"]:6.1f} us per formation-step '
-            f'= {r["round_trips_per_formation_step"]:.2f} x baseline')
 
     if args.before:
         r = before_and_after(args.before, args.steps, args.round_trips, args.batch_n)
@@ -684,13 +698,17 @@ def markdown(res: Dict) -> str:
         base = one if key.startswith('one') else two
         lines.append(f'| ping-pong {key} | {r["rt_per_s"]:.0f} round trips/s, p50 {r["latency_us"]["p50"]:.0f} us, '
                      f'p99 {r["latency_us"]["p99"]:.0f} us | {base:.0f} us | {r["latency_us"]["mean"] / base:.2f} |')
+    def spread(r):
+        return f' (median of {len(r["ratios"])}: {min(r["ratios"]):.2f} to {max(r["ratios"]):.2f})'
     for key, r in res.get('skeleton', {}).items():
         lines.append(f'| message pattern of a step alone (bare rclpy), {key} | {r["steps_per_s"]:.0f} steps/s = '
-                     f'{r["us_per_step"]:.0f} us | {one:.0f} us round trip | {r["round_trips_per_step"]:.2f} round trips |')
+                     f'{r["us_per_step"]:.0f} us | {r["baseline_us"]:.0f} us round trip | '
+                     f'{r["round_trips_per_step"]:.2f} round trips{spread(r)} |')
     for key, r in res['lockstep'].items():
-        base = two if key == 'processes' else one
+        kind = 'two-process' if key == 'processes' else 'one-process'
         lines.append(f'| lockstep step, {key} | {r["steps_per_s"]:.0f} steps/s = {r["us_per_step"]:.0f} us | '
-                     f'{base:.0f} us round trip | {r["round_trips_per_step"]:.2f} round trips |')
+                     f'{r["baseline_us"]:.0f} us {kind} round trip | {r["round_trips_per_step"]:.2f} round trips'
+                     f'{spread(r)} |')
     for rate, r in res['free'].items():
         lines.append(f'| free-running {rate} Hz | achieved {r["rate_hz"]:.1f} Hz; period p50 {r["period_ms"]["p50"]:.2f}'
                      f' / p99 {r["period_ms"]["p99"]:.2f} / max {r["period_ms"]["max"]:.2f} ms; command age p50 '
@@ -706,7 +724,8 @@ def markdown(res: Dict) -> str:
                      f' {v["s_per_formation"] * 1e3:.1f} ms per formation | {v["batch_speedup"]:.0f} x faster |')
     for n, r in res['scale'].items():
         lines.append(f'| {n} formations in one graph | {r["us_per_formation_step"]:.0f} us per formation-step | '
-                     f'{one:.0f} us | {r["round_trips_per_formation_step"]:.2f} |')
+                     f'{r["baseline_us"]:.0f} us round trip | {r["round_trips_per_formation_step"]:.2f} round trips'
+                     f'{spread(r)} |')
     if 'memory' in res:
         m = res['memory']
         first, last = m['trace'][0], m['trace'][-1]
@@ -727,7 +746,7 @@ def markdown(res: Dict) -> str:
             lines.append(f'| {label} | {b["before"][k]:.3f} | {b["after"][k]:.3f} |')
     lines += ['', 'Targets (ratios from this run):', '', '| target | measured | met |', '|---|---|---|']
     for text, value, ok in targets(res):
-        lines.append(f'| {text} | {value} | {"yes" if ok else "no"} |')
+        lines.append(f'| {text} | {value} | {"—" if ok is None else "yes" if ok else "no"} |')
     return '\n'.join(lines) + '\n'
 
 
@@ -738,6 +757,10 @@ def targets(res: Dict):
     if 'one_process/events' in lock:
         v = lock['one_process/events']['round_trips_per_step']
         out.append(('lockstep step, one process: at most 4 round trips', f'{v:.2f}', v <= 4.0))
+        sk = res.get('skeleton', {}).get('one_process/events')
+        if sk:
+            out.append(('(for reference: the bare message pattern of a step, one process)',
+                        f'{sk["round_trips_per_step"]:.2f}', None))
     if 'processes' in lock:
         v = lock['processes']['round_trips_per_step']
         out.append(('lockstep step, five processes: at most 2 two-process round trips', f'{v:.2f}', v <= 2.0))
@@ -749,8 +772,10 @@ def targets(res: Dict):
                     f['command_age_ms']['p99'] < 5.0))
     if res.get('numpy') and res['numpy'].get('ivp'):
         v = res['numpy']['ivp']['default']['batch_speedup']
+        sp = res['numpy'].get('speedups_default') or [v]
         out.append(('batch integrator at least 100 x faster per formation than a solve_ivp loop '
-                    '(scipy default tolerances)', f'{v:.0f} x', v >= 100.0))
+                    '(scipy default tolerances)', f'{v:.0f} x (median of {len(sp)}: {min(sp):.0f} to {max(sp):.0f})',
+                    v >= 100.0))
     if 'memory' in res:
         m = res['memory']
         growth = max(m['trace'][-1]['rss_kib'][n]['rss'] - m['trace'][0]['rss_kib'][n]['rss']
@@ -769,6 +794,8 @@ def main(argv=None) -> int:
     parser.add_argument('--steps', type=int, default=5000, help='lockstep steps per measurement')
     parser.add_argument('--free-seconds', type=float, default=10.0, help='wall seconds per free-running rate')
     parser.add_argument('--batch-n', type=int, default=10000)
+    parser.add_argument('--repeats', type=int, default=3,
+                        help='rounds of each ratio measurement (each with its own baseline); the median is reported')
     parser.add_argument('--memory-steps', type=int, default=100000, help='0 skips the memory run')
     parser.add_argument('--before', default='', metavar='REV',
                         help='also measure the code at this git revision (one process), alternating with this code')
