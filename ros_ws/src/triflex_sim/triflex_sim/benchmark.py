@@ -198,16 +198,71 @@ def serve_pong() -> int:
 
 # -- the full system ---------------------------------------------------------------
 
-def skeleton_one_process(steps: int, kind: str = 'events', timeout: float = 120.0) -> Dict:
+def _skeleton_agent(context, i: int):
+    """A bare agent i: answers each measurement with a command carrying its stamp."""
+    import rclpy
+    from geometry_msgs.msg import TwistStamped
+    from sensor_msgs.msg import JointState
+
+    from triflex_agents.agent_node import LINK_QOS
+    agent = rclpy.create_node(f'skel_agent{i}', context=context)
+    pub = agent.create_publisher(TwistStamped, f'agent{i}/cmd_vel', LINK_QOS)
+    cmd = TwistStamped()
+
+    def answer(msg):
+        cmd.header.stamp = msg.header.stamp
+        pub.publish(cmd)
+    agent.create_subscription(JointState, f'agent{i}/range_bearing', answer, LINK_QOS)
+    return agent
+
+
+def _skeleton_monitor(context, state=None):
+    """A bare monitor: takes the ground truth and counts it."""
+    import rclpy
+    from geometry_msgs.msg import PoseArray
+
+    from triflex_sim.sim_node import TRUTH_QOS
+    mon = rclpy.create_node('skel_monitor', context=context)
+    state = {} if state is None else state
+    state.setdefault('seen', 0)
+
+    def seen(_msg):
+        state['seen'] += 1
+    mon.create_subscription(PoseArray, 'ground_truth', seen, TRUTH_QOS)
+    return mon
+
+
+def serve_skeleton(role: str) -> int:
+    """Body of a bare agent or monitor process
+    (``python -m triflex_sim.benchmark skeleton agent<i>|monitor``)."""
+    import rclpy
+
+    from triflex_agents.runner import make_executor, spin
+    rclpy.init()
+    ex = make_executor()
+    node = _skeleton_monitor(None) if role == 'monitor' else _skeleton_agent(None, int(role[-1]))
+    ex.add_node(node)
+    try:
+        spin(ex)
+    except Exception:
+        pass
+    finally:
+        rclpy.try_shutdown()
+    return 0
+
+
+def skeleton(steps: int, kind: str = 'events', processes: bool = False, timeout: float = 120.0) -> Dict:
     """The message pattern of one lockstep step with no triflex logic.
 
     A bare "simulator" publishes three JointState measurements (the real
     messages, reused) and a PoseArray of three poses; three bare "agents"
     each answer with a TwistStamped carrying the stamp; a bare "monitor"
     takes the PoseArray; the next step starts when all three answers are
-    in.  Same QoS and executor as the real nodes, in one process.  Its cost
-    per step is the floor of the step's message pattern with rclpy; what
-    the full system costs above it is triflex's own Python work.
+    in.  Same QoS and executor as the real nodes; all in one process, or
+    (``processes``) the agents and the monitor as four processes of their
+    own beside the simulator's, as the shell script runs the real ones.
+    Its cost per step is the floor of the step's message pattern with
+    rclpy; what the full system costs above it is triflex's own Python.
     """
     import rclpy
     from geometry_msgs.msg import Pose, PoseArray, TwistStamped
@@ -218,8 +273,15 @@ def skeleton_one_process(steps: int, kind: str = 'events', timeout: float = 120.
     from triflex_agents.domain import free_domain_id
     from triflex_agents.runner import make_executor
     from triflex_sim.sim_node import TRUTH_QOS
+    domain = free_domain_id()
+    children = []
+    if processes:
+        env = dict(os.environ, ROS_DOMAIN_ID=str(domain), TRIFLEX_EXECUTOR=kind)
+        children = [subprocess.Popen([sys.executable, '-m', 'triflex_sim.benchmark', 'skeleton', role], env=env,
+                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                    for role in ('agent1', 'agent2', 'agent3', 'monitor')]
     ctx = Context()
-    rclpy.init(context=ctx, domain_id=free_domain_id())
+    rclpy.init(context=ctx, domain_id=domain)
     nodes = []
     try:
         ex = make_executor(ctx, kind)
@@ -231,16 +293,16 @@ def skeleton_one_process(steps: int, kind: str = 'events', timeout: float = 120.
             meas.append((sim.create_publisher(JointState, f'agent{i}/range_bearing', LINK_QOS), msg))
         truth_pub = sim.create_publisher(PoseArray, 'ground_truth', TRUTH_QOS)
         truth = PoseArray(poses=[Pose(), Pose(), Pose()])
-        state = {'k': 0, 'got': 0, 'seen': 0}
+        state = {'k': 0, 'got': 0, 'seen': steps if processes else 0}
 
         def publish_step():
             state['k'] += 1
             state['got'] = 0
-            truth.header.stamp.sec = state['k']
-            truth_pub.publish(truth)
             for pub, msg in meas:
                 msg.header.stamp.sec = state['k']
                 pub.publish(msg)
+            truth.header.stamp.sec = state['k']
+            truth_pub.publish(truth)
 
         def on_cmd(msg):
             if msg.header.stamp.sec == state['k']:
@@ -249,21 +311,8 @@ def skeleton_one_process(steps: int, kind: str = 'events', timeout: float = 120.
                     publish_step()
         for i in (1, 2, 3):
             sim.create_subscription(TwistStamped, f'agent{i}/cmd_vel', on_cmd, LINK_QOS)
-            agent = rclpy.create_node(f'skel_agent{i}', context=ctx)
-            nodes.append(agent)
-            pub = agent.create_publisher(TwistStamped, f'agent{i}/cmd_vel', LINK_QOS)
-            cmd = TwistStamped()
-
-            def answer(msg, pub=pub, cmd=cmd):
-                cmd.header.stamp = msg.header.stamp
-                pub.publish(cmd)
-            agent.create_subscription(JointState, f'agent{i}/range_bearing', answer, LINK_QOS)
-        mon = rclpy.create_node('skel_monitor', context=ctx)
-        nodes.append(mon)
-
-        def seen(_msg):
-            state['seen'] += 1
-        mon.create_subscription(PoseArray, 'ground_truth', seen, TRUTH_QOS)
+        if not processes:
+            nodes += [_skeleton_agent(ctx, i) for i in (1, 2, 3)] + [_skeleton_monitor(ctx, state)]
         for n in nodes:
             ex.add_node(n)
         deadline = time.monotonic() + timeout
@@ -281,12 +330,25 @@ def skeleton_one_process(steps: int, kind: str = 'events', timeout: float = 120.
         wall = time.perf_counter() - t0
         ex.shutdown(timeout_sec=1.0)
         done = state['k']
-        return {'executor': kind, 'steps': done, 'wall_s': wall, 'steps_per_s': done / wall,
-                'us_per_step': wall / done * 1e6}
+        return {'executor': kind, 'processes': 5 if processes else 1, 'steps': done, 'wall_s': wall,
+                'steps_per_s': done / wall, 'us_per_step': wall / done * 1e6}
     finally:
         for n in nodes:
             n.destroy_node()
         rclpy.try_shutdown(context=ctx)
+        for c in children:
+            c.terminate()
+        for c in children:
+            try:
+                c.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                c.kill()
+                c.wait()
+
+
+def skeleton_one_process(steps: int, kind: str = 'events') -> Dict:
+    """:func:`skeleton` with every node in this process."""
+    return skeleton(steps, kind, processes=False)
 
 
 def _bench_scenario(tmp: str, steps: int, mode: str = 'lockstep', rate: float = 100.0,
@@ -636,6 +698,9 @@ def run_all(args) -> Dict:
             f'lockstep step, one process, {kind}', lambda: lockstep_one_process(args.steps, 1, kind),
             pingpong_one_process)
     if on('processes'):
+        res['skeleton']['processes'] = rounds(
+            'message pattern of a step alone, five processes', lambda: skeleton(args.steps, 'events', True),
+            pingpong_two_processes)
         res['lockstep']['processes'] = rounds('lockstep step, five processes', lambda: lockstep_processes(args.steps),
                                               pingpong_two_processes)
 
@@ -764,6 +829,10 @@ def targets(res: Dict):
     if 'processes' in lock:
         v = lock['processes']['round_trips_per_step']
         out.append(('lockstep step, five processes: at most 2 two-process round trips', f'{v:.2f}', v <= 2.0))
+        sk = res.get('skeleton', {}).get('processes')
+        if sk:
+            out.append(('(for reference: the bare message pattern of a step, five processes)',
+                        f'{sk["round_trips_per_step"]:.2f}', None))
     if '100' in res['free']:
         f = res['free']['100']
         out.append(('free-running 100 Hz: p99 period jitter under 2 ms', f'{f["jitter_ms"]["p99"]:.2f} ms',
@@ -789,6 +858,8 @@ def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv[:1] == ['pong']:
         return serve_pong()
+    if argv[:1] == ['skeleton'] and len(argv) == 2:
+        return serve_skeleton(argv[1])
     parser = argparse.ArgumentParser(prog='triflex-benchmark', description=__doc__.split('\n\n')[0])
     parser.add_argument('--round-trips', type=int, default=5000)
     parser.add_argument('--steps', type=int, default=5000, help='lockstep steps per measurement')
