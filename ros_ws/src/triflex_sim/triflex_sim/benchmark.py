@@ -174,26 +174,42 @@ def pingpong_two_processes(kind: str, n: int) -> Dict:
         return out
     finally:
         rclpy.try_shutdown(context=ctx)
-        server.terminate()
-        server.wait(timeout=10)
+        stop_processes([server])
 
 
-def serve_pong() -> int:
-    """Body of the pong process (``python -m triflex_sim.benchmark pong``)."""
+def _serve(make_node) -> int:
+    """Body of a helper process: one bare node, spun until it is terminated."""
     import rclpy
 
     from triflex_agents.runner import make_executor, spin
     rclpy.init()
     ex = make_executor()
-    node = _pong_node(None)
-    ex.add_node(node)
+    ex.add_node(make_node())
     try:
         spin(ex)
-    except Exception:
+    except Exception:                # SIGTERM ends it: nothing to report
         pass
     finally:
         rclpy.try_shutdown()
     return 0
+
+
+def serve_pong() -> int:
+    """Body of the pong process (``python -m triflex_sim.benchmark pong``)."""
+    return _serve(lambda: _pong_node(None))
+
+
+def stop_processes(procs) -> None:
+    """Terminate the still running ``procs``, then kill any that outlive 10 s."""
+    for p in procs:
+        if p.poll() is None:
+            p.terminate()
+    for p in procs:
+        try:
+            p.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
 
 
 # -- the full system ---------------------------------------------------------------
@@ -235,20 +251,9 @@ def _skeleton_monitor(context, state=None):
 def serve_skeleton(role: str) -> int:
     """Body of a bare agent or monitor process
     (``python -m triflex_sim.benchmark skeleton agent<i>|monitor``)."""
-    import rclpy
-
-    from triflex_agents.runner import make_executor, spin
-    rclpy.init()
-    ex = make_executor()
-    node = _skeleton_monitor(None) if role == 'monitor' else _skeleton_agent(None, int(role[-1]))
-    ex.add_node(node)
-    try:
-        spin(ex)
-    except Exception:
-        pass
-    finally:
-        rclpy.try_shutdown()
-    return 0
+    if role == 'monitor':
+        return _serve(lambda: _skeleton_monitor(None))
+    return _serve(lambda: _skeleton_agent(None, int(role[-1])))
 
 
 def skeleton(steps: int, kind: str = 'events', processes: bool = False, timeout: float = 120.0) -> Dict:
@@ -336,14 +341,7 @@ def skeleton(steps: int, kind: str = 'events', processes: bool = False, timeout:
         for n in nodes:
             n.destroy_node()
         rclpy.try_shutdown(context=ctx)
-        for c in children:
-            c.terminate()
-        for c in children:
-            try:
-                c.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                c.kill()
-                c.wait()
+        stop_processes(children)
 
 
 def skeleton_one_process(steps: int, kind: str = 'events') -> Dict:
@@ -459,15 +457,7 @@ class Processes:
             return json.load(fh)
 
     def close(self):
-        for p in self.procs.values():
-            if p.poll() is None:
-                p.terminate()
-        for p in self.procs.values():
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+        stop_processes(self.procs.values())
 
 
 def lockstep_processes(steps: int) -> Dict:
@@ -819,19 +809,15 @@ def targets(res: Dict):
     """(target, measured, met) for the targets of the performance issue."""
     out = []
     lock = res['lockstep']
-    if 'one_process/events' in lock:
-        v = lock['one_process/events']['round_trips_per_step']
-        out.append(('lockstep step, one process: at most 4 round trips', f'{v:.2f}', v <= 4.0))
-        sk = res.get('skeleton', {}).get('one_process/events')
+    for key, where, limit, unit in (('one_process/events', 'one process', 4.0, 'round trips'),
+                                    ('processes', 'five processes', 2.0, 'two-process round trips')):
+        if key not in lock:
+            continue
+        v = lock[key]['round_trips_per_step']
+        out.append((f'lockstep step, {where}: at most {limit:g} {unit}', f'{v:.2f}', v <= limit))
+        sk = res.get('skeleton', {}).get(key)
         if sk:
-            out.append(('(for reference: the bare message pattern of a step, one process)',
-                        f'{sk["round_trips_per_step"]:.2f}', None))
-    if 'processes' in lock:
-        v = lock['processes']['round_trips_per_step']
-        out.append(('lockstep step, five processes: at most 2 two-process round trips', f'{v:.2f}', v <= 2.0))
-        sk = res.get('skeleton', {}).get('processes')
-        if sk:
-            out.append(('(for reference: the bare message pattern of a step, five processes)',
+            out.append((f'(for reference: the bare message pattern of a step, {where})',
                         f'{sk["round_trips_per_step"]:.2f}', None))
     if '100' in res['free']:
         f = res['free']['100']
