@@ -24,16 +24,6 @@ from sensor_msgs.msg import JointState
 
 from triflex_agents.control import MeasurementError
 
-_NAMES = {}
-
-
-def _names_cache(neighbours):
-    names = _NAMES.get(neighbours)
-    if names is None:
-        names = _NAMES[neighbours] = range_bearing_names(neighbours)
-    return names
-
-
 __all__ = [
     'range_bearing_names', 'encode_range_bearing', 'decode_range_bearing', 'named_values', 'fill_named',
     'stamp_to_ns', 'ns_to_stamp', 'frame_name',
@@ -76,6 +66,18 @@ def named_values(msg: JointState) -> Dict[str, float]:
 def range_bearing_names(neighbours: Iterable[int]):
     """Channel names of a measurement message for these neighbours, in order."""
     return [name for j in neighbours for name in (f'agent{j}/range_m', f'agent{j}/bearing_rad')]
+
+
+_NAMES = {}
+
+
+def _names_cache(neighbours: Tuple[int, ...]):
+    """:func:`range_bearing_names`, built once per tuple of neighbours (shared:
+    encode puts the same list into every message, decode compares with it)."""
+    names = _NAMES.get(neighbours)
+    if names is None:
+        names = _NAMES[neighbours] = range_bearing_names(neighbours)
+    return names
 
 
 def encode_range_bearing(msg: JointState, measurements: Iterable[Tuple[int, float, float]]) -> JointState:

@@ -58,33 +58,55 @@ def log(text: str) -> None:
 
 # -- transport limit -------------------------------------------------------------
 
-def _ping_messages():
-    from geometry_msgs.msg import TwistStamped
+def _measurement_message():
+    """agent 2's measurement message, as the simulator fills it."""
     from sensor_msgs.msg import JointState
 
     from triflex_agents.messages import encode_range_bearing
-    ping = JointState()
-    ping.header.frame_id = 'agent2'
-    encode_range_bearing(ping, [(1, 30.0, 0.5), (3, 10.0, 2.0)])
-    return ping, TwistStamped()
+    msg = JointState()
+    msg.header.frame_id = 'agent2'
+    encode_range_bearing(msg, [(1, 30.0, 0.5), (3, 10.0, 2.0)])
+    return msg
 
 
-def _pong_node(context):
-    """A node that answers every ping with a pong carrying its stamp."""
+def _answering_node(context, name: str, listen: str, answer_on: str):
+    """A bare node that answers every JointState on ``listen`` with a
+    TwistStamped on ``answer_on`` carrying its stamp (a pong, or a bare agent)."""
     import rclpy
     from geometry_msgs.msg import TwistStamped
     from sensor_msgs.msg import JointState
 
     from triflex_agents.agent_node import LINK_QOS
-    node = rclpy.create_node('bench_pong', context=context)
-    pub = node.create_publisher(TwistStamped, 'bench/pong', LINK_QOS)
-    pong = TwistStamped()
+    node = rclpy.create_node(name, context=context)
+    pub = node.create_publisher(TwistStamped, answer_on, LINK_QOS)
+    reply = TwistStamped()
 
     def answer(msg):
-        pong.header.stamp = msg.header.stamp
-        pub.publish(pong)
-    node.create_subscription(JointState, 'bench/ping', answer, LINK_QOS)
+        reply.header.stamp = msg.header.stamp
+        pub.publish(reply)
+    node.create_subscription(JointState, listen, answer, LINK_QOS)
     return node
+
+
+def _pong_node(context):
+    return _answering_node(context, 'bench_pong', 'bench/ping', 'bench/pong')
+
+
+def _spawn_helper(role, domain: int, kind: str):
+    """A helper process (``python -m triflex_sim.benchmark <role...>``) on ``domain``."""
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), TRIFLEX_EXECUTOR=kind)
+    return subprocess.Popen([sys.executable, '-m', 'triflex_sim.benchmark', *role], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+def _wait_matched(executor, matched, deadline: float) -> None:
+    """Spin until ``matched()`` (every endpoint discovered) or the deadline,
+    then half a second more so both sides finish matching."""
+    while not matched() and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.05)
+    settle = time.monotonic() + 0.5
+    while time.monotonic() < settle:
+        executor.spin_once(timeout_sec=0.05)
 
 
 def _ping_client(context, executor, n: int, warmup: int = 200, timeout: float = 60.0) -> Dict:
@@ -96,7 +118,7 @@ def _ping_client(context, executor, n: int, warmup: int = 200, timeout: float = 
     from triflex_agents.agent_node import LINK_QOS
     node = rclpy.create_node('bench_ping', context=context)
     pub = node.create_publisher(JointState, 'bench/ping', LINK_QOS)
-    ping, _ = _ping_messages()
+    ping = _measurement_message()
     rts: List[float] = []
     state = {'k': 0, 'sent': 0.0}
 
@@ -115,12 +137,8 @@ def _ping_client(context, executor, n: int, warmup: int = 200, timeout: float = 
     node.create_subscription(TwistStamped, 'bench/pong', on_pong, LINK_QOS)
     executor.add_node(node)
     deadline = time.monotonic() + timeout
-    while (pub.get_subscription_count() == 0 or node.count_publishers('bench/pong') == 0) \
-            and time.monotonic() < deadline:
-        executor.spin_once(timeout_sec=0.05)
-    t_wait = time.monotonic() + 0.5          # let both sides finish matching
-    while time.monotonic() < t_wait:
-        executor.spin_once(timeout_sec=0.05)
+    _wait_matched(executor, lambda: pub.get_subscription_count() > 0 and node.count_publishers('bench/pong') > 0,
+                  deadline)
     send()
     t0 = time.perf_counter()
     while len(rts) < n + warmup and time.monotonic() < deadline:
@@ -162,9 +180,7 @@ def pingpong_two_processes(kind: str, n: int) -> Dict:
     from triflex_agents.domain import free_domain_id
     from triflex_agents.runner import make_executor
     domain = free_domain_id()
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), TRIFLEX_EXECUTOR=kind)
-    server = subprocess.Popen([sys.executable, '-m', 'triflex_sim.benchmark', 'pong'], env=env,
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    server = _spawn_helper(['pong'], domain, kind)
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain)
     try:
@@ -216,20 +232,7 @@ def stop_processes(procs) -> None:
 
 def _skeleton_agent(context, i: int):
     """A bare agent i: answers each measurement with a command carrying its stamp."""
-    import rclpy
-    from geometry_msgs.msg import TwistStamped
-    from sensor_msgs.msg import JointState
-
-    from triflex_agents.agent_node import LINK_QOS
-    agent = rclpy.create_node(f'skel_agent{i}', context=context)
-    pub = agent.create_publisher(TwistStamped, f'agent{i}/cmd_vel', LINK_QOS)
-    cmd = TwistStamped()
-
-    def answer(msg):
-        cmd.header.stamp = msg.header.stamp
-        pub.publish(cmd)
-    agent.create_subscription(JointState, f'agent{i}/range_bearing', answer, LINK_QOS)
-    return agent
+    return _answering_node(context, f'skel_agent{i}', f'agent{i}/range_bearing', f'agent{i}/cmd_vel')
 
 
 def _skeleton_monitor(context, state=None):
@@ -281,9 +284,7 @@ def skeleton(steps: int, kind: str = 'events', processes: bool = False, timeout:
     domain = free_domain_id()
     children = []
     if processes:
-        env = dict(os.environ, ROS_DOMAIN_ID=str(domain), TRIFLEX_EXECUTOR=kind)
-        children = [subprocess.Popen([sys.executable, '-m', 'triflex_sim.benchmark', 'skeleton', role], env=env,
-                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        children = [_spawn_helper(['skeleton', role], domain, kind)
                     for role in ('agent1', 'agent2', 'agent3', 'monitor')]
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain)
@@ -294,8 +295,8 @@ def skeleton(steps: int, kind: str = 'events', processes: bool = False, timeout:
         nodes.append(sim)
         meas = []
         for i in (1, 2, 3):
-            msg, _ = _ping_messages()
-            meas.append((sim.create_publisher(JointState, f'agent{i}/range_bearing', LINK_QOS), msg))
+            meas.append((sim.create_publisher(JointState, f'agent{i}/range_bearing', LINK_QOS),
+                         _measurement_message()))
         truth_pub = sim.create_publisher(PoseArray, 'ground_truth', TRUTH_QOS)
         truth = PoseArray(poses=[Pose(), Pose(), Pose()])
         state = {'k': 0, 'got': 0, 'seen': steps if processes else 0}
@@ -321,13 +322,10 @@ def skeleton(steps: int, kind: str = 'events', processes: bool = False, timeout:
         for n in nodes:
             ex.add_node(n)
         deadline = time.monotonic() + timeout
-        while (truth_pub.get_subscription_count() == 0 or any(p.get_subscription_count() == 0 for p, _ in meas)
-               or any(sim.count_publishers(f'agent{i}/cmd_vel') == 0 for i in (1, 2, 3))) \
-                and time.monotonic() < deadline:
-            ex.spin_once(timeout_sec=0.05)
-        t_wait = time.monotonic() + 0.5
-        while time.monotonic() < t_wait:
-            ex.spin_once(timeout_sec=0.05)
+        _wait_matched(ex, lambda: (truth_pub.get_subscription_count() > 0
+                                   and all(p.get_subscription_count() > 0 for p, _ in meas)
+                                   and all(sim.count_publishers(f'agent{i}/cmd_vel') > 0 for i in (1, 2, 3))),
+                      deadline)
         t0 = time.perf_counter()
         publish_step()
         while (state['got'] < 3 or state['k'] < steps or state['seen'] < steps) and time.monotonic() < deadline:
@@ -367,7 +365,8 @@ def _bench_scenario(tmp: str, steps: int, mode: str = 'lockstep', rate: float = 
 
 def lockstep_one_process(steps: int, formations: int = 1, kind: str = 'events') -> Dict:
     """Steps per second of ``formations`` complete formations in one process
-    (each in its own namespace, one executor)."""
+    (each in its own namespace, one executor); ``steps`` and the cost per
+    step count the steps of every formation, so they are per formation-step."""
     import rclpy
     from rclpy.context import Context
     from rclpy.parameter import Parameter
@@ -411,8 +410,7 @@ def lockstep_one_process(steps: int, formations: int = 1, kind: str = 'events') 
         total = sum(s.step for s in sims) - s0
         ex.shutdown(timeout_sec=1.0)
         return {'formations': formations, 'executor': kind, 'steps': total, 'wall_s': wall,
-                'steps_per_s': total / wall, 'us_per_step': wall / total * 1e6,
-                'us_per_formation_step': wall / total * 1e6}
+                'steps_per_s': total / wall, 'us_per_step': wall / total * 1e6}
     finally:
         for n in nodes:
             n.destroy_node()
@@ -560,7 +558,6 @@ def reference_and_batch(n_batch: int = 10000, horizon: float = 100.0, n_ivp: int
         'batch_n': n_batch, 'batch_formation_steps_per_s': n_batch * steps / batch_wall,
         'batch_s_per_formation': batch_wall / n_batch,
         'ivp_n': n_ivp, 'ivp': ivp,
-        'ivp_s_per_formation': ivp['default']['s_per_formation'] if ivp else math.nan,
         'batch_speedup_vs_ivp': ivp['default']['batch_speedup'] if ivp else math.nan,
     }
 
@@ -664,17 +661,17 @@ def run_all(args) -> Dict:
     # Each measurement below runs ``repeats`` times, each time right after a
     # fresh round trip of the same kind (EventsExecutor, the fastest above);
     # the round with the median ratio is reported, with the spread.
-    def rounds(label, measure, base_fn, per='us_per_step'):
+    def rounds(label, measure, base_fn):
         got = []
         for _ in range(args.repeats):
             base = base_fn('events', args.round_trips)['latency_us']['mean']
             r = measure()
-            got.append((r[per] / base, base, r))
+            got.append((r['us_per_step'] / base, base, r))
         got.sort(key=lambda g: g[0])
         ratio, base, r = got[len(got) // 2]
         r.update(round_trips_per_step=ratio, baseline_us=base,
-                 ratios=[g[0] for g in got], us_all=[g[2][per] for g in got])
-        log(f'[bench] {label}: {r[per]:7.1f} us = {ratio:.2f} x a {base:.1f} us round trip '
+                 ratios=[g[0] for g in got], us_all=[g[2]['us_per_step'] for g in got])
+        log(f'[bench] {label}: {r["us_per_step"]:7.1f} us = {ratio:.2f} x a {base:.1f} us round trip '
             f'(median of {len(got)}; ratios {min(r["ratios"]):.2f} to {max(r["ratios"]):.2f})')
         return r
 
@@ -721,11 +718,9 @@ def run_all(args) -> Dict:
 
     res['scale'] = {}
     for n in ((1, 4, 16) if on('scale') else ()):
-        r = rounds(f'{n:2d} formations in one graph, per formation-step',
-                   lambda: lockstep_one_process(max(args.steps // n, 500), n, 'events'), pingpong_one_process,
-                   per='us_per_formation_step')
-        r['round_trips_per_formation_step'] = r['round_trips_per_step']
-        res['scale'][str(n)] = r
+        res['scale'][str(n)] = rounds(f'{n:2d} formations in one graph, per formation-step',
+                                      lambda: lockstep_one_process(max(args.steps // n, 500), n, 'events'),
+                                      pingpong_one_process)
 
     if args.before:
         r = before_and_after(args.before, args.steps, args.round_trips, args.batch_n)
@@ -778,8 +773,8 @@ def markdown(res: Dict) -> str:
                      f' ms per formation | solve_ivp loop ({name} tolerances, {v["rhs_evaluations"]:.0f} evaluations)'
                      f' {v["s_per_formation"] * 1e3:.1f} ms per formation | {v["batch_speedup"]:.0f} x faster |')
     for n, r in res['scale'].items():
-        lines.append(f'| {n} formations in one graph | {r["us_per_formation_step"]:.0f} us per formation-step | '
-                     f'{r["baseline_us"]:.0f} us round trip | {r["round_trips_per_formation_step"]:.2f} round trips'
+        lines.append(f'| {n} formations in one graph | {r["us_per_step"]:.0f} us per formation-step | '
+                     f'{r["baseline_us"]:.0f} us round trip | {r["round_trips_per_step"]:.2f} round trips'
                      f'{spread(r)} |')
     if 'memory' in res:
         m = res['memory']

@@ -30,6 +30,7 @@ METRIC_NAMES = ('e1', 'e2', 'd3', 'e3', 'angle_deg', 'speed')
 #: Columns of the monitor's CSV file.
 COLUMNS = ('t', 'x1', 'y1', 'x2', 'y2', 'x3', 'y3') + METRIC_NAMES
 
+
 def third_side(d1: float, d2: float, theta_deg: float) -> float:
     """Desired ``|z3|`` for link lengths d1, d2 (m) and angle theta (deg).
 
@@ -39,15 +40,18 @@ def third_side(d1: float, d2: float, theta_deg: float) -> float:
     th = math.radians(theta_deg)
     return math.sqrt(max(d1 * d1 + d2 * d2 + 2.0 * d1 * d2 * math.cos(th), 0.0))
 
+
 def inter_angle_deg(z1, z2) -> float:
     """Signed angle from z1 to z2, degrees in (-180, 180]."""
     cross = z1[0] * z2[1] - z1[1] * z2[0]
     dot = z1[0] * z2[0] + z1[1] * z2[1]
     return math.degrees(math.atan2(cross, dot))
 
+
 def angle_difference_deg(a: float, b: float) -> float:
     """``a - b`` wrapped to [-180, 180] degrees."""
     return math.remainder(a - b, 360.0)
+
 
 def formation_metrics(positions, d1: float, d2: float, d3_target: float = math.nan,
                       speed: float = math.nan) -> Dict[str, float]:
@@ -67,6 +71,7 @@ def formation_metrics(positions, d1: float, d2: float, d3_target: float = math.n
         'angle_deg': inter_angle_deg(z1, z2),
         'speed': speed,
     }
+
 
 @dataclass
 class ConvergenceTracker:

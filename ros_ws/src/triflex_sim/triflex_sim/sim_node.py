@@ -254,8 +254,8 @@ class SimulatorNode(CheckedNode):
         self._truth_pub.publish(truth)
 
     def _publish_step(self) -> None:
-        """Publish clock, ground truth and the measurements due at this step;
-        in lockstep, note which agents are awaited."""
+        """Publish the clock, the measurements due at this step and the
+        ground truth; in lockstep, note which agents are awaited."""
         ns = self.stamp_ns
         if self._clock_pub is not None and self.step % self._clock_every == 0:
             ns_to_stamp(ns, self._clock_msg.clock)
@@ -264,9 +264,14 @@ class SimulatorNode(CheckedNode):
         # not depend on its losses.
         self._history.append((ns, self.world.measure()))
         self._awaiting = {}
-        if len(self._history) <= self._delay:
-            self._publish_truth()
-            return                              # nothing has arrived yet
+        if len(self._history) > self._delay:    # else nothing has arrived yet
+            self._publish_measurements()
+        # The ground truth goes last: the agents' measurements are the
+        # critical path, the monitor only records.
+        self._publish_truth()
+
+    def _publish_measurements(self) -> None:
+        """Send each agent the oldest measurements in the delay line (unless lost)."""
         src_ns, measurements = self._history[0]
         if self._step_times is not None:
             now = time.perf_counter()
@@ -282,9 +287,6 @@ class SimulatorNode(CheckedNode):
             encode_range_bearing(msg, measurements[i])
             pub.publish(msg)
             self._awaiting[i] = src_ns
-        # The ground truth goes last: the agents' measurements are the
-        # critical path, the monitor only records.
-        self._publish_truth()
         self._last_progress = time.monotonic()
 
     def _integrate(self, commands) -> bool:
