@@ -162,6 +162,16 @@ class MonitorNode(CheckedNode):
             speed = math.hypot(cx - self._prev[1], cy - self._prev[2]) / dt
         self._prev = (t_ns, cx, cy)
         m = formation_metrics(xy, self.d1, self.d2, self.d3_target, speed)
+        values = [m[k] for k in METRIC_NAMES]
+        # The sample is recorded (CSV row, count, latest values) before it is
+        # published: a publish that fails while the process shuts down must
+        # not leave a sample counted in the summary but missing from the CSV.
+        if self._csv is not None:
+            row = (t, *xy[0], *xy[1], *xy[2], *values)
+            # One write per row, straight to the file: a row is on disk (and whole)
+            # before the next sample is handled.
+            self._csv.write(','.join(map(repr, row)) + '\n')
+            self._csv.flush()
         self.samples += 1
         self._wall_last = time.monotonic()
         if self._wall_first is None:
@@ -169,16 +179,9 @@ class MonitorNode(CheckedNode):
         self.last = dict(m, t=t)
         self.last_positions = xy
 
-        values = [m[k] for k in METRIC_NAMES]
         if self._pub.get_subscription_count() > 0:     # nobody listening: skip the serialisation
             self._msg.header.stamp = msg.header.stamp
             self._pub.publish(fill_named(self._msg, METRIC_NAMES, values))
-        if self._csv is not None:
-            row = (t, *xy[0], *xy[1], *xy[2], *values)
-            # One write per row, straight to the file: a row is on disk (and whole)
-            # before the next sample is handled.
-            self._csv.write(','.join(map(repr, row)) + '\n')
-            self._csv.flush()
 
         if self.params['log_period'] > 0 and t >= self._next_log:
             self._next_log = t + self.params['log_period']
