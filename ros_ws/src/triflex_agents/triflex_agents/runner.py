@@ -4,16 +4,25 @@ Follows the shape of ros2/demos ``demo_nodes_py``: init, build the node,
 spin, and on Ctrl-C or an external shutdown (SIGTERM) destroy the node and
 shut down.  A node refused at start-up (a bad parameter) logs why and the
 process exits with status 2 instead of a traceback.
+
+Ctrl-C (SIGINT) stops the spin loop between two callbacks rather than as a
+``KeyboardInterrupt`` raised wherever the node happens to be: a callback
+always runs to its end, so what it records (the monitor's CSV row and its
+sample count, say) is never left half done.  SIGTERM keeps rclpy's own
+handling (``ExternalShutdownException``).
 """
 
 from __future__ import annotations
 
 import os
+import signal
+import threading
 from typing import Callable, Optional
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
 from triflex_agents.control import ParameterError
@@ -40,15 +49,17 @@ def make_executor(context=None, kind: Optional[str] = None):
     return SingleThreadedExecutor(context=context)
 
 
-def spin(executor, until: Optional[Future] = None, poll: float = 0.1) -> None:
-    """Spin ``executor`` until its context shuts down or ``until`` is done.
+def spin(executor, until: Optional[Future] = None, poll: float = 0.1,
+         stop: Optional[threading.Event] = None) -> None:
+    """Spin ``executor`` until its context shuts down, ``until`` is done or
+    ``stop`` is set (checked between callbacks, at least every ``poll`` s).
 
     Driven by ``spin_once`` in a loop, which also works for the
     EventsExecutor (whose ``spin()`` has been seen to hang with the PyPI
     wheels).
     """
     context = executor.context
-    while context.ok() and (until is None or not until.done()):
+    while context.ok() and (until is None or not until.done()) and (stop is None or not stop.is_set()):
         executor.spin_once(timeout_sec=poll)
 
 
@@ -58,7 +69,9 @@ def run_node(factory: Callable[[], Node], args=None) -> int:
     A node may expose ``finished`` (an rclpy Future): the process then ends
     when it completes.
     """
-    rclpy.init(args=args)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.SIGTERM)
+    interrupted = threading.Event()
+    previous = signal.signal(signal.SIGINT, lambda *_: interrupted.set())
     node = None
     executor = None
     try:
@@ -69,7 +82,7 @@ def run_node(factory: Callable[[], Node], args=None) -> int:
             return 2
         executor = make_executor()
         executor.add_node(node)
-        spin(executor, getattr(node, 'finished', None))
+        spin(executor, getattr(node, 'finished', None), stop=interrupted)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
@@ -78,5 +91,6 @@ def run_node(factory: Callable[[], Node], args=None) -> int:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+        signal.signal(signal.SIGINT, previous)
     return 0
 
