@@ -14,7 +14,8 @@ from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from sensor_msgs.msg import JointState
 
-from triflex_agents.agent_node import LINK_QOS, AgentNode
+from triflex_agents.agent_node import AgentNode
+from triflex_agents.interface import LINK_QOS
 from triflex_agents.control import FormationGains
 from triflex_agents.messages import encode_range_bearing, ns_to_stamp
 from triflex_agents.runner import make_executor

@@ -21,10 +21,15 @@ pytestmark = pytest.mark.timeout(120)
 def test_agent_parameters_have_units_and_ranges(ros_context):
     node = AgentNode('agent2', context=ros_context, parameter_overrides=[Parameter('agent_id', value=2)])
     try:
+        # open ends as the next double inside: the descriptor's range is exactly the set
+        # of values the node (and FormationGains) accept, (-180, 180) deg and (0, 1e4] m
         d = node.describe_parameter('theta_deg')
-        assert '[deg]' in d.description and d.floating_point_range[0].from_value == -180.0
+        assert '[deg]' in d.description
+        assert d.floating_point_range[0].from_value == math.nextafter(-180.0, 0.0)
+        assert d.floating_point_range[0].to_value == math.nextafter(180.0, 0.0)
         d = node.describe_parameter('d1')
         assert '[m]' in d.description and d.floating_point_range[0].to_value == 1e4
+        assert d.floating_point_range[0].from_value == math.nextafter(0.0, 1.0)
         assert node.describe_parameter('agent_id').read_only
         assert 'triangle' in node.describe_parameter('law').additional_constraints
     finally:

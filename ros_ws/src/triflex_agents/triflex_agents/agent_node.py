@@ -23,54 +23,23 @@ agent_id:=2 ...``.
 
 from __future__ import annotations
 
-import math
 from collections import Counter
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import TwistStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
-from triflex_agents.control import (LAWS, MAX_DISTANCE, MAX_GAIN, NEIGHBOURS, FormationGains,
-                                    MeasurementError, ParameterError, agent_command)
-from triflex_agents.messages import decode_range_bearing, frame_name, stamp_to_ns
-from triflex_agents.params import CheckedNode, ParamSpec, StartupError, declare
+from triflex_agents.control import NEIGHBOURS, MeasurementError, ParameterError, agent_command
+from triflex_agents.interface import (DIAGNOSTICS, DIAGNOSTICS_QOS, LINK_QOS, cmd_vel_topic,
+                                      frame_name, range_bearing_topic)
+from triflex_agents.messages import decode_range_bearing, stamp_to_ns
+from triflex_agents.params import CheckedNode, StartupError, declare
 from triflex_agents.runner import run_node
+from triflex_agents.specs import AGENT_SPECS, GAIN_NAMES, gains_from
 
-__all__ = ['AgentNode', 'AGENT_PARAMS', 'main']
-
-#: QoS of measurements and commands: reliable, so lockstep never loses a step.
-LINK_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-
-AGENT_PARAMS = (
-    ParamSpec('agent_id', 1, '', 'Which agent this node is: 1, 2 or 3', bounds=(1, 3), read_only=True),
-    ParamSpec('d1', 30.0, 'm', 'Desired length of link z1 = p1 - p2, > 0', bounds=(0.0, MAX_DISTANCE)),
-    ParamSpec('d2', 10.0, 'm', 'Desired length of link z2 = p2 - p3, > 0', bounds=(0.0, MAX_DISTANCE)),
-    ParamSpec('law', 'triangle', '', "Agent 2's law: flexible (eq. 3flex), biased (eq. 3flexmu), "
-              'triangle (eq. 3flexW3); agents 1 and 3 always run eq. 3flex', choices=LAWS),
-    ParamSpec('c', 1.0, 'm/s', 'Gain c of the triangle law', bounds=(-MAX_GAIN, MAX_GAIN)),
-    ParamSpec('mu1', 0.0, 'm/s', 'Bias mu1 of the biased law', bounds=(-MAX_GAIN, MAX_GAIN)),
-    ParamSpec('mu2', 0.0, 'm/s', 'Bias mu2 of the biased law', bounds=(-MAX_GAIN, MAX_GAIN)),
-    ParamSpec('theta_deg', 60.0, 'deg', 'Desired signed angle from z1 to z2 (triangle law), '
-              'open interval (-180, 180)', bounds=(-180.0, 180.0)),
-    ParamSpec('watchdog_timeout', 1.0, 's', 'Command zero velocity when the newest measurement is '
-              'older than this (node clock); 0 disables', bounds=(0.0, 3600.0), read_only=True),
-    ParamSpec('max_age', 1.0, 's', 'Drop a measurement stamped more than this before now; 0 disables',
-              bounds=(0.0, 3600.0), read_only=True),
-    ParamSpec('max_future', 0.5, 's', 'Drop a measurement stamped more than this after now; 0 disables',
-              bounds=(0.0, 3600.0), read_only=True),
-)
-
-_GAIN_NAMES = ('d1', 'd2', 'law', 'c', 'mu1', 'mu2', 'theta_deg')
-
-
-def gains_from(values) -> FormationGains:
-    """FormationGains from parameter values (theta in degrees)."""
-    return FormationGains(d1=values['d1'], d2=values['d2'], law=values['law'], c=values['c'],
-                          mu1=values['mu1'], mu2=values['mu2'],
-                          theta=math.radians(values['theta_deg']))
+__all__ = ['AgentNode', 'main']
 
 
 class AgentNode(CheckedNode):
@@ -90,13 +59,13 @@ class AgentNode(CheckedNode):
 
     def __init__(self, node_name: str = 'agent', **kwargs):
         super().__init__(node_name, **kwargs)
-        values = declare(self, AGENT_PARAMS)
+        values = declare(self, AGENT_SPECS)
         self.agent_id = int(values['agent_id'])
         try:
             self.gains = gains_from(values)
         except ParameterError as exc:
             raise StartupError(str(exc)) from None
-        self._values = {k: values[k] for k in _GAIN_NAMES}
+        self._values = {k: values[k] for k in GAIN_NAMES}
         self.add_on_set_parameters_callback(self._check_gains)
         self.add_post_set_parameters_callback(self._apply_gains)
 
@@ -111,11 +80,10 @@ class AgentNode(CheckedNode):
         self._last_fresh_ns = None              # node-clock time of the newest usable measurement
         self._frame = frame_name(self.agent_id)
         self._neighbours = list(NEIGHBOURS[self.agent_id])
-        prefix = f'agent{self.agent_id}'
-        self._pub = self.create_publisher(TwistStamped, f'{prefix}/cmd_vel', LINK_QOS)
+        self._pub = self.create_publisher(TwistStamped, cmd_vel_topic(self.agent_id), LINK_QOS)
         self._sub = self.create_subscription(
-            JointState, f'{prefix}/range_bearing', self._on_measurement, LINK_QOS)
-        self._diag_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
+            JointState, range_bearing_topic(self.agent_id), self._on_measurement, LINK_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAGNOSTICS_QOS)
         self._cmd = TwistStamped()
         self._cmd.header.frame_id = self._frame
         if self._watchdog_timeout > 0:

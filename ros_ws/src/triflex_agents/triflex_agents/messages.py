@@ -23,16 +23,12 @@ from typing import Dict, Iterable, Mapping, Tuple
 from sensor_msgs.msg import JointState
 
 from triflex_agents.control import MeasurementError
+from triflex_agents.interface import RANGE_SUFFIX, parse_channel, range_bearing_names
 
 __all__ = [
-    'range_bearing_names', 'encode_range_bearing', 'decode_range_bearing', 'named_values', 'fill_named',
-    'stamp_to_ns', 'ns_to_stamp', 'frame_name',
+    'encode_range_bearing', 'decode_range_bearing', 'named_values', 'fill_named',
+    'stamp_to_ns', 'ns_to_stamp',
 ]
-
-
-def frame_name(agent_id: int) -> str:
-    """The frame id of an agent's local frame."""
-    return f'agent{agent_id}'
 
 
 def stamp_to_ns(stamp) -> int:
@@ -61,11 +57,6 @@ def named_values(msg: JointState) -> Dict[str, float]:
     if len(out) != len(msg.name):
         raise MeasurementError(f'repeated channel names: {list(msg.name)}')
     return out
-
-
-def range_bearing_names(neighbours: Iterable[int]):
-    """Channel names of a measurement message for these neighbours, in order."""
-    return [name for j in neighbours for name in (f'agent{j}/range_m', f'agent{j}/bearing_rad')]
 
 
 _NAMES = {}
@@ -122,12 +113,13 @@ def decode_range_bearing(msg: JointState, expected=None) -> Mapping[int, Tuple[f
     channels = named_values(msg)
     out: Dict[int, list] = {}
     for name, value in channels.items():
-        head, _, kind = name.partition('/')
-        if not head.startswith('agent') or not head[5:].isdigit() or kind not in ('range_m', 'bearing_rad'):
+        channel = parse_channel(name)
+        if channel is None:
             raise MeasurementError(f'unknown channel {name!r}')
         if not math.isfinite(value):
             raise MeasurementError(f'non-finite value {value!r} in {name!r}', 'non-finite')
-        out.setdefault(int(head[5:]), [None, None])[0 if kind == 'range_m' else 1] = value
+        j, kind = channel
+        out.setdefault(j, [None, None])[0 if kind == RANGE_SUFFIX else 1] = value
     result = {}
     for j, (rng, bearing) in out.items():
         if rng is None or bearing is None:

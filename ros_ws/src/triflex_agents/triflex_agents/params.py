@@ -1,8 +1,10 @@
 """Declaring ROS parameters with units, ranges and clear refusals.
 
-Shared by every triflex node.  Each parameter is described once by a
-:class:`ParamSpec`; :func:`declare` turns it into a ``ParameterDescriptor``
-(unit in the description, numeric range, allowed choices) and declares it.
+Shared by every triflex node.  Each parameter is described once, as plain data, by a
+:class:`~triflex_agents.specs.ParamSpec`; :func:`declare` turns it into a
+``ParameterDescriptor`` (unit in the description, numeric range, allowed choices,
+read-only) and declares it, and every refusal (at start-up, by ``set_parameters``) comes
+from the spec's own :meth:`~triflex_agents.specs.ParamSpec.check`.
 An integer given for a floating-point parameter (``-p d1:=30`` or
 ``ros2 param set /agent2 theta_deg 90``) is taken as that number of the
 parameter's unit rather than refused for its type.
@@ -10,9 +12,7 @@ parameter's unit rather than refused for its type.
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
-from typing import Any, Dict, Optional, Sequence, Tuple
+from typing import Any, Dict, Optional, Sequence
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
@@ -20,127 +20,63 @@ from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValu
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-__all__ = ['ParamSpec', 'StartupError', 'CheckedNode', 'declare', 'check_value']
+from triflex_agents.specs import ParamSpec, coerce
+
+__all__ = ['StartupError', 'CheckedNode', 'declare', 'descriptor', 'parameter_type']
 
 
 class StartupError(ValueError):
     """A node cannot start: a parameter is refused.  The message says why."""
 
 
-@dataclass(frozen=True)
-class ParamSpec:
-    """One parameter: default, unit, meaning and allowed values.
-
-    Parameters
-    ----------
-    name : str
-        Parameter name.
-    default : bool, int, float, str or list
-        Default value; its type is the parameter's type.
-    unit : str
-        Unit, shown in the descriptor ('' for none).
-    description : str
-        What it means.
-    bounds : tuple, optional
-        Inclusive ``(low, high)`` range for a number, or for every element
-        of a number array.
-    choices : tuple of str, optional
-        Allowed values of a string.
-    length : int, optional
-        Required length of an array.
-    read_only : bool
-        Whether it may change after start-up.
-    allow_nan : bool
-        Whether NaN is accepted, meaning "not set".
-    """
-
-    name: str
-    default: Any
-    unit: str
-    description: str
-    bounds: Optional[Tuple[float, float]] = None
-    choices: Optional[Tuple[str, ...]] = None
-    length: Optional[int] = None
-    read_only: bool = False
-    allow_nan: bool = False
-
-    @property
-    def type(self) -> Parameter.Type:
-        return Parameter.Type.from_parameter_value(self.default)
-
-    def range_text(self) -> str:
-        parts = []
-        if self.bounds is not None:
-            parts.append(f'[{self.bounds[0]:g}, {self.bounds[1]:g}]' + (f' {self.unit}' if self.unit else ''))
-        if self.choices is not None:
-            parts.append('one of ' + ', '.join(self.choices))
-        if self.allow_nan:
-            parts.append('or nan for none')
-        if self.length is not None:
-            parts.append(f'{self.length} values')
-        return '; '.join(parts) if parts else 'any'
-
-    def descriptor(self) -> ParameterDescriptor:
-        unit = f' [{self.unit}]' if self.unit else ''
-        d = ParameterDescriptor(
-            name=self.name,
-            type=self.type.value,
-            description=f'{self.description}{unit}',
-            additional_constraints=f'allowed: {self.range_text()}',
-            read_only=self.read_only,
-        )
-        if self.bounds is not None and self.type == Parameter.Type.DOUBLE and not self.allow_nan:
-            d.floating_point_range = [FloatingPointRange(
-                from_value=float(self.bounds[0]), to_value=float(self.bounds[1]), step=0.0)]
-        elif self.bounds is not None and self.type == Parameter.Type.INTEGER:
-            d.integer_range = [IntegerRange(
-                from_value=int(self.bounds[0]), to_value=int(self.bounds[1]), step=1)]
-        return d
+_TYPES = {
+    'bool': Parameter.Type.BOOL, 'integer': Parameter.Type.INTEGER,
+    'double': Parameter.Type.DOUBLE, 'string': Parameter.Type.STRING,
+    'bool_array': Parameter.Type.BOOL_ARRAY, 'integer_array': Parameter.Type.INTEGER_ARRAY,
+    'double_array': Parameter.Type.DOUBLE_ARRAY, 'string_array': Parameter.Type.STRING_ARRAY,
+}
 
 
-def check_value(spec: ParamSpec, value) -> Optional[str]:
-    """Why ``value`` is refused for ``spec``, or None if it is accepted."""
-    where = f'parameter {spec.name!r}'
-    values = value if isinstance(value, (list, tuple)) else [value]
-    if spec.length is not None and len(values) != spec.length:
-        return f'{where} needs {spec.length} values, got {len(values)}'
-    if spec.choices is not None and value not in spec.choices:
-        return f'{where} must be one of {", ".join(spec.choices)}, got {value!r}'
-    if spec.type in (Parameter.Type.DOUBLE, Parameter.Type.DOUBLE_ARRAY,
-                     Parameter.Type.INTEGER, Parameter.Type.INTEGER_ARRAY):
-        for v in values:
-            if isinstance(v, bool) or not isinstance(v, (int, float)):
-                return f'{where} must be a number, got {v!r}'
-            if spec.allow_nan and isinstance(v, float) and math.isnan(v):
-                continue
-            if not math.isfinite(v):
-                return f'{where} must be finite, got {v!r}'
-            if spec.bounds is not None and not spec.bounds[0] <= v <= spec.bounds[1]:
-                return f'{where} must be in {spec.range_text()}, got {v!r}'
-    return None
+def parameter_type(spec: ParamSpec) -> Parameter.Type:
+    """The rclpy type of a spec's parameter."""
+    return _TYPES[spec.type_name]
+
+
+def descriptor(spec: ParamSpec) -> ParameterDescriptor:
+    """The ``ParameterDescriptor`` of a spec: unit in the description, the allowed values
+    in ``additional_constraints``, the numeric range (an open end as the next double
+    inside, so the range is exactly the spec's) and ``read_only``."""
+    unit = f' [{spec.unit}]' if spec.unit else ''
+    ptype = parameter_type(spec)
+    d = ParameterDescriptor(
+        name=spec.name,
+        type=ptype.value,
+        description=f'{spec.description}{unit}',
+        additional_constraints=f'allowed: {spec.range_text()}',
+        read_only=spec.read_only,
+    )
+    bounds = spec.closed_bounds()
+    if bounds is not None and ptype == Parameter.Type.DOUBLE and not spec.allow_nan:
+        d.floating_point_range = [FloatingPointRange(
+            from_value=bounds[0], to_value=bounds[1], step=0.0)]
+    elif bounds is not None and ptype == Parameter.Type.INTEGER:
+        d.integer_range = [IntegerRange(
+            from_value=int(bounds[0]), to_value=int(bounds[1]), step=1)]
+    return d
 
 
 def _coerce(spec: ParamSpec, param: Parameter) -> Parameter:
     """Integers given for a floating-point parameter become floats."""
-    if spec.type == Parameter.Type.DOUBLE and param.type_ == Parameter.Type.INTEGER:
-        return Parameter(param.name, Parameter.Type.DOUBLE, float(param.value))
-    if spec.type == Parameter.Type.DOUBLE_ARRAY and param.type_ == Parameter.Type.INTEGER_ARRAY:
-        return Parameter(param.name, Parameter.Type.DOUBLE_ARRAY, [float(v) for v in param.value])
-    return param
-
-
-_TYPE_NAMES = {
-    Parameter.Type.BOOL: 'a bool', Parameter.Type.INTEGER: 'an integer',
-    Parameter.Type.DOUBLE: 'a number', Parameter.Type.STRING: 'a string',
-    Parameter.Type.DOUBLE_ARRAY: 'a list of numbers', Parameter.Type.INTEGER_ARRAY: 'a list of integers',
-    Parameter.Type.BOOL_ARRAY: 'a list of bools', Parameter.Type.STRING_ARRAY: 'a list of strings',
-}
+    value = coerce(spec, param.value)
+    if value is param.value:
+        return param
+    return Parameter(param.name, parameter_type(spec), value)
 
 
 class CheckedNode(Node):
-    """A Node whose ``set_parameters`` refuse a value of the wrong type with
-    a reason that names the parameter and the allowed values (rclpy's own
-    refusal names neither).  Used with :func:`declare`."""
+    """A Node whose ``set_parameters`` refuse a value its spec refuses, a value of the
+    wrong type included, with a reason that names the parameter and the allowed values
+    (rclpy's own refusal of a wrong type names neither).  Used with :func:`declare`."""
 
     def _type_refusal(self, params) -> Optional[str]:
         specs = getattr(self, '_triflex_specs', {})
@@ -148,9 +84,9 @@ class CheckedNode(Node):
             spec = specs.get(p.name)
             if spec is None or p.type_ == Parameter.Type.NOT_SET:
                 continue
-            if _coerce(spec, p).type_ != spec.type:
-                return (f'parameter {p.name!r} must be {_TYPE_NAMES.get(spec.type, spec.type.name)}, '
-                        f'got {p.value!r}; allowed: {spec.range_text()}')
+            reason = spec.check(p.value)
+            if reason is not None:
+                return reason
         return None
 
     def set_parameters(self, parameter_list):
@@ -192,11 +128,11 @@ def declare(node, specs: Sequence[ParamSpec]) -> Dict[str, Any]:
     values = {}
     for spec in specs:
         try:
-            param = node.declare_parameter(spec.name, spec.default, spec.descriptor())
+            param = node.declare_parameter(spec.name, spec.default, descriptor(spec))
         except (InvalidParameterTypeException, InvalidParameterValueException) as exc:
             raise StartupError(
                 f'parameter {spec.name!r} refused ({exc}); allowed: {spec.range_text()}') from None
-        reason = check_value(spec, param.value)
+        reason = spec.check(param.value)
         if reason is not None:
             raise StartupError(reason)
         values[spec.name] = param.value
@@ -209,7 +145,7 @@ def declare(node, specs: Sequence[ParamSpec]) -> Dict[str, Any]:
             spec = by_name.get(p.name)
             if spec is None:
                 continue
-            reason = check_value(spec, p.value)
+            reason = spec.check(p.value)
             if reason is not None:
                 return SetParametersResult(successful=False, reason=reason)
         return SetParametersResult(successful=True)

@@ -76,7 +76,7 @@ def _answering_node(context, name: str, listen: str, answer_on: str):
     from geometry_msgs.msg import TwistStamped
     from sensor_msgs.msg import JointState
 
-    from triflex_agents.agent_node import LINK_QOS
+    from triflex_agents.interface import LINK_QOS
     node = rclpy.create_node(name, context=context)
     pub = node.create_publisher(TwistStamped, answer_on, LINK_QOS)
     reply = TwistStamped()
@@ -115,7 +115,7 @@ def _ping_client(context, executor, n: int, warmup: int = 200, timeout: float = 
     from geometry_msgs.msg import TwistStamped
     from sensor_msgs.msg import JointState
 
-    from triflex_agents.agent_node import LINK_QOS
+    from triflex_agents.interface import LINK_QOS
     node = rclpy.create_node('bench_ping', context=context)
     pub = node.create_publisher(JointState, 'bench/ping', LINK_QOS)
     ping = _measurement_message()
@@ -240,7 +240,7 @@ def _skeleton_monitor(context, state=None):
     import rclpy
     from geometry_msgs.msg import PoseArray
 
-    from triflex_sim.sim_node import TRUTH_QOS
+    from triflex_agents.interface import TRUTH_QOS
     mon = rclpy.create_node('skel_monitor', context=context)
     state = {} if state is None else state
     state.setdefault('seen', 0)
@@ -277,10 +277,10 @@ def skeleton(steps: int, kind: str = 'events', processes: bool = False, timeout:
     from rclpy.context import Context
     from sensor_msgs.msg import JointState
 
-    from triflex_agents.agent_node import LINK_QOS
+    from triflex_agents.interface import LINK_QOS
     from triflex_agents.domain import free_domain_id
     from triflex_agents.runner import make_executor
-    from triflex_sim.sim_node import TRUTH_QOS
+    from triflex_agents.interface import TRUTH_QOS
     domain = free_domain_id()
     children = []
     if processes:

@@ -25,44 +25,18 @@ from geometry_msgs.msg import PoseArray
 from rclpy.task import Future
 from sensor_msgs.msg import JointState
 
-from triflex_agents.control import MAX_DISTANCE
+from triflex_agents.interface import (GROUND_TRUTH, METRICS, METRICS_QOS, MONITOR, TRUTH_QOS,
+                                      WORLD_FRAME)
 from triflex_agents.messages import fill_named, stamp_to_ns
-from triflex_agents.params import CheckedNode, ParamSpec, StartupError, declare
+from triflex_agents.params import CheckedNode, declare
 from triflex_agents.runner import run_node
 from triflex_sim.metrics import (COLUMNS, METRIC_NAMES, ConvergenceTracker, formation_metrics,
                                  third_side)
-from triflex_sim.sim_node import TRUTH_QOS
+from triflex_sim.specs import MONITOR_SPECS
 
-__all__ = ['MonitorNode', 'MONITOR_PARAMS', 'open_new_csv', 'main']
+__all__ = ['MonitorNode', 'open_new_csv', 'main']
 
 NAN = float('nan')
-
-MONITOR_PARAMS = (
-    ParamSpec('scenario', '', '', 'Name of the scenario, for the summary'),
-    ParamSpec('d1', 30.0, 'm', 'Desired length of link z1, > 0', bounds=(0.0, MAX_DISTANCE)),
-    ParamSpec('d2', 10.0, 'm', 'Desired length of link z2, > 0', bounds=(0.0, MAX_DISTANCE)),
-    ParamSpec('target_angle_deg', NAN, 'deg', 'Angle from z1 to z2 that defines the third side '
-              'd3 (and e3)', bounds=(-180.0, 180.0), allow_nan=True),
-    ParamSpec('expect_e1', NAN, 'm', 'Expected final e1 for convergence', bounds=(-1e4, 1e4),
-              allow_nan=True),
-    ParamSpec('expect_e2', NAN, 'm', 'Expected final e2 for convergence', bounds=(-1e4, 1e4),
-              allow_nan=True),
-    ParamSpec('expect_angle_deg', NAN, 'deg', 'Expected final inter-angle for convergence',
-              bounds=(-180.0, 180.0), allow_nan=True),
-    ParamSpec('expect_speed', NAN, 'm/s', 'Expected final formation speed for convergence',
-              bounds=(0.0, 1e4), allow_nan=True),
-    ParamSpec('tolerance_m', 0.01, 'm', 'Convergence band of e1 and e2', bounds=(1e-12, 1e4)),
-    ParamSpec('tolerance_angle_deg', 0.1, 'deg', 'Convergence band of the inter-angle',
-              bounds=(1e-12, 180.0)),
-    ParamSpec('tolerance_speed', 0.01, 'm/s', 'Convergence band of the speed', bounds=(1e-12, 1e4)),
-    ParamSpec('hold_time', 2.0, 's', 'How long the errors must stay in band to call it converged',
-              bounds=(0.0, 1e6)),
-    ParamSpec('max_time', 300.0, 's', 'Simulated time after which the run ends unconverged',
-              bounds=(0.0, 1e9)),
-    ParamSpec('log_period', 10.0, 's', 'Simulated time between progress lines', bounds=(0.0, 1e9)),
-    ParamSpec('output_dir', '', '', 'Folder of metrics.csv and summary.json; empty: no files'),
-    ParamSpec('exit_on_done', True, '', 'End the process once the summary is written'),
-)
 
 
 def open_new_csv(folder: str, stem: str = 'metrics'):
@@ -95,14 +69,11 @@ class MonitorNode(CheckedNode):
         ``done`` if ``exit_on_done``: the process ends with the run.
     """
 
-    def __init__(self, node_name: str = 'monitor', **kwargs):
+    def __init__(self, node_name: str = MONITOR, **kwargs):
         super().__init__(node_name, **kwargs)
-        v = declare(self, MONITOR_PARAMS)
+        v = declare(self, MONITOR_SPECS)       # every one read-only: they belong to the run
         self.params = v
         self.d1, self.d2 = v['d1'], v['d2']
-        for name in ('d1', 'd2'):
-            if not v[name] > 0.0:
-                raise StartupError(f'parameter {name!r} must be > 0 m, got {v[name]!r}')
         self.d3_target = (third_side(self.d1, self.d2, v['target_angle_deg'])
                           if math.isfinite(v['target_angle_deg']) else NAN)
         tolerances = {'e1': v['tolerance_m'], 'e2': v['tolerance_m'],
@@ -128,10 +99,10 @@ class MonitorNode(CheckedNode):
             self.csv_path, self._csv = open_new_csv(v['output_dir'])
             self._csv.write(','.join(COLUMNS) + '\n')
             self._csv.flush()
-        self._pub = self.create_publisher(JointState, 'metrics', 10)
+        self._pub = self.create_publisher(JointState, METRICS, METRICS_QOS)
         self._msg = JointState()
-        self._msg.header.frame_id = 'world'
-        self._sub = self.create_subscription(PoseArray, 'ground_truth', self._on_truth, TRUTH_QOS)
+        self._msg.header.frame_id = WORLD_FRAME
+        self._sub = self.create_subscription(PoseArray, GROUND_TRUTH, self._on_truth, TRUTH_QOS)
         self.get_logger().info(
             f'monitor up: d1={self.d1:g} m d2={self.d2:g} m d3*={self.d3_target:g} m'
             + (f', writing {self.csv_path}' if self.csv_path else ''))

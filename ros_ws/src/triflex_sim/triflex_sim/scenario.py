@@ -14,18 +14,13 @@ from typing import Any, Dict
 
 import yaml
 
-from triflex_agents.agent_node import AGENT_PARAMS, gains_from
 from triflex_agents.control import FormationGains
-from triflex_sim.monitor_node import MONITOR_PARAMS
-from triflex_sim.sim_node import SIM_PARAMS
+from triflex_agents.specs import gains_from
+from triflex_sim.specs import NODE_SPECS
 
 __all__ = ['node_parameters', 'ScenarioValues', 'load']
 
-_DEFAULTS = {
-    'simulator': {s.name: s.default for s in SIM_PARAMS},
-    'agent': {s.name: s.default for s in AGENT_PARAMS},
-    'monitor': {s.name: s.default for s in MONITOR_PARAMS},
-}
+_DEFAULTS = {node: {s.name: s.default for s in specs} for node, specs in NODE_SPECS.items()}
 
 
 def node_parameters(path: str, node: str) -> Dict[str, Any]:

@@ -43,72 +43,22 @@ from collections import Counter, deque
 import numpy as np
 
 from geometry_msgs.msg import Pose, PoseArray, TwistStamped
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
-from triflex_agents.agent_node import LINK_QOS
-from triflex_agents.messages import encode_range_bearing, frame_name, ns_to_stamp, stamp_to_ns
-from triflex_agents.params import CheckedNode, ParamSpec, StartupError, declare
+from triflex_agents.interface import (AGENTS, CLOCK, CLOCK_QOS, GROUND_TRUTH, LINK_QOS, SIMULATOR,
+                                      TRUTH_QOS, WORLD_FRAME, cmd_vel_topic, frame_name,
+                                      range_bearing_topic)
+from triflex_agents.messages import encode_range_bearing, ns_to_stamp, stamp_to_ns
+from triflex_agents.params import CheckedNode, StartupError, declare
 from triflex_agents.runner import run_node
+from triflex_sim.specs import SIM_SPECS
 from triflex_sim.timing import Ring, percentiles
-from triflex_sim.world import LINKS, LocalFrame, SensorModel, World, WorldError, random_frames
+from triflex_sim.world import LocalFrame, SensorModel, World, WorldError, random_frames
 
-__all__ = ['SimulatorNode', 'SIM_PARAMS', 'main']
-
-#: Ground truth is reliable with a deep queue so the monitor's CSV is complete.
-TRUTH_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-AGENTS = (1, 2, 3)
-
-SIM_PARAMS = (
-    ParamSpec('mode', 'lockstep', '', 'lockstep: wait for every command of a step; '
-              'free: step on a timer with the latest commands', choices=('lockstep', 'free')),
-    ParamSpec('dt', 0.01, 's', 'Integration step (simulated time per step)', bounds=(1e-6, 1.0)),
-    ParamSpec('rate_hz', 100.0, 'Hz', 'Steps per wall-clock second in free mode', bounds=(0.1, 10000.0)),
-    ParamSpec('duration', 0.0, 's', 'Simulated time after which stepping stops; 0 for no limit',
-              bounds=(0.0, 1e9)),
-    ParamSpec('initial_positions', [-20.0, 10.0, 0.0, 0.0, 5.0, 12.0], 'm',
-              'World positions x1 y1 x2 y2 x3 y3 at t = 0', bounds=(-1e6, 1e6), length=6),
-    ParamSpec('frame_mode', 'random', '', "Agents' local frames: random (drawn from frame_seed), "
-              'given (frame_rotation_deg, frame_translation) or identity',
-              choices=('random', 'given', 'identity')),
-    ParamSpec('frame_seed', 1, '', 'Seed of the random local frames', bounds=(0, 2**31 - 1)),
-    ParamSpec('frame_rotation_deg', [0.0, 0.0, 0.0], 'deg',
-              'Rotation of each agent frame from the world (frame_mode given)',
-              bounds=(-360.0, 360.0), length=3),
-    ParamSpec('frame_translation', [0.0, 0.0, 0.0, 0.0, 0.0, 0.0], 'm',
-              'Translation tau_i of each agent frame, x1 y1 x2 y2 x3 y3 (frame_mode given)',
-              bounds=(-1e6, 1e6), length=6),
-    ParamSpec('range_noise_std', 0.0, 'm', 'Std. dev. of Gaussian range noise', bounds=(0.0, 1e3)),
-    ParamSpec('bearing_noise_std_deg', 0.0, 'deg', 'Std. dev. of Gaussian bearing noise',
-              bounds=(0.0, 180.0)),
-    ParamSpec('range_bias', [0.0, 0.0, 0.0, 0.0], 'm',
-              'Constant range bias of links 1->2, 2->1, 2->3, 3->2 (eqs. ukib, ukjb)',
-              bounds=(-1e3, 1e3), length=4),
-    ParamSpec('noise_seed', 0, '', 'Seed of the sensor noise', bounds=(0, 2**31 - 1)),
-    ParamSpec('publish_clock', True, '', 'Publish /clock (one simulator per ROS graph should)'),
-    ParamSpec('clock_period', 0.05, 's', 'Simulated time between /clock messages (0: every step); '
-              'the nodes on simulated time only need it for their watchdogs and stamp checks',
-              bounds=(0.0, 10.0)),
-    ParamSpec('wait_for_monitor', True, '', 'Start only once ground_truth has a subscriber'),
-    ParamSpec('resend_after', 1.0, 's', 'Lockstep: wall time without progress after which the '
-              "step's measurements are sent again", bounds=(0.01, 3600.0)),
-    ParamSpec('command_timeout', 1.0, 's', 'Free mode: an agent whose newest command is older than '
-              'this (simulated time) is treated as stopped; 0 disables', bounds=(0.0, 3600.0)),
-    ParamSpec('drop_probability', 0.0, '', 'Probability that a measurement message is lost',
-              bounds=(0.0, 0.99)),
-    ParamSpec('delay_steps', 0, 'steps', 'Steps by which every measurement arrives late',
-              bounds=(0, 100000)),
-    ParamSpec('link_seed', 0, '', 'Seed of the message losses', bounds=(0, 2**31 - 1)),
-    ParamSpec('stats_file', '', '', 'Write step timing and command ages (JSON) here at the end; '
-              'empty: do not record'),
-)
-
-#: Parameters fixed at start-up: the world they describe exists from t = 0.
-_STATIC = {s.name for s in SIM_PARAMS}
+__all__ = ['SimulatorNode', 'main']
 
 
 def _frames(values):
@@ -136,10 +86,9 @@ class SimulatorNode(CheckedNode):
         Done when ``duration`` is reached.
     """
 
-    def __init__(self, node_name: str = 'simulator', **kwargs):
+    def __init__(self, node_name: str = SIMULATOR, **kwargs):
         super().__init__(node_name, **kwargs)
-        values = declare(self, SIM_PARAMS)
-        self.add_on_set_parameters_callback(self._refuse_static)
+        values = declare(self, SIM_SPECS)      # every one read-only: the world exists from t = 0
         try:
             self.world = World(
                 values['initial_positions'], _frames(values), values['dt'],
@@ -179,17 +128,17 @@ class SimulatorNode(CheckedNode):
         for i, msg in zip(AGENTS, self._meas_msgs):
             msg.header.frame_id = frame_name(i)
         self._truth = PoseArray()
-        self._truth.header.frame_id = 'world'
+        self._truth.header.frame_id = WORLD_FRAME
         self._truth.poses = [Pose() for _ in AGENTS]
         self._clock_msg = ClockMsg()
 
-        self._meas_pubs = [self.create_publisher(JointState, f'agent{i}/range_bearing', LINK_QOS)
+        self._meas_pubs = [self.create_publisher(JointState, range_bearing_topic(i), LINK_QOS)
                            for i in AGENTS]
         self._cmd_subs = [self.create_subscription(
-            TwistStamped, f'agent{i}/cmd_vel', lambda msg, i=i: self._on_command(i, msg), LINK_QOS)
+            TwistStamped, cmd_vel_topic(i), lambda msg, i=i: self._on_command(i, msg), LINK_QOS)
             for i in AGENTS]
-        self._truth_pub = self.create_publisher(PoseArray, 'ground_truth', TRUTH_QOS)
-        self._clock_pub = (self.create_publisher(ClockMsg, '/clock', 10)
+        self._truth_pub = self.create_publisher(PoseArray, GROUND_TRUTH, TRUTH_QOS)
+        self._clock_pub = (self.create_publisher(ClockMsg, CLOCK, CLOCK_QOS)
                            if values['publish_clock'] else None)
         self._clock_every = max(1, int(round(values['clock_period'] / values['dt'])))
 
@@ -211,14 +160,6 @@ class SimulatorNode(CheckedNode):
         self.get_logger().info(
             f'simulator up: mode={self.mode} dt={values["dt"]:g} s frames [{frames}]{links}; '
             'waiting for the agents' + (' and the monitor' if self._wait_for_monitor else ''))
-
-    # -- parameters ---------------------------------------------------------
-    def _refuse_static(self, params):
-        for p in params:
-            if p.name in _STATIC:
-                return SetParametersResult(
-                    successful=False, reason=f'parameter {p.name!r} is fixed once the simulator runs')
-        return SetParametersResult(successful=True)
 
     # -- start-up -------------------------------------------------------------
     def _graph_ready(self) -> bool:
