@@ -1,6 +1,6 @@
 """The paper's stability analysis as code (triflex_sim.analysis), checked
 against its closed forms, against numerical linearisations, and against
-the errata of shared/paper/NOTES.md.  Pure NumPy: no ROS graph."""
+the errata listed in docs/paper.md.  Pure NumPy: no ROS graph."""
 
 import math
 
@@ -45,7 +45,7 @@ def test_Je2_equals_the_numerical_jacobian_away_from_collinear(d1, d2, theta_deg
 
 @pytest.mark.parametrize('c', [0.25, 1.0, 3.0])
 def test_erratum_angle_decays_at_ca_near_the_collinear_set(c):
-    """NOTES.md erratum: J_e of eq. Je has the eigenvalue -2ca, but that is
+    """Erratum (docs/paper.md, errata): J_e of eq. Je has the eigenvalue -2ca, but that is
     the decay rate of the quadratic quantity e3 - e1 - e2; the angle (and the
     positions) decay at ca.  The position linearisation at U_d has shape
     eigenvalues -1, -3, -ca (to 1e-6), and a reference run from a 2 deg
@@ -72,7 +72,7 @@ def test_erratum_angle_decays_at_ca_near_the_collinear_set(c):
 
 @pytest.mark.parametrize('c', [-3.0, -1.0, -0.2, 0.5, 2.0])
 def test_erratum_travelling_speed_is_two_thirds_of_c(c):
-    """NOTES.md erratum: at U_u every agent moves at 2|c|/3 (the remark after
+    """Erratum (docs/paper.md, errata): at U_u every agent moves at 2|c|/3 (the remark after
     Proposition 1 says 3|c|/2); e1 = e2 = -2c/3."""
     uu = [e for e in an.equilibria(30.0, 10.0, c, 1.0) if e.name == 'U_u'][0]
     speeds = np.linalg.norm(uu.velocity, axis=1)
@@ -93,7 +93,7 @@ def test_U_u_is_stable_for_negative_c_with_the_rate_found_numerically(c):
 
 
 def test_notes_on_theorem_1_the_rate_stays_below_one_and_vanishes_near_180():
-    """NOTES.md: J_e of eq. Je2 stays Hurwitz for gains far above 'small';
+    """docs/paper.md, errata: J_e of eq. Je2 stays Hurwitz for gains far above 'small';
     the slowest rate never exceeds 1 1/s and tends to 1 as c grows, and
     tends to 0 as theta approaches +-180 deg."""
     cs = np.geomspace(0.01, 1000.0, 61)

@@ -92,7 +92,7 @@ def test_Ud_is_an_equilibrium_of_the_biased_law(c):
 @pytest.mark.parametrize('c', [-0.5, -1.0, -3.0])
 def test_Uu_is_a_travelling_equilibrium_of_the_biased_law(c):
     """Set U_u: e1 = e2 = -2c/3 with zh1 = -zh2; every agent moves with the
-    same velocity (2c/3) zh1, speed 2|c|/3 (NOTES.md erratum: not 3|c|/2)."""
+    same velocity (2c/3) zh1, speed 2|c|/3 (docs/paper.md, errata: not 3|c|/2)."""
     g = FormationGains(law='biased', mu1=c, mu2=-c)
     e = -2.0 * c / 3.0
     p = _triangle(g.d1 + e, g.d2 + e, math.pi, z1_angle=-1.1)

@@ -56,8 +56,8 @@ def test_fig2_collinear_stationary_with_agent2_between(formation, tmp_path):
 
 def test_fig3_collinear_travelling_with_agent2_leading(formation, tmp_path):
     """Fig. 3 / Proposition 1, set U_u (mu2 = -mu1 = 1, c = -1): e1 = e2 =
-    -2c/3 = 2/3 m, the formation travels at 2|c|/3 = 2/3 m/s (NOTES.md
-    erratum: not 3|c|/2), agents 1 and 3 behind agent 2 (angle 180 deg).
+    -2c/3 = 2/3 m, the formation travels at 2|c|/3 = 2/3 m/s (docs/paper.md,
+    errata: not 3|c|/2), agents 1 and 3 behind agent 2 (angle 180 deg).
     Bands: 1 cm, 0.01 m/s; angle 0.5 deg (its last mode decays slowly)."""
     f = formation('fig3_travelling', monitor={'output_dir': str(tmp_path), 'tolerance_angle_deg': 0.5})
     assert_frames_not_identity(f.sim)

@@ -3,7 +3,7 @@
 # d2 = 10 m.  Expected end (Proposition 1, set U_u): collinear with agents 1
 # and 3 on the same side of agent 2 (inter-angle 180 deg), e1 = e2 = -2c/3 =
 # 2/3 m whatever d1 and d2, and the formation travels at 2|c|/3 = 2/3 m/s
-# with agent 2 leading (NOTES.md erratum: not 3|c|/2).
+# with agent 2 leading (docs/paper.md, errata: not 3|c|/2).
 # The paper gives no initial positions: these are triflex's choice.
 /**:
   ros__parameters:
