@@ -1,8 +1,9 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <!-- triflex's default Fast DDS profile: DDS traffic stays on this machine.
      Shared memory and UDP on the loopback interface only (no socket is
-     bound to another interface).  scripts/lib/env.sh selects it unless
-     TRIFLEX_NETWORK=1 (see the README, "Running across hosts"). -->
+     bound to another interface).  scripts/lib/env.sh selects it while
+     ROS_AUTOMATIC_DISCOVERY_RANGE is LOCALHOST (its default) and no
+     FASTRTPS_DEFAULT_PROFILES_FILE of your own is set (docs/hosts.md). -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
     <transport_descriptor>
