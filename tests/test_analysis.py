@@ -9,7 +9,8 @@ import pytest
 
 from triflex_agents.control import FormationGains, formation_velocity
 from triflex_sim import analysis as an
-from triflex_sim.reference import batch_metrics, integrate_batch, simulate
+from triflex_sim.metrics import batch_metrics
+from triflex_sim.reference import integrate_batch, simulate
 
 D = [(30.0, 10.0), (10.0, 10.0), (5.0, 40.0)]
 

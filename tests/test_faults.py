@@ -20,7 +20,8 @@ from triflex_agents.control import FormationGains
 from triflex_agents.messages import encode_range_bearing, ns_to_stamp
 from triflex_agents.runner import make_executor
 from triflex_sim import analysis
-from triflex_sim.reference import batch_metrics, simulate
+from triflex_sim.metrics import batch_metrics
+from triflex_sim.reference import simulate
 
 from test_formation import read_csv
 

@@ -34,7 +34,7 @@ import numpy as np
 
 __all__ = [
     'LAWS', 'NEIGHBOURS', 'ParameterError', 'MeasurementError',
-    'FormationGains', 'rotation', 'agent_command', 'formation_velocity',
+    'FormationGains', 'rotation', 'wrap_angle', 'agent_command', 'formation_velocity',
     'link_from_range_bearing',
 ]
 
@@ -152,6 +152,25 @@ def rotation(angle):
     """
     cos, sin = np.cos(angle), np.sin(angle)
     return np.stack([np.stack([cos, -sin], -1), np.stack([sin, cos], -1)], -2)
+
+
+def wrap_angle(angle, half_turn: float = math.pi):
+    """An angle wrapped to ``(-half_turn, half_turn]``: rad by default, degrees with
+    ``half_turn=180``.  The one angle-wrapping convention of triflex, that of ``atan2``
+    (bearings, the inter-angle).
+
+    A float (or int) in range comes back unchanged, exactly; outside, it is reduced with
+    the exact IEEE remainder.  An array is wrapped element-wise (to rounding outside the
+    range), for the batch studies.
+    """
+    if isinstance(angle, (int, float)):
+        if -half_turn < angle <= half_turn:
+            return angle
+        wrapped = math.remainder(angle, 2.0 * half_turn)
+        return half_turn if wrapped == -half_turn else wrapped
+    a = np.asarray(angle, dtype=float)
+    inside = (a > -half_turn) & (a <= half_turn)
+    return np.where(inside, a, half_turn - np.remainder(half_turn - a, 2.0 * half_turn))
 
 
 def _unit_and_norm(z):

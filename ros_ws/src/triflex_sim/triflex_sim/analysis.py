@@ -31,8 +31,8 @@ from typing import Dict, List, Optional, Sequence
 import numpy as np
 
 from triflex_agents.control import FormationGains, formation_velocity, rotation
-from triflex_sim.metrics import third_side
-from triflex_sim.reference import batch_metrics, integrate_batch, wrap_deg
+from triflex_sim.metrics import batch_metrics, third_side, wrap_deg
+from triflex_sim.reference import integrate_batch
 
 __all__ = [
     'AnalysisError', 'a_collinear', 'jacobian_Ud', 'charpoly_Ud', 'triangle_coefficients',

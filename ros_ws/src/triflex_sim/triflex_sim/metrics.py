@@ -20,9 +20,13 @@ import math
 from dataclasses import dataclass
 from typing import Dict, Optional
 
+import numpy as np
+
+from triflex_agents.control import wrap_angle
+
 __all__ = [
     'COLUMNS', 'METRIC_NAMES', 'third_side', 'inter_angle_deg', 'formation_metrics',
-    'angle_difference_deg', 'ConvergenceTracker',
+    'batch_metrics', 'wrap_deg', 'angle_difference_deg', 'ConvergenceTracker',
 ]
 
 #: Named metrics in the order the monitor publishes them.
@@ -48,9 +52,15 @@ def inter_angle_deg(z1, z2) -> float:
     return math.degrees(math.atan2(cross, dot))
 
 
+def wrap_deg(a):
+    """Degrees wrapped to (-180, 180] (:func:`triflex_agents.control.wrap_angle`);
+    floats or arrays."""
+    return wrap_angle(a, 180.0)
+
+
 def angle_difference_deg(a: float, b: float) -> float:
-    """``a - b`` wrapped to [-180, 180] degrees."""
-    return math.remainder(a - b, 360.0)
+    """``a - b`` wrapped to (-180, 180] degrees."""
+    return wrap_deg(a - b)
 
 
 def formation_metrics(positions, d1: float, d2: float, d3_target: float = math.nan,
@@ -71,6 +81,23 @@ def formation_metrics(positions, d1: float, d2: float, d3_target: float = math.n
         'angle_deg': inter_angle_deg(z1, z2),
         'speed': speed,
     }
+
+
+def batch_metrics(p, d1: float, d2: float):
+    """e1, e2 (m) and the inter-angle (deg, (-180, 180]) for positions (..., 3, 2).
+
+    The vectorised twin of :func:`formation_metrics` for the batch studies (NumPy on
+    arrays of formations; the monitor's per-sample scalar form is several times faster on
+    one formation).  Tests hold the two equal to 1e-12.
+    """
+    p = np.asarray(p, dtype=float)
+    z1 = p[..., 0, :] - p[..., 1, :]
+    z2 = p[..., 1, :] - p[..., 2, :]
+    e1 = np.hypot(z1[..., 0], z1[..., 1]) - d1
+    e2 = np.hypot(z2[..., 0], z2[..., 1]) - d2
+    ang = np.degrees(np.arctan2(z1[..., 0] * z2[..., 1] - z1[..., 1] * z2[..., 0],
+                                z1[..., 0] * z2[..., 0] + z1[..., 1] * z2[..., 1]))
+    return e1, e2, ang
 
 
 @dataclass

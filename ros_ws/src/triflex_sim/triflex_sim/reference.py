@@ -23,8 +23,9 @@ from typing import Optional, Sequence
 import numpy as np
 
 from triflex_agents.control import FormationGains, formation_velocity
+from triflex_sim.metrics import batch_metrics, wrap_deg
 
-__all__ = ['simulate', 'BatchResult', 'integrate_batch', 'batch_metrics', 'wrap_deg']
+__all__ = ['simulate', 'BatchResult', 'integrate_batch']
 
 
 def simulate(initial_positions, gains: FormationGains, dt: float, steps: int,
@@ -63,22 +64,6 @@ def simulate(initial_positions, gains: FormationGains, dt: float, steps: int,
             p = p + dt * formation_velocity(out[k - delay_steps], gains, range_bias)
         out[k + 1] = p
     return out
-
-
-def wrap_deg(a):
-    """Angles wrapped to [-180, 180) degrees."""
-    return np.remainder(np.asarray(a) + 180.0, 360.0) - 180.0
-
-
-def batch_metrics(p, d1: float, d2: float):
-    """e1, e2 (m) and the inter-angle (deg) for positions (..., 3, 2)."""
-    z1 = p[..., 0, :] - p[..., 1, :]
-    z2 = p[..., 1, :] - p[..., 2, :]
-    e1 = np.hypot(z1[..., 0], z1[..., 1]) - d1
-    e2 = np.hypot(z2[..., 0], z2[..., 1]) - d2
-    ang = np.degrees(np.arctan2(z1[..., 0] * z2[..., 1] - z1[..., 1] * z2[..., 0],
-                                z1[..., 0] * z2[..., 0] + z1[..., 1] * z2[..., 1]))
-    return e1, e2, ang
 
 
 @dataclass

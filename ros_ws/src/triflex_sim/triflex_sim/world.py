@@ -19,7 +19,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from triflex_agents.control import NEIGHBOURS, rotation
+from triflex_agents.control import NEIGHBOURS, rotation, wrap_angle
 
 __all__ = [
     'WorldError', 'LocalFrame', 'SensorModel', 'World', 'LINKS', 'random_frames',
@@ -141,7 +141,7 @@ class SensorModel:
         if self.bearing_noise_std > 0.0:
             bearing += self._rng.normal(0.0, self.bearing_noise_std)
         # A range sensor reports a distance: never below zero.
-        return max(rng_m, 0.0), math.remainder(bearing, 2.0 * math.pi)
+        return max(rng_m, 0.0), wrap_angle(bearing)
 
 
 class World:
