@@ -93,8 +93,8 @@ class ParamSpec:
         """The allowed values in words, as refusals and the docs print them."""
         parts = []
         if self.bounds is not None:
-            lo, hi = self.bounds
-            text = f'{"(" if self.open_low else "["}{lo:g}, {hi:g}{")" if self.open_high else "]"}'
+            lo, hi = (str(b) if type(b) is int else f'{b:g}' for b in self.bounds)
+            text = f'{"(" if self.open_low else "["}{lo}, {hi}{")" if self.open_high else "]"}'
             parts.append(text + (f' {self.unit}' if self.unit else ''))
         if self.choices is not None:
             parts.append('one of ' + ', '.join(self.choices))
