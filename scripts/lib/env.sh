@@ -24,7 +24,12 @@ _triflex_lock() {
 }
 
 _triflex_system_ros() {
-    [ "${ROS_DISTRO:-}" = jazzy ] && python3 -c 'import rclpy' >/dev/null 2>&1
+    # Not our own venv: the ros2 CLI installed into it sets ROS_DISTRO too (its ros2-env.sh).
+    [ "${ROS_DISTRO:-}" = jazzy ] || return 1
+    local prefix
+    prefix=$(python3 -c 'import os, sys, rclpy; print(os.path.realpath(sys.prefix))' 2>/dev/null) \
+        || return 1
+    [ "$prefix" != "$(cd "${TRIFLEX_VENV:-$TRIFLEX_ROOT/.venv}" 2>/dev/null && pwd -P)" ]
 }
 
 _triflex_venv() {
@@ -74,9 +79,11 @@ _triflex_build() {
 _triflex_lock
 if _triflex_system_ros; then
     TRIFLEX_PY=python3
-    for mod in numpy scipy matplotlib yaml pytest pytest_timeout colcon; do
+    for mod in numpy scipy matplotlib yaml pytest pytest_timeout colcon ament_flake8 ament_pep257; do
         python3 -c "import $mod" >/dev/null 2>&1 || triflex_die \
-            "ROS 2 Jazzy is sourced but python3 has no $mod (apt install python3-numpy python3-scipy python3-matplotlib python3-yaml python3-pytest python3-pytest-timeout python3-colcon-common-extensions)"
+            "ROS 2 Jazzy is sourced but python3 has no $mod (apt install python3-numpy python3-scipy" \
+            "python3-matplotlib python3-yaml python3-pytest python3-pytest-timeout" \
+            "python3-colcon-common-extensions ros-jazzy-ament-flake8 ros-jazzy-ament-pep257)"
     done
     triflex_log "using the sourced ROS 2 Jazzy"
 else
