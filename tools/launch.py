@@ -1,0 +1,574 @@
+"""Starting the triflex nodes as processes: the one launcher.
+
+``scripts/run.sh`` (through :func:`main`), the tests and the benchmark
+start the simulator, the three agents and the monitor with this module,
+each node in a process of its own, on a ROS domain of their own:
+
+* :func:`node_command` is the command line of a role (``simulator``,
+  ``agent<i>``, ``monitor``) with a scenario parameter file,
+* :func:`environment` the environment of a run (``ROS_DOMAIN_ID``,
+  ``ROS_LOG_DIR``),
+* :class:`Graph` the processes of one run: start, kill, restart, discovery
+  wait, early-death detection, memory, and stop (SIGTERM, then SIGKILL after
+  a grace period, every child reaped),
+* :func:`run` what a user runs: a scenario to its end, with the monitor's
+  log streamed, the summary and a picture.
+
+Run as a script (``python tools/launch.py run [SCENARIO] ...``) it imports
+``tools`` from the repository root, whatever the working directory; a
+relative scenario path is taken from the working directory.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Dict, Iterable, List, Mapping, Optional, Sequence, Tuple
+
+if __name__ == '__main__' and not __package__:
+    # python tools/launch.py: import ``tools`` from the repository root rather
+    # than this folder (whose modules would shadow top-level names).
+    sys.path[0] = str(Path(__file__).resolve().parents[1])
+
+from tools import paths  # noqa: E402
+
+__all__ = ['ROLES', 'GRACE', 'LaunchError', 'format_value', 'node_command', 'environment',
+           'stop_processes', 'Graph', 'find_scenario', 'scenario_names', 'run', 'main']
+
+#: The roles of one formation, in start order (node names too).
+ROLES: Tuple[str, ...] = ('simulator', 'agent1', 'agent2', 'agent3', 'monitor')
+#: Wall seconds a process has between SIGTERM and SIGKILL.
+GRACE = 5.0
+#: Wall seconds between two looks at the processes while a run goes on.
+POLL = 0.1
+
+
+class LaunchError(RuntimeError):
+    """A process of the graph could not be started or exited too soon."""
+
+
+def format_value(value) -> str:
+    """A parameter value as ``-p name:=VALUE`` takes it (YAML)."""
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, (list, tuple)):
+        return '[' + ', '.join(format_value(v) for v in value) + ']'
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def node_command(role: str, params_file, output_dir=None,
+                 params: Optional[Mapping[str, object]] = None) -> List[str]:
+    """The command line starting ``role`` with the scenario ``params_file``.
+
+    The node is named after its role (``-r __node:=<role>``); an agent gets
+    ``agent_id`` from its role and runs on simulated time, the monitor too,
+    writing into ``output_dir`` if given; ``params`` are further ``-p``
+    overrides, in order.
+    """
+    kind = paths.kind(role)
+    argv = [str(paths.executable(role)), '--ros-args', '-r', f'__node:={role}',
+            '--params-file', str(params_file)]
+    if kind == 'agent':
+        if not role[5:].isdigit():
+            raise ValueError(f'an agent role is agent<i>, got {role!r}')
+        argv += ['-p', f'agent_id:={int(role[5:])}', '-p', 'use_sim_time:=true']
+    elif kind == 'monitor':
+        argv += ['-p', 'use_sim_time:=true']
+        if output_dir is not None:
+            argv += ['-p', f'output_dir:={output_dir}']
+    for name, value in (params or {}).items():
+        argv += ['-p', f'{name}:={format_value(value)}']
+    return argv
+
+
+def environment(domain_id=None, ros_log_dir=None,
+                base: Optional[Mapping[str, str]] = None) -> Dict[str, str]:
+    """The environment of a run: ``base`` (default: this process's) with
+    ``ROS_DOMAIN_ID`` (a free one, :func:`triflex_agents.domain.free_domain_id`,
+    unless given) and ``ROS_LOG_DIR`` (if given).
+
+    Raises
+    ------
+    ValueError
+        If ``domain_id`` is not a whole number.
+    """
+    env = dict(os.environ if base is None else base)
+    if domain_id is None:
+        from triflex_agents.domain import free_domain_id
+        domain_id = free_domain_id()
+    env['ROS_DOMAIN_ID'] = str(int(domain_id))
+    if ros_log_dir is not None:
+        env['ROS_LOG_DIR'] = str(ros_log_dir)
+    return env
+
+
+def stop_processes(procs: Iterable[subprocess.Popen], grace: float = GRACE,
+                   sig: int = signal.SIGTERM) -> None:
+    """Stop ``procs``: ``sig`` to each one still running, SIGKILL to any left
+    after ``grace`` wall seconds (one deadline for all), and reap them all."""
+    procs = list(procs)
+    for p in procs:
+        if p.poll() is None:
+            try:
+                p.send_signal(sig)
+            except ProcessLookupError:      # exited between poll and kill
+                pass
+    deadline = time.monotonic() + grace
+    for p in procs:
+        try:
+            p.wait(timeout=max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            pass
+    for p in procs:
+        if p.poll() is None:
+            p.kill()
+    for p in procs:
+        p.wait()
+
+
+def _read_status_kib(pid: int) -> Optional[Dict[str, int]]:
+    try:
+        with open(f'/proc/{pid}/status', encoding='ascii') as fh:
+            fields = dict(line.split(':', 1) for line in fh if ':' in line)
+        return {'rss': int(fields['VmRSS'].split()[0]), 'hwm': int(fields['VmHWM'].split()[0])}
+    except (OSError, KeyError, ValueError):
+        return None
+
+
+class Graph:
+    """The processes of one triflex run.
+
+    Parameters
+    ----------
+    params_file : path
+        The scenario's ROS 2 parameter file, given to every node.
+    log_dir : path
+        Where each process logs (stdout and stderr): ``<role>.log``, and
+        ``<role>-<n>.log`` for its n-th start (n >= 2).  Created if needed.
+    out : path, optional
+        The monitor's ``output_dir`` (CSV and ``summary.json``); default
+        ``log_dir``.
+    domain_id : int, optional
+        The ROS domain; default a free one.
+    ros_log_dir : path, optional
+        ``ROS_LOG_DIR`` of the nodes; default ``<log_dir>/ros_log``.
+    env : mapping, optional
+        The base environment; default this process's.
+    params : mapping, optional
+        ``{role: {name: value}}``, ``-p`` overrides given at every start of
+        that role.
+    grace : float
+        Wall seconds between SIGTERM and SIGKILL in :meth:`stop`.
+    pids_file : path, optional
+        If given, emptied now, and each start appends ``<pid> <name>``.
+
+    Attributes
+    ----------
+    procs : dict
+        The latest process of each name (``subprocess.Popen``).
+    starts : dict
+        How many times each name was started.
+    env : dict
+        The environment every process gets.
+    domain_id : int
+        Its ``ROS_DOMAIN_ID``.
+    """
+
+    def __init__(self, params_file, log_dir, out=None, domain_id=None, ros_log_dir=None,
+                 env: Optional[Mapping[str, str]] = None,
+                 params: Optional[Mapping[str, Mapping[str, object]]] = None,
+                 grace: float = GRACE, pids_file=None):
+        self.params_file = Path(params_file)
+        self.log_dir = Path(log_dir)
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        self.out = Path(out) if out is not None else self.log_dir
+        self.env = environment(domain_id, ros_log_dir if ros_log_dir is not None
+                               else self.log_dir / 'ros_log', env)
+        self.domain_id = int(self.env['ROS_DOMAIN_ID'])
+        self.params = {role: dict(p) for role, p in (params or {}).items()}
+        self.grace = grace
+        self.pids_file = Path(pids_file) if pids_file is not None else None
+        if self.pids_file is not None:
+            self.pids_file.write_text('')
+        self.procs: Dict[str, subprocess.Popen] = {}
+        self.starts: Dict[str, int] = {}
+        self._all: List[subprocess.Popen] = []     # every process ever started, to reap
+        self._nodes: List[str] = []                # names started as triflex nodes
+        self._stopped = set()                      # pids the graph signalled itself
+
+    # -- starting ----------------------------------------------------------------
+
+    def spawn(self, name: str, argv: Sequence[str]) -> subprocess.Popen:
+        """Start ``argv`` as the process ``name`` of this graph: its
+        environment, its log file, stopped by :meth:`stop` like the nodes.
+
+        Raises
+        ------
+        LaunchError
+            If a process of that name is still running.
+        """
+        old = self.procs.get(name)
+        if old is not None and old.poll() is None:
+            raise LaunchError(f'{name} is running (pid {old.pid}): stop it before a new start')
+        n = self.starts[name] = self.starts.get(name, 0) + 1
+        with open(self.log_path(name, n), 'w', encoding='utf-8') as log:
+            p = subprocess.Popen([str(a) for a in argv], env=self.env, stdin=subprocess.DEVNULL,
+                                 stdout=log, stderr=subprocess.STDOUT)
+        self.procs[name] = p
+        self._all.append(p)
+        if self.pids_file is not None:
+            with open(self.pids_file, 'a', encoding='utf-8') as fh:
+                fh.write(f'{p.pid} {name}\n')
+        return p
+
+    def start(self, role: str, params: Optional[Mapping[str, object]] = None) -> subprocess.Popen:
+        """Start the node ``role`` (see :func:`node_command`); ``params`` are
+        ``-p`` overrides for this start, after the graph's own."""
+        argv = node_command(role, self.params_file, self.out,
+                            {**self.params.get(role, {}), **(params or {})})
+        p = self.spawn(role, argv)
+        if role not in self._nodes:
+            self._nodes.append(role)
+        return p
+
+    def start_all(self, roles: Iterable[str] = ROLES) -> None:
+        """Start every role, in order (default: the five of :data:`ROLES`)."""
+        for role in roles:
+            self.start(role)
+
+    def kill(self, name: str, sig: int = signal.SIGKILL, timeout: float = 10.0) -> int:
+        """Send ``sig`` to the process ``name`` and wait for it; its exit
+        status (negative: the signal that ended it).
+
+        Raises
+        ------
+        subprocess.TimeoutExpired
+            If it outlives ``timeout`` wall seconds (it is left running).
+        """
+        p = self.procs[name]
+        self._stopped.add(p.pid)
+        if p.poll() is None:
+            p.send_signal(sig)
+        return p.wait(timeout=timeout)
+
+    def restart(self, role: str, sig: int = signal.SIGTERM,
+                params: Optional[Mapping[str, object]] = None) -> subprocess.Popen:
+        """Stop ``role`` (``sig``, SIGKILL after the grace period) and start it
+        again; the new process logs to the next numbered file."""
+        p = self.procs[role]
+        self._stopped.add(p.pid)
+        stop_processes([p], self.grace, sig)
+        return self.start(role, params)
+
+    # -- looking -----------------------------------------------------------------
+
+    def log_path(self, name: str, n: Optional[int] = None) -> Path:
+        """The log of the ``n``-th start of ``name`` (default: the latest)."""
+        n = n or self.starts.get(name, 1)
+        return self.log_dir / (f'{name}.log' if n == 1 else f'{name}-{n}.log')
+
+    def log(self, name: str, n: Optional[int] = None) -> str:
+        """The text of :meth:`log_path` (what the process printed so far)."""
+        return self.log_path(name, n).read_text(encoding='utf-8', errors='replace')
+
+    def tail(self, name: str, lines: int = 20) -> str:
+        """The last ``lines`` lines of the latest log of ``name``."""
+        try:
+            return '\n'.join(self.log(name).splitlines()[-lines:])
+        except FileNotFoundError:
+            return f'(no log at {self.log_path(name)})'
+
+    def running(self) -> List[str]:
+        """Names whose latest process is running, in start order."""
+        return [name for name, p in self.procs.items() if p.poll() is None]
+
+    def dead(self) -> List[str]:
+        """Names whose latest process exited without the graph stopping it
+        (early deaths; a monitor that finished its run is listed too), in
+        start order.  Their exit status is ``procs[name].returncode``."""
+        return [name for name, p in self.procs.items()
+                if p.poll() is not None and p.pid not in self._stopped]
+
+    def wait(self, name: str, timeout: Optional[float] = None) -> int:
+        """Wait for the process ``name`` to exit by itself; its exit status.
+
+        Raises
+        ------
+        subprocess.TimeoutExpired
+            If it is still running after ``timeout`` wall seconds.
+        """
+        return self.procs[name].wait(timeout=timeout)
+
+    def summary(self) -> Optional[dict]:
+        """The monitor's ``summary.json`` in :attr:`out`, or None if not written."""
+        try:
+            return json.loads((self.out / 'summary.json').read_text(encoding='utf-8'))
+        except FileNotFoundError:
+            return None
+
+    def rss_kib(self) -> Dict[str, Dict[str, int]]:
+        """Resident memory of each running process, from /proc: ``{name:
+        {'rss': KiB now, 'hwm': KiB peak}}``."""
+        out = {}
+        for name, p in self.procs.items():
+            if p.poll() is None:
+                kib = _read_status_kib(p.pid)
+                if kib is not None:
+                    out[name] = kib
+        return out
+
+    def wait_for_discovery(self, timeout: float = 30.0,
+                           roles: Optional[Iterable[str]] = None) -> List[str]:
+        """Wait until every running node of the graph (or ``roles``) is
+        visible on the graph's domain; the names seen, sorted.
+
+        An observer node in an rclpy Context of its own, on
+        :attr:`domain_id`, looks at the ROS graph (with this process's
+        discovery settings); it is destroyed before returning.
+
+        Raises
+        ------
+        LaunchError
+            If one of the awaited nodes exits first (its log tail is in the
+            message).
+        TimeoutError
+            If one is still not seen after ``timeout`` wall seconds.
+        """
+        import rclpy
+        from rclpy.context import Context
+
+        want = set(roles) if roles is not None else {r for r in self._nodes if r in self.running()}
+        context = Context()
+        rclpy.init(context=context, domain_id=self.domain_id)
+        try:
+            node = rclpy.create_node('triflex_launch_observer', context=context,
+                                     enable_rosout=False, start_parameter_services=False)
+            try:
+                deadline = time.monotonic() + timeout
+                while True:
+                    seen = {name for name, _ in node.get_node_names_and_namespaces()}
+                    if want <= seen:
+                        return sorted(want)
+                    died = [r for r in self.dead() if r in want]
+                    if died:
+                        raise LaunchError('; '.join(
+                            f'{r} exited with status {self.procs[r].returncode} before it was '
+                            f'discovered:\n{self.tail(r)}' for r in died))
+                    if time.monotonic() >= deadline:
+                        raise TimeoutError(f'not on domain {self.domain_id} after {timeout:g} s: '
+                                           + ', '.join(sorted(want - seen)))
+                    time.sleep(POLL / 2)     # the observer's graph cache fills in the background
+            finally:
+                node.destroy_node()
+        finally:
+            rclpy.try_shutdown(context=context)
+
+    # -- stopping ----------------------------------------------------------------
+
+    def stop(self, grace: Optional[float] = None) -> Dict[str, Optional[int]]:
+        """Stop every process the graph started (SIGTERM, SIGKILL after
+        ``grace`` wall seconds, default :attr:`grace`) and reap them all; the
+        exit status of each name's latest process."""
+        self._stopped.update(p.pid for p in self._all)
+        stop_processes(self._all, self.grace if grace is None else grace)
+        return {name: p.returncode for name, p in self.procs.items()}
+
+    close = stop
+
+    def __enter__(self) -> 'Graph':
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+
+# -- the user's run --------------------------------------------------------------
+
+def scenario_names() -> List[str]:
+    """The scenarios shipped in :data:`tools.paths.SCENARIOS`, sorted."""
+    return sorted(p.stem for p in paths.SCENARIOS.glob('*.yaml'))
+
+
+def find_scenario(scenario: str) -> Optional[Tuple[str, Path]]:
+    """``(name, absolute path)`` of a scenario given by name or as the path of
+    a parameter file (relative to the working directory), or None."""
+    given = Path(scenario)
+    if given.is_file():
+        name = given.name[:-5] if given.name.endswith('.yaml') else given.name
+        return name, Path(os.path.abspath(given))
+    shipped = paths.SCENARIOS / f'{scenario}.yaml'
+    if shipped.is_file():
+        return scenario, shipped
+    return None
+
+
+class _Follow:
+    """Copy what is appended to a file to a binary stream (``tail -F``)."""
+
+    def __init__(self, path: Path, sink):
+        self.path, self.sink, self.fh = path, sink, None
+
+    def pump(self) -> None:
+        if self.fh is None:
+            try:
+                self.fh = open(self.path, 'rb')
+            except FileNotFoundError:
+                return
+        data = self.fh.read()
+        if data:
+            self.sink.write(data)
+            self.sink.flush()
+
+    def close(self) -> None:
+        if self.fh is not None:
+            self.fh.close()
+
+
+def _say(text: str, err: bool = False) -> None:
+    print(text, file=sys.stderr if err else sys.stdout, flush=True)
+
+
+def _print_summary(s: dict, wall: float) -> None:
+    f = s['final']
+    if s['converged']:
+        verdict = f"converged, within tolerance from t = {s['settling_time']:.2f} s"
+    else:
+        verdict = f"NOT converged by t = {s['t_end']:.2f} s" + (
+            ' (interrupted)' if s.get('interrupted') else '')
+    _say(f"[triflex] summary of {s['scenario'] or 'run'}: {verdict}")
+    _say(f"  final e1 = {f['e1']:+.6f} m, e2 = {f['e2']:+.6f} m, third side = {f['d3']:.6f} m")
+    _say(f"  final inter-angle = {f['angle_deg']:+.4f} deg, speed = {f['speed']:.6f} m/s")
+    _say(f"  {s['samples']} samples over {s['t_end']:.2f} s simulated, {wall:.1f} s wall")
+    _say(f"  CSV: {s['csv']}")
+
+
+def run(scenario: str = 'fig4_triangle', timeout: float = 900.0, out=None) -> int:
+    """Run a scenario as ``scripts/run.sh`` does; the exit status.
+
+    Starts the five nodes on ``ROS_DOMAIN_ID`` (this environment's, else a
+    free one) in the run folder ``out`` (default ``runs/<name>-<time>-<pid>``),
+    streams the monitor's log until it ends, stops every node, prints the
+    summary and draws ``formation.png``.
+
+    Returns
+    -------
+    int
+        0 when the monitor ended normally (else its status), 1 when a node
+        exited early, no summary came within ``timeout`` wall seconds or none
+        was written, 2 for an unknown scenario or a bad ``ROS_DOMAIN_ID``, 130
+        when interrupted (SIGINT or SIGTERM).
+    """
+    found = find_scenario(scenario)
+    if found is None:
+        _say(f"no scenario '{scenario}'; available:\n"
+             + '\n'.join(f'  {n}' for n in scenario_names()), err=True)
+        return 2
+    name, yaml = found
+    domain = os.environ.get('ROS_DOMAIN_ID') or None
+    if domain is not None and not domain.isdigit():
+        _say(f"[triflex] error: ROS_DOMAIN_ID must be a whole number, got '{domain}'", err=True)
+        return 2
+    stamp = time.strftime('%Y%m%d-%H%M%S')
+    run_dir = Path(out) if out else paths.RUNS / f'{name}-{stamp}-{os.getpid()}'
+    run_dir.mkdir(parents=True, exist_ok=True)
+    run_dir = Path(os.path.abspath(run_dir))
+    shutil.copyfile(yaml, run_dir / 'scenario.yaml')
+
+    interrupted: List[int] = []
+    handlers = {s: signal.signal(s, lambda signum, _frame: interrupted.append(signum))
+                for s in (signal.SIGINT, signal.SIGTERM)}
+    graph = Graph(run_dir / 'scenario.yaml', run_dir, out=run_dir, domain_id=domain,
+                  ros_log_dir=run_dir / 'ros_log', pids_file=run_dir / 'pids')
+    follow = _Follow(graph.log_path('monitor', 1), sys.stdout.buffer)
+    status = 0
+    try:
+        _say(f'[triflex] scenario {name} ({yaml})')
+        _say(f'[triflex] ROS_DOMAIN_ID={graph.domain_id} ROS_AUTOMATIC_DISCOVERY_RANGE='
+             + graph.env.get('ROS_AUTOMATIC_DISCOVERY_RANGE', ''))
+        _say(f'[triflex] run folder {run_dir}')
+        t0 = time.monotonic()
+        for role in ROLES:
+            if not interrupted:
+                graph.start(role)
+        monitor = graph.procs.get('monitor')
+        while not interrupted:
+            follow.pump()
+            if monitor.poll() is not None:
+                status = monitor.returncode
+                break
+            died = [r for r in graph.dead() if r != 'monitor']
+            if died:
+                role = died[0]
+                _say(f'[triflex] error: {role} exited early (status '
+                     f'{graph.procs[role].returncode}); its log:\n{graph.tail(role)}', err=True)
+                status = 1
+                break
+            if time.monotonic() - t0 >= timeout:
+                _say(f'[triflex] error: no summary after {timeout:g} s of wall time', err=True)
+                status = 1
+                break
+            time.sleep(POLL)
+        if interrupted:
+            _say('[triflex] interrupted: stopping every node', err=True)
+        wall = time.monotonic() - t0
+        graph.stop()
+        follow.pump()
+        summary = graph.summary()
+        if summary is not None:
+            _print_summary(summary, wall)
+            if not interrupted:
+                png = run_dir / 'formation.png'
+                try:
+                    from triflex_sim.plotting import plot_run
+                    _say(f'  picture: {plot_run(str(run_dir / "metrics.csv"), str(png))}')
+                except (OSError, ValueError) as exc:
+                    _say(f'[triflex] warning: no picture ({exc})', err=True)
+        elif not interrupted:
+            _say('[triflex] error: the monitor wrote no summary '
+                 f'(log: {graph.log_path("monitor")})', err=True)
+            status = status or 1
+    finally:
+        graph.stop()                  # also when something above raised
+        follow.close()
+        for s, h in handlers.items():
+            signal.signal(s, h)
+    return 130 if interrupted else status
+
+
+def _seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = -1.0
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f'takes a positive number of seconds, got {text!r}')
+    return value
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """``python tools/launch.py run [SCENARIO] [--timeout S] [--out DIR]``."""
+    parser = argparse.ArgumentParser(prog='tools/launch.py',
+                                     description='Start the triflex nodes as processes.')
+    commands = parser.add_subparsers(dest='command', required=True)
+    r = commands.add_parser('run', help='run a scenario to its end (scripts/run.sh)',
+                            description='Run a triflex scenario, each node in its own process.')
+    r.add_argument('scenario', nargs='?', default='fig4_triangle',
+                   help='a name from ros_ws/src/triflex_sim/scenarios or a parameter file')
+    r.add_argument('--timeout', type=_seconds, default=900.0,
+                   help='wall seconds to wait for the summary (default 900)')
+    r.add_argument('--out', help='the run folder (default runs/<scenario>-<time>-<pid>)')
+    args = parser.parse_args(argv)
+    return run(args.scenario, args.timeout, args.out)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
