@@ -1,0 +1,294 @@
+"""The user's view: the real ``ros2`` command line against a running graph.
+
+A free-running formation is started the way a user starts it,
+``scripts/run.sh <scenario.yaml> --out DIR``, on a free domain; then the
+stock ROS 2 Jazzy CLI (``ros2 topic``, ``ros2 node``, ``ros2 param``) is run
+against it as separate processes with the run's environment: the domain id,
+discovery on this machine and the nodes' Fast DDS profile.  It checks what
+the README's topic table promises a user sees.  Skipped where ``ros2`` is not
+on PATH (``.ci/run`` installs it into the project's venv).
+
+No daemon is used (``--no-daemon`` on every verb that has it; ``topic hz``
+never spawns one), so every call discovers the graph itself: lists are
+retried with ``--spin-time`` until complete, echoes are given the type.
+"""
+
+import json
+import math
+import os
+import pathlib
+import re
+import shutil
+import signal
+import subprocess
+import time
+from concurrent.futures import ThreadPoolExecutor
+
+import pytest
+import yaml
+
+from test_processes import last_t, wait_for
+from triflex_agents.domain import free_domain_id
+
+ROS2 = shutil.which('ros2')
+if ROS2 is None:
+    pytest.skip('ros2 CLI not on PATH: source a Jazzy install, or .ci/run installs it',
+                allow_module_level=True)
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.timeout(180)
+
+#: Steps per wall second of the free-running simulator, Hz.
+RATE_HZ = 100.0
+
+# FREE_TRIANGLE of test_processes.py at 100 Hz (real time), and a monitor that
+# never ends the run (max_time and hold_time of 1e6 s simulated).
+SCENARIO = f"""
+/**:
+  ros__parameters:
+    d1: 30.0
+    d2: 10.0
+/**/simulator:
+  ros__parameters:
+    mode: free
+    rate_hz: {RATE_HZ}
+    dt: 0.01
+    command_timeout: 0.5
+    initial_positions: [-20.0, 10.0, 0.0, 0.0, 5.0, 12.0]
+/**/agent2:
+  ros__parameters:
+    law: triangle
+    c: 5.0
+    theta_deg: 60.0
+/**/monitor:
+  ros__parameters:
+    scenario: cli
+    expect_e1: 0.0
+    expect_e2: 0.0
+    expect_angle_deg: 60.0
+    tolerance_angle_deg: 0.2
+    max_time: 1000000.0
+    hold_time: 1000000.0
+    log_period: 0.0
+"""
+
+#: The README's topic table: name, type, header.frame_id (None: none documented).
+TOPICS = {
+    **{f'/agent{i}/range_bearing': ('sensor_msgs/msg/JointState', f'agent{i}') for i in (1, 2, 3)},
+    **{f'/agent{i}/cmd_vel': ('geometry_msgs/msg/TwistStamped', f'agent{i}') for i in (1, 2, 3)},
+    '/ground_truth': ('geometry_msgs/msg/PoseArray', 'world'),
+    '/metrics': ('sensor_msgs/msg/JointState', 'world'),
+    '/clock': ('rosgraph_msgs/msg/Clock', None),
+    '/diagnostics': ('diagnostic_msgs/msg/DiagnosticArray', None),
+}
+#: Who each agent measures (the README: range_bearing of agent i).
+NEIGHBOURS = {1: (2,), 2: (1, 3), 3: (2,)}
+NODES = {'/simulator', '/agent1', '/agent2', '/agent3', '/monitor'}
+METRICS = ['e1', 'e2', 'd3', 'e3', 'angle_deg', 'speed']
+
+
+class Run:
+    """``scripts/run.sh`` in its own session, and the CLI on its domain."""
+
+    def __init__(self, tmp_path):
+        self.dir = tmp_path
+        scenario = tmp_path / 'scenario.yaml'
+        scenario.write_text(SCENARIO)
+        self.out = tmp_path / 'run'
+        self.domain = free_domain_id()
+        env = dict(os.environ, ROS_DOMAIN_ID=str(self.domain),
+                   ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+        self.cli_env = dict(env, ROS_LOG_DIR=str(tmp_path / 'cli_log'))
+        self.log_path = tmp_path / 'run.log'
+        with open(self.log_path, 'w') as log:
+            self.proc = subprocess.Popen(
+                [str(ROOT / 'scripts' / 'run.sh'), str(scenario), '--out', str(self.out)],
+                env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+
+    def log(self, name='run'):
+        path = self.log_path if name == 'run' else self.out / f'{name}.log'
+        return path.read_text() if path.exists() else ''
+
+    def ros2(self, *args, timeout=30.0):
+        """Run ``ros2 ARGS`` to the end; stdout and stderr apart."""
+        return subprocess.run([ROS2, *args], env=self.cli_env, capture_output=True, text=True,
+                              timeout=timeout)
+
+    def stop(self):
+        """Ctrl-C on the script (SIGINT to its process group); its exit code."""
+        if self.proc.poll() is None:
+            os.killpg(self.proc.pid, signal.SIGINT)
+            try:
+                self.proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+                self.proc.wait()
+        return self.proc.returncode
+
+
+@pytest.fixture(scope='module')
+def run(tmp_path_factory):
+    r = Run(tmp_path_factory.mktemp('cli'))
+    try:
+        # Running once the monitor has written 2 s of simulated time.
+        assert wait_for(lambda: last_t(r.out / 'metrics.csv') >= 2.0 or r.proc.poll() is not None,
+                        60), r.log()
+        assert r.proc.poll() is None, r.log()
+        yield r
+    finally:
+        r.stop()
+        r.ros2('daemon', 'stop', timeout=30)   # none should run; stop it if one does
+
+
+def doc(result):
+    """The first message of a ``ros2 topic echo`` as a dict (YAML up to ``---``)."""
+    return yaml.safe_load(result.stdout.split('\n---', 1)[0])
+
+
+def listed(run, *verb):
+    """The lines of one listing verb, discovering for 2 s without the daemon."""
+    result = run.ros2(*verb, '--no-daemon', '--spin-time', '2')
+    assert result.returncode == 0, result.stderr
+    return result.stdout.splitlines()
+
+
+def test_topic_list_shows_every_topic_with_its_documented_type(run):
+    types = {}
+
+    def complete():
+        for line in listed(run, 'topic', 'list', '-t'):
+            name, _, kind = line.partition(' ')
+            types[name] = kind.strip('[]')
+        return all(name in types for name in TOPICS)
+
+    assert wait_for(complete, 30, poll=0.0), types
+    assert {name: types[name] for name in TOPICS} == {name: t for name, (t, _) in TOPICS.items()}
+
+
+def test_node_list_shows_the_five_nodes(run):
+    seen = set()
+
+    def complete():
+        seen.update(listed(run, 'node', 'list'))
+        return NODES <= seen
+
+    assert wait_for(complete, 30, poll=0.0), seen
+    assert seen == NODES
+
+
+def test_every_topic_echoes_once_with_its_type_and_frame(run):
+    """One ``ros2 topic echo --once`` per topic of the README's table, all at
+    once; each message has the documented frame and content."""
+    with ThreadPoolExecutor(len(TOPICS)) as pool:
+        results = dict(zip(TOPICS, pool.map(
+            lambda name: run.ros2('topic', 'echo', '--once', '--no-daemon', name, TOPICS[name][0]),
+            TOPICS)))
+    msgs = {}
+    for name, result in results.items():
+        assert result.returncode == 0 and result.stdout.strip(), (name, result.stderr)
+        msgs[name] = doc(result)
+        frame = TOPICS[name][1]
+        if frame is not None:
+            assert msgs[name]['header']['frame_id'] == frame, (name, result.stdout)
+
+    for i in (1, 2, 3):
+        rb = msgs[f'/agent{i}/range_bearing']
+        channels = [f'agent{j}/{q}' for j in NEIGHBOURS[i] for q in ('range_m', 'bearing_rad')]
+        assert rb['name'] == channels, rb
+        assert len(rb['position']) == len(rb['name'])
+        assert all(r > 0 for r in rb['position'][0::2]), rb            # ranges, m
+        assert all(abs(b) <= math.pi for b in rb['position'][1::2]), rb   # bearings, rad
+        assert rb['velocity'] == [] and rb['effort'] == []
+        cmd = msgs[f'/agent{i}/cmd_vel']['twist']
+        assert all(math.isfinite(cmd['linear'][k]) for k in 'xy'), cmd
+        assert cmd['linear']['z'] == 0.0 and cmd['angular'] == {'x': 0.0, 'y': 0.0, 'z': 0.0}
+
+    poses = msgs['/ground_truth']['poses']
+    assert len(poses) == 3 and all(p['position']['z'] == 0.0 for p in poses), poses
+    metrics = msgs['/metrics']
+    assert metrics['name'] == METRICS and len(metrics['position']) == len(METRICS), metrics
+    clock = msgs['/clock']['clock']
+    assert clock['sec'] * 1e9 + clock['nanosec'] > 0, clock           # simulated time runs
+    status = msgs['/diagnostics']['status']
+    assert len(status) == 1 and re.fullmatch(r'/agent[123]', status[0]['name']), status
+    assert status[0]['hardware_id'] == status[0]['name'][1:]
+    keys = {kv['key'] for kv in status[0]['values']}
+    assert {'commands sent', 'watchdog trips'} <= keys, keys
+
+
+def test_topic_hz_sees_the_free_running_rate(run, tmp_path):
+    """``ros2 topic hz /agent1/cmd_vel`` for three of its reports (1 s of wall
+    time each, all messages since the first in the window), then Ctrl-C.
+    Agent 1 answers every measurement, and the simulator publishes one per
+    step on a 10 ms steady timer (rate_hz = 100): the mean rate over some
+    300 messages cannot exceed 100 Hz by more than the jitter of the first
+    and last arrival (< 1 %), and a timer that falls behind skips ticks, so
+    CPU contention can only lower it.  The band 90 to 102 Hz allows 10 % of
+    ticks lost on a loaded machine and tells 100 Hz from FREE_TRIANGLE's
+    400 Hz or a lockstep run's."""
+    out = tmp_path / 'hz.txt'
+    with open(out, 'w') as fh:
+        hz = subprocess.Popen([ROS2, 'topic', 'hz', '/agent1/cmd_vel'], env=run.cli_env,
+                              stdout=fh, stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        assert wait_for(lambda: out.read_text().count('average rate') >= 3, 30), out.read_text()
+    finally:
+        hz.send_signal(signal.SIGINT)
+        try:
+            hz.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            hz.kill()
+            hz.wait()
+    rates = [float(r) for r in re.findall(r'average rate: ([0-9.]+)', out.read_text())]
+    windows = [int(w) for w in re.findall(r'window: (\d+)', out.read_text())]
+    print(f'ros2 topic hz /agent1/cmd_vel: {rates} Hz over windows of {windows} messages')
+    assert windows[-1] >= 200
+    assert 90.0 <= rates[-1] <= 102.0, out.read_text()
+
+
+def angle_deg(run):
+    result = run.ros2('topic', 'echo', '--once', '--no-daemon', '/metrics', TOPICS['/metrics'][0])
+    assert result.returncode == 0, result.stderr
+    metrics = doc(result)
+    return metrics['position'][metrics['name'].index('angle_deg')]
+
+
+def test_param_set_changes_theta_live_and_refuses_out_of_range(run):
+    """``ros2 param set /agent2 theta_deg 90`` is taken at once: ``param get``
+    reads 90, agent 2 logs the change and the monitor's angle leaves the
+    60 deg formation for 90 deg.  200 deg is refused with the reason (the
+    parameter and its range, theta in (-180, 180) deg) and 90 stays."""
+    assert wait_for(lambda: abs(angle_deg(run) - 60.0) < 2.0, 30, poll=0.0), 'no 60 deg formation'
+
+    def param(*args):
+        result = run.ros2('param', *args, '--no-daemon', '--timeout', '10')
+        assert result.returncode == 0, result.stdout + result.stderr
+        return result.stdout + result.stderr
+
+    assert 'Set parameter successful' in param('set', '/agent2', 'theta_deg', '90')
+    assert param('get', '/agent2', 'theta_deg').strip() == 'Double value is: 90.0'
+    assert wait_for(lambda: 'parameters changed: theta_deg=90.0' in run.log('agent2'), 10)
+    t0 = time.monotonic()
+    assert wait_for(lambda: angle_deg(run) > 80.0, 30, poll=0.0), 'angle did not move towards 90'
+    print(f'metrics angle above 80 deg {time.monotonic() - t0:.1f} s (wall) after the set')
+
+    refused = param('set', '/agent2', 'theta_deg', '200')
+    assert 'Setting parameter failed' in refused and 'theta_deg' in refused, refused
+    assert re.search(r'-180\D+180', refused), refused                  # the allowed range
+    assert param('get', '/agent2', 'theta_deg').strip() == 'Double value is: 90.0'
+    print(f'refusal as the CLI prints it: {refused.strip()}')
+
+
+def test_ctrl_c_stops_the_run_cleanly(run):
+    """Last: SIGINT to the script's process group, as Ctrl-C in its terminal
+    does, ends it with 130 and the summary says it was interrupted; no node
+    of the run is left."""
+    pids = [int(line.split()[0]) for line in (run.out / 'pids').read_text().splitlines()]
+    assert len(pids) == 5
+    assert run.stop() == 130, run.log()
+    assert 'interrupted: stopping every node' in run.log()
+    summary = json.loads((run.out / 'summary.json').read_text())
+    assert summary['interrupted'] and not summary['converged'], summary
+    for pid in pids:
+        assert not os.path.exists(f'/proc/{pid}') or \
+            pathlib.Path(f'/proc/{pid}/stat').read_text().split(')')[-1].split()[0] == 'Z', pid
