@@ -8,10 +8,12 @@ localhost.
 
 import os
 import pathlib
+import sys
 
 import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))       # the top-level ``tools`` package (not installed by colcon)
 SCENARIOS = ROOT / 'ros_ws' / 'src' / 'triflex_sim' / 'scenarios'
 
 try:

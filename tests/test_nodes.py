@@ -3,18 +3,17 @@ modes and namespaces, on real rclpy nodes over real DDS."""
 
 import math
 import os
-import pathlib
 import subprocess
 
 import pytest
 from rclpy.parameter import Parameter
 
+from tools.paths import executable
 from triflex_agents.agent_node import AgentNode
 from triflex_agents.params import StartupError
 from triflex_sim.monitor_node import MonitorNode
 from triflex_sim.sim_node import SimulatorNode
 
-ROOT = pathlib.Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.timeout(120)
 
 
@@ -71,7 +70,7 @@ def test_simulator_and_monitor_refuse_bad_values(ros_context):
 
 
 def test_a_refused_node_process_exits_with_status_2_and_the_reason():
-    agent = ROOT / 'ros_ws' / 'install' / 'triflex_agents' / 'lib' / 'triflex_agents' / 'agent'
+    agent = executable('agent')
     proc = subprocess.run([str(agent), '--ros-args', '-p', 'agent_id:=2', '-p', 'theta_deg:=200.0'],
                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=60,
                           env=dict(os.environ, ROS_LOG_DIR=os.environ.get('TMPDIR', '/tmp')))

@@ -3,7 +3,6 @@ processes on a free domain: killing and restarting an agent, killing and
 restarting the monitor, Ctrl-C on scripts/run.sh, and DDS traffic kept on
 this machine."""
 
-import csv
 import json
 import os
 import pathlib
@@ -14,16 +13,10 @@ import time
 import numpy as np
 import pytest
 
-from triflex_agents.domain import free_domain_id
+from tools import launch
+from tools.paths import ROOT
 from triflex_sim.metrics import COLUMNS
 
-ROOT = pathlib.Path(__file__).resolve().parents[1]
-INSTALL = ROOT / 'ros_ws' / 'install'
-BINARIES = {
-    'simulator': INSTALL / 'triflex_sim' / 'lib' / 'triflex_sim' / 'simulator',
-    'monitor': INSTALL / 'triflex_sim' / 'lib' / 'triflex_sim' / 'monitor',
-    'agent': INSTALL / 'triflex_agents' / 'lib' / 'triflex_agents' / 'agent',
-}
 pytestmark = pytest.mark.timeout(180)
 
 FREE_TRIANGLE = """
@@ -79,52 +72,23 @@ def last_t(path):
     return float(rows[-1][0]) if rows else -1.0
 
 
-class Graph:
-    """The nodes of one formation as processes."""
+class Graph(launch.Graph):
+    """The nodes of one formation as processes (the launcher's Graph) in a
+    test's folder: the scenario written from ``yaml_text`` to
+    ``scenario.yaml``, each process's log beside it (``<name>.log``, then
+    ``<name>-<n>.log`` for its n-th start), the monitor's output in ``run``.
+    """
 
     def __init__(self, tmp_path, yaml_text):
         self.dir = tmp_path
         self.yaml = tmp_path / 'scenario.yaml'
         self.yaml.write_text(yaml_text)
-        self.out = tmp_path / 'run'
-        self.env = dict(os.environ, ROS_DOMAIN_ID=str(free_domain_id()), ROS_LOG_DIR=str(tmp_path / 'ros_log'))
-        self.procs = {}
-        self.starts = {}
-
-    def start(self, name):
-        n = self.starts[name] = self.starts.get(name, 0) + 1
-        binary = BINARIES['agent' if name.startswith('agent') else name]
-        args = [str(binary), '--ros-args', '-r', f'__node:={name}', '--params-file', str(self.yaml)]
-        if name.startswith('agent'):
-            args += ['-p', f'agent_id:={name[-1]}', '-p', 'use_sim_time:=true']
-        if name == 'monitor':
-            args += ['-p', 'use_sim_time:=true', '-p', f'output_dir:={self.out}']
-        log = open(self.dir / f'{name}-{n}.log', 'w')
-        self.procs[name] = subprocess.Popen(args, env=self.env, stdout=log, stderr=subprocess.STDOUT)
-        return self.procs[name]
-
-    def start_all(self):
-        for name in ('simulator', 'agent1', 'agent2', 'agent3', 'monitor'):
-            self.start(name)
-
-    def kill(self, name, sig=signal.SIGKILL):
-        p = self.procs[name]
-        p.send_signal(sig)
-        p.wait(timeout=10)
+        super().__init__(self.yaml, tmp_path, out=tmp_path / 'run',
+                         ros_log_dir=tmp_path / 'ros_log', grace=10.0)
 
     def log(self, name, n=1):
-        return (self.dir / f'{name}-{n}.log').read_text()
-
-    def close(self):
-        for p in self.procs.values():
-            if p.poll() is None:
-                p.terminate()
-        for p in self.procs.values():
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+        """The log of the n-th start of ``name`` (default: the first)."""
+        return super().log(name, n)
 
 
 @pytest.fixture

@@ -39,7 +39,7 @@ if __name__ == '__main__' and not __package__:
 
 from tools import paths  # noqa: E402
 
-__all__ = ['ROLES', 'GRACE', 'LaunchError', 'format_value', 'node_command', 'environment',
+__all__ = ['ROLES', 'GRACE', 'LaunchError', 'node_command', 'write_overrides', 'environment',
            'stop_processes', 'Graph', 'find_scenario', 'scenario_names', 'run', 'main']
 
 #: The roles of one formation, in start order (node names too).
@@ -54,29 +54,19 @@ class LaunchError(RuntimeError):
     """A process of the graph could not be started or exited too soon."""
 
 
-def format_value(value) -> str:
-    """A parameter value as ``-p name:=VALUE`` takes it (YAML)."""
-    if isinstance(value, bool):
-        return 'true' if value else 'false'
-    if isinstance(value, (list, tuple)):
-        return '[' + ', '.join(format_value(v) for v in value) + ']'
-    if isinstance(value, float):
-        return repr(value)
-    return str(value)
-
-
-def node_command(role: str, params_file, output_dir=None,
-                 params: Optional[Mapping[str, object]] = None) -> List[str]:
-    """The command line starting ``role`` with the scenario ``params_file``.
+def node_command(role: str, params_files, output_dir=None) -> List[str]:
+    """The command line starting ``role`` with the parameter file(s)
+    ``params_files`` (one path or a sequence: a later file wins).
 
     The node is named after its role (``-r __node:=<role>``); an agent gets
     ``agent_id`` from its role and runs on simulated time, the monitor too,
-    writing into ``output_dir`` if given; ``params`` are further ``-p``
-    overrides, in order.
+    writing into ``output_dir`` if given.
     """
     kind = paths.kind(role)
-    argv = [str(paths.executable(role)), '--ros-args', '-r', f'__node:={role}',
-            '--params-file', str(params_file)]
+    files = [params_files] if isinstance(params_files, (str, os.PathLike)) else params_files
+    argv = [str(paths.executable(role)), '--ros-args', '-r', f'__node:={role}']
+    for f in files:
+        argv += ['--params-file', str(f)]
     if kind == 'agent':
         if not role[5:].isdigit():
             raise ValueError(f'an agent role is agent<i>, got {role!r}')
@@ -85,9 +75,22 @@ def node_command(role: str, params_file, output_dir=None,
         argv += ['-p', 'use_sim_time:=true']
         if output_dir is not None:
             argv += ['-p', f'output_dir:={output_dir}']
-    for name, value in (params or {}).items():
-        argv += ['-p', f'{name}:={format_value(value)}']
     return argv
+
+
+def write_overrides(path, role: str, params: Mapping[str, object]) -> Path:
+    """Write ``params`` as a parameter file for the node ``role`` (section
+    ``/**/<role>``); returns ``path``.
+
+    Given after the scenario's file, it overrides it.  (A ``-p name:=value``
+    on the command line would not: rcl takes it as a wildcard assignment,
+    and a scenario's ``/**/<role>`` section prevails over wildcards.)
+    """
+    import yaml
+    path = Path(path)
+    path.write_text(yaml.safe_dump({f'/**/{role}': {'ros__parameters': dict(params)}},
+                                   default_flow_style=None), encoding='utf-8')
+    return path
 
 
 def environment(domain_id=None, ros_log_dir=None,
@@ -164,8 +167,8 @@ class Graph:
     env : mapping, optional
         The base environment; default this process's.
     params : mapping, optional
-        ``{role: {name: value}}``, ``-p`` overrides given at every start of
-        that role.
+        ``{role: {name: value}}``: values overriding the scenario's at every
+        start of that role (see :meth:`start`).
     grace : float
         Wall seconds between SIGTERM and SIGKILL in :meth:`stop`.
     pids_file : path, optional
@@ -231,11 +234,21 @@ class Graph:
         return p
 
     def start(self, role: str, params: Optional[Mapping[str, object]] = None) -> subprocess.Popen:
-        """Start the node ``role`` (see :func:`node_command`); ``params`` are
-        ``-p`` overrides for this start, after the graph's own."""
-        argv = node_command(role, self.params_file, self.out,
-                            {**self.params.get(role, {}), **(params or {})})
-        p = self.spawn(role, argv)
+        """Start the node ``role`` (see :func:`node_command`).
+
+        ``params`` override the scenario's values for this start, after the
+        graph's own ``params`` of that role; they go in a parameter file
+        beside the log (``<role>[-<n>].params.yaml``, see
+        :func:`write_overrides`).
+        """
+        files = [self.params_file]
+        override = {**self.params.get(role, {}), **(params or {})}
+        if override:
+            n = self.starts.get(role, 0) + 1
+            files.append(write_overrides(
+                self.log_dir / (f'{role}.params.yaml' if n == 1 else f'{role}-{n}.params.yaml'),
+                role, override))
+        p = self.spawn(role, node_command(role, files, self.out))
         if role not in self._nodes:
             self._nodes.append(role)
         return p

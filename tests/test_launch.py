@@ -1,0 +1,196 @@
+"""The launcher (tools/launch.py) with real processes: the five nodes
+started and found on their domain, an early death caught with its reason,
+stop() with SIGTERM then SIGKILL leaving nothing running, and the user's
+run command from another working directory."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+import yaml
+
+from tools import launch, paths
+
+pytestmark = pytest.mark.timeout(120)
+
+#: The free-running simulator at 20 Hz with dt = 0.01 s (0.2x real time):
+#: the formation takes minutes of wall time to settle, so every node is
+#: still running while a test looks at it.
+SLOW = {'simulator': {'mode': 'free', 'rate_hz': 20.0}, 'monitor': {'max_time': 1000.0}}
+
+#: Ignores SIGTERM, then says so and waits (a process only SIGKILL stops).
+STUBBORN = ('import signal, time\n'
+            'signal.signal(signal.SIGTERM, signal.SIG_IGN)\n'
+            'print("ignoring SIGTERM", flush=True)\n'
+            'time.sleep(60)\n')
+
+
+def wait_for(predicate, timeout_sec, poll=0.05):
+    deadline = time.monotonic() + timeout_sec
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(poll)        # watching other processes: nothing to spin here
+    return predicate()
+
+
+def running(pid):
+    """Whether ``pid`` is a live process (a zombie is not)."""
+    try:
+        with open(f'/proc/{pid}/stat') as fh:
+            return fh.read().rsplit(')', 1)[1].split()[0] != 'Z'
+    except OSError:
+        return False
+
+
+def flexible_with(tmp_path, **sections):
+    """The flexible scenario with ``{node: {parameter: value}}`` changed,
+    written to ``tmp_path/<name>.yaml``."""
+    data = yaml.safe_load((paths.SCENARIOS / 'flexible.yaml').read_text())
+    for node, params in sections.items():
+        data.setdefault(f'/**/{node}', {'ros__parameters': {}})['ros__parameters'].update(params)
+    path = tmp_path / 'changed.yaml'
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def test_paths_and_command_lines(tmp_path):
+    assert (paths.ROOT / 'scripts' / 'run.sh').is_file()
+    assert (paths.SCENARIOS / 'flexible.yaml').is_file()
+    lib = paths.INSTALL / 'triflex_agents' / 'lib'
+    assert paths.executable('agent3') == lib / 'triflex_agents' / 'agent'
+    assert paths.executable('monitor') == \
+        paths.INSTALL / 'triflex_sim' / 'lib' / 'triflex_sim' / 'monitor'
+    with pytest.raises(ValueError, match='agentx'):
+        paths.executable('agentx')
+    argv = launch.node_command('agent2', ['s.yaml', 'o.yaml'])
+    assert argv == [str(paths.executable('agent')), '--ros-args', '-r', '__node:=agent2',
+                    '--params-file', 's.yaml', '--params-file', 'o.yaml',
+                    '-p', 'agent_id:=2', '-p', 'use_sim_time:=true']
+    assert launch.node_command('monitor', 's.yaml', '/o')[-4:] == \
+        ['-p', 'use_sim_time:=true', '-p', 'output_dir:=/o']
+    assert launch.node_command('simulator', paths.SCENARIOS / 'x.yaml')[-2:] == \
+        ['--params-file', str(paths.SCENARIOS / 'x.yaml')]
+    with pytest.raises(ValueError, match='agent<i>'):
+        launch.node_command('agent', 's.yaml')
+    written = launch.write_overrides(tmp_path / 'o.yaml', 'agent2',
+                                     {'theta_deg': 90.0, 'w': [1.0, 2.0]})
+    assert yaml.safe_load(written.read_text()) == \
+        {'/**/agent2': {'ros__parameters': {'theta_deg': 90.0, 'w': [1.0, 2.0]}}}
+    assert launch.environment(7, '/l', base={}) == {'ROS_DOMAIN_ID': '7', 'ROS_LOG_DIR': '/l'}
+    assert 1 <= int(launch.environment(base={})['ROS_DOMAIN_ID']) <= 101
+
+
+def test_a_graph_is_discovered_restarted_and_stopped_with_nothing_left(tmp_path):
+    """All five nodes are seen on the graph's domain; a restarted agent logs
+    to agent2-2.log and is seen again; SIGTERM stops every node cleanly
+    (status 0, well within the grace period) and no process is left."""
+    with launch.Graph(paths.SCENARIOS / 'flexible.yaml', tmp_path, params=SLOW,
+                      pids_file=tmp_path / 'pids') as graph:
+        graph.start_all()
+        t0 = time.monotonic()
+        assert graph.wait_for_discovery(60) == sorted(launch.ROLES)
+        print(f'discovery of five nodes {time.monotonic() - t0:.2f} s')
+        rss = graph.rss_kib()
+        assert sorted(rss) == sorted(launch.ROLES)
+        assert all(20_000 < r['rss'] <= r['hwm'] < 2_000_000 for r in rss.values()), rss   # KiB
+        first = graph.procs['agent2'].pid
+        graph.restart('agent2')
+        assert graph.procs['agent2'].pid != first and not running(first)
+        assert graph.starts['agent2'] == 2 and graph.log_path('agent2').name == 'agent2-2.log'
+        assert graph.wait_for_discovery(60, roles=['agent2']) == ['agent2']
+        assert graph.kill('agent3') == -signal.SIGKILL
+        assert graph.dead() == []                 # what the graph stopped itself is no death
+        pids = [int(line.split()[0]) for line in (tmp_path / 'pids').read_text().splitlines()]
+        names = [line.split()[1] for line in (tmp_path / 'pids').read_text().splitlines()]
+        assert names == list(launch.ROLES) + ['agent2']
+        t0 = time.monotonic()
+        status = graph.stop()
+        took = time.monotonic() - t0
+    assert status == {'simulator': 0, 'agent1': 0, 'agent2': 0, 'agent3': -signal.SIGKILL,
+                      'monitor': 0}, status
+    assert took < launch.GRACE, f'stop took {took:.2f} s: a node needed SIGKILL'
+    assert not [p for p in pids if running(p) or os.path.exists(f'/proc/{p}')], 'not reaped'
+    assert (tmp_path / 'agent2.log').is_file() and (tmp_path / 'agent2-2.log').is_file()
+    print(f'stop of five nodes by SIGTERM {took:.2f} s')
+
+
+def test_an_early_death_is_named_with_its_reason(tmp_path):
+    """An agent refused at start (theta_deg = 200 is outside [-180, 180])
+    exits 2; dead() names it, its log says why, and a discovery wait that
+    needs it fails with that reason instead of waiting."""
+    with launch.Graph(paths.SCENARIOS / 'flexible.yaml', tmp_path, params=SLOW) as graph:
+        graph.start('simulator')
+        graph.start('agent2', params={'theta_deg': 200.0})
+        assert wait_for(lambda: graph.dead(), 60), graph.log('agent2')
+        assert graph.dead() == ['agent2']
+        assert graph.procs['agent2'].returncode == 2
+        assert 'theta_deg' in graph.log('agent2')
+        with pytest.raises(launch.LaunchError, match='agent2 exited with status 2') as err:
+            graph.wait_for_discovery(30, roles=['simulator', 'agent2'])
+        assert 'theta_deg' in str(err.value)
+        assert graph.wait_for_discovery(60) == ['simulator']       # the living ones
+        with pytest.raises(launch.LaunchError, match='simulator is running'):
+            graph.start('simulator')
+
+
+def test_stop_sends_term_then_kill_after_the_grace_period(tmp_path):
+    """One child ends on SIGTERM at once; one that ignores SIGTERM is killed
+    when the grace period (1 s) is over; both are reaped."""
+    graph = launch.Graph(paths.SCENARIOS / 'flexible.yaml', tmp_path, grace=1.0)
+    try:
+        polite = graph.spawn('polite', [sys.executable, '-c', 'import time; time.sleep(60)'])
+        stubborn = graph.spawn('stubborn', [sys.executable, '-c', STUBBORN])
+        assert wait_for(lambda: 'ignoring SIGTERM' in graph.log('stubborn'), 30)
+        t0 = time.monotonic()
+        status = graph.stop()
+        took = time.monotonic() - t0
+    finally:
+        graph.stop()
+    assert status == {'polite': -signal.SIGTERM, 'stubborn': -signal.SIGKILL}
+    assert 1.0 <= took < 3.0, took
+    assert not running(polite.pid) and not running(stubborn.pid)
+    assert not os.path.exists(f'/proc/{stubborn.pid}')                   # reaped, no zombie
+
+
+def test_the_run_command_from_another_folder_with_a_relative_scenario(tmp_path):
+    """``python tools/launch.py run`` imports tools from the repository root
+    and reads a scenario path relative to the working directory."""
+    scenario = flexible_with(tmp_path)
+    env = dict(os.environ)
+    env.pop('ROS_DOMAIN_ID', None)
+    proc = subprocess.run([sys.executable, str(paths.ROOT / 'tools' / 'launch.py'), 'run',
+                           scenario.name, '--out', 'here', '--timeout', '60'],
+                          cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                          text=True, timeout=100)
+    assert proc.returncode == 0, proc.stdout
+    assert f'[triflex] scenario changed ({scenario})' in proc.stdout
+    assert 'summary of flexible: converged' in proc.stdout
+    assert f'  CSV: {tmp_path / "here" / "metrics.csv"}' in proc.stdout
+    assert f'  picture: {tmp_path / "here" / "formation.png"}' in proc.stdout
+
+
+def test_the_run_command_reports_an_early_death_and_a_timeout(tmp_path):
+    env = dict(os.environ)
+    env.pop('ROS_DOMAIN_ID', None)
+    cmd = [sys.executable, str(paths.ROOT / 'tools' / 'launch.py'), 'run']
+    bad = flexible_with(tmp_path, agent3={'theta_deg': 200.0})
+    proc = subprocess.run(cmd + [str(bad), '--out', str(tmp_path / 'bad')], env=env,
+                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, timeout=100)
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    assert '[triflex] error: agent3 exited early (status 2); its log:' in proc.stderr
+    assert 'theta_deg' in proc.stderr and '180' in proc.stderr
+    # free-running at 0.2x real time: no convergence within 2 s of wall time
+    slow = flexible_with(tmp_path, simulator={'mode': 'free', 'rate_hz': 20.0})
+    t0 = time.monotonic()
+    proc = subprocess.run(cmd + [str(slow), '--out', str(tmp_path / 'slow'), '--timeout', '2'],
+                          env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                          timeout=100)
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    assert '[triflex] error: no summary after 2 s of wall time' in proc.stderr
+    assert time.monotonic() - t0 < 30
+    pids = [int(line.split()[0]) for line in (tmp_path / 'slow' / 'pids').read_text().splitlines()]
+    assert len(pids) == 5 and not [p for p in pids if running(p)]
