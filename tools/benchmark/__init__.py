@@ -1,0 +1,23 @@
+"""Benchmarks of the distributed loop against the transport's own limit.
+
+``scripts/benchmark.sh`` (``python -m tools.benchmark``) measures, in one run on this machine:
+
+* the transport limit (:mod:`~tools.benchmark.transport`): a bare rclpy ping-pong (JointState
+  out, TwistStamped back: the message pair of the control loop) in one process and across two,
+  with the SingleThreadedExecutor and the EventsExecutor (driven by ``spin_once``);
+* the bare message pattern of one lockstep step (:mod:`~tools.benchmark.pattern`), in one
+  process and across five;
+* lockstep throughput of the full system (:mod:`~tools.benchmark.system`: simulator, three
+  agents, monitor), all in one process and as five processes, as a multiple of the fastest
+  round trip of the same kind;
+* the free-running loop at 100 Hz and 1 kHz: achieved rate, period jitter, command age;
+* the centralised reference and the batch integrator against a per-sample loop over scipy's
+  ``solve_ivp`` (:mod:`~tools.benchmark.numeric`);
+* the cost per step with 1, 4 and 16 formations in one graph;
+* resident memory of each node process over a long lockstep run;
+* optionally the core figures of an older git revision (:mod:`~tools.benchmark.before_after`).
+
+Every timing is printed with its baseline and ratio and written to ``<out>/benchmark.json`` and
+``<out>/benchmark.md`` (:mod:`~tools.benchmark.report`).  A benchmark measures; it asserts
+nothing.
+"""

@@ -1,0 +1,194 @@
+"""The benchmark's command line: ``python -m tools.benchmark [options]``.
+
+``scripts/benchmark.sh`` calls it.
+
+Runs the sections asked for (:mod:`tools.benchmark` lists them), prints every timing with its
+baseline and ratio, and writes ``<out>/benchmark.json`` and ``<out>/benchmark.md``.  The same
+entry point runs the helper processes: ``python -m tools.benchmark pong`` and
+``python -m tools.benchmark skeleton agent<i>|monitor``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from typing import Dict
+
+import tools.benchmark as package
+from tools.benchmark.before_after import before_and_after
+from tools.benchmark.numeric import reference_and_batch
+from tools.benchmark.pattern import serve_skeleton, skeleton, skeleton_one_process
+from tools.benchmark.report import machine, markdown
+from tools.benchmark.system import free_running, lockstep_one_process, lockstep_processes, memory
+from tools.benchmark.transport import (EXECUTORS, pingpong_one_process, pingpong_two_processes,
+                                       serve_pong)
+from tools.paths import ROOT
+
+
+def log(text: str) -> None:
+    """One line of progress on stdout, flushed."""
+    print(text, flush=True)
+
+
+def _pingpong(res: Dict, round_trips: int) -> None:
+    res['pingpong'] = {}
+    for where, fn in (('one_process', pingpong_one_process),
+                      ('two_processes', pingpong_two_processes)):
+        for kind in EXECUTORS:
+            r = fn(kind, round_trips)
+            res['pingpong'][f'{where}/{kind}'] = r
+            lat = r['latency_us']
+            log(f'[bench] ping-pong {where:13s} {kind:6s}: {r["rt_per_s"]:8.0f} round trips/s, '
+                f'p50 {lat["p50"]:7.1f} us, p99 {lat["p99"]:7.1f} us')
+    one = min(res['pingpong'][f'one_process/{k}']['latency_us']['mean'] for k in EXECUTORS)
+    two = min(res['pingpong'][f'two_processes/{k}']['latency_us']['mean'] for k in EXECUTORS)
+    res['baseline_us'] = {'one_process': one, 'two_processes': two}
+    log(f'[bench] baselines: one-process round trip {one:.1f} us, two-process {two:.1f} us')
+
+
+def run_all(args) -> Dict:
+    """Every section ``args`` asks for; the dictionary written to ``benchmark.json``."""
+    res: Dict = {'date': time.strftime('%Y-%m-%d %H:%M'), 'machine': machine(),
+                 'rmw': os.environ.get('RMW_IMPLEMENTATION', '')}
+    log(f'[bench] {res["machine"]}')
+    want = set(args.only.split(',')) if args.only else None
+
+    def on(section):
+        return want is None or section in want
+
+    _pingpong(res, args.round_trips)
+
+    # Each measurement below runs ``repeats`` times, each time right after a
+    # fresh round trip of the same kind (EventsExecutor, the fastest above);
+    # the round with the median ratio is reported, with the spread.
+    def rounds(label, measure, base_fn):
+        got = []
+        for _ in range(args.repeats):
+            base = base_fn('events', args.round_trips)['latency_us']['mean']
+            r = measure()
+            got.append((r['us_per_step'] / base, base, r))
+        got.sort(key=lambda g: g[0])
+        ratio, base, r = got[len(got) // 2]
+        r.update(round_trips_per_step=ratio, baseline_us=base,
+                 ratios=[g[0] for g in got], us_all=[g[2]['us_per_step'] for g in got])
+        log(f'[bench] {label}: {r["us_per_step"]:7.1f} us = {ratio:.2f} x a {base:.1f} us round '
+            f'trip (median of {len(got)}; ratios {min(r["ratios"]):.2f} to '
+            f'{max(r["ratios"]):.2f})')
+        return r
+
+    res['lockstep'] = {}
+    res['skeleton'] = {}
+    for kind in (EXECUTORS if on('lockstep') else ()):
+        res['skeleton'][f'one_process/{kind}'] = rounds(
+            f'message pattern of a step alone, one process, {kind}',
+            lambda: skeleton_one_process(args.steps, kind), pingpong_one_process)
+        res['lockstep'][f'one_process/{kind}'] = rounds(
+            f'lockstep step, one process, {kind}',
+            lambda: lockstep_one_process(args.steps, 1, kind), pingpong_one_process)
+    if on('processes'):
+        res['skeleton']['processes'] = rounds(
+            'message pattern of a step alone, five processes',
+            lambda: skeleton(args.steps, 'events', True), pingpong_two_processes)
+        res['lockstep']['processes'] = rounds(
+            'lockstep step, five processes', lambda: lockstep_processes(args.steps),
+            pingpong_two_processes)
+
+    res['free'] = {}
+    for rate in ((100.0, 1000.0) if on('free') else ()):
+        r = free_running(rate, args.free_seconds)
+        res['free'][f'{rate:g}'] = r
+        per, jit, age = r['period_ms'], r['jitter_ms'], r['command_age_ms']
+        log(f'[bench] free-running {rate:6g} Hz: achieved {r["rate_hz"]:7.1f} Hz; period p50 '
+            f'{per["p50"]:.3f} ms p99 {per["p99"]:.3f} ms max {per["max"]:.3f} ms; '
+            f'jitter p50 {jit["p50"]:.3f} ms p99 {jit["p99"]:.3f} ms max {jit["max"]:.3f} ms; '
+            f'command age p50 {age["p50"]:.3f} ms p99 {age["p99"]:.3f} ms')
+
+    r = None
+    if on('numpy'):
+        runs = sorted((reference_and_batch(args.batch_n) for _ in range(args.repeats)),
+                      key=lambda x: x['batch_speedup_vs_ivp'])
+        r = runs[len(runs) // 2]                 # the median speed-up, with the spread
+        r['speedups_default'] = [x['batch_speedup_vs_ivp'] for x in runs]
+    res['numpy'] = r
+    if r:
+        log(f'[bench] reference model: {r["reference_steps_per_s"]:.0f} steps/s; batch of '
+            f'{r["batch_n"]}: {r["batch_formation_steps_per_s"]:.3g} formation-steps/s = '
+            f'{r["batch_s_per_formation"] * 1e3:.3f} ms per formation over '
+            f'{r["horizon_s"]:g} s')
+        for name, v in r['ivp'].items():
+            log(f'[bench] solve_ivp loop, {name} tolerances: {v["s_per_formation"] * 1e3:.1f} ms '
+                f'per formation ({v["rhs_evaluations"]:.0f} evaluations); batch speed-up '
+                f'{v["batch_speedup"]:.0f} x')
+
+    res['scale'] = {}
+    for n in ((1, 4, 16) if on('scale') else ()):
+        res['scale'][str(n)] = rounds(
+            f'{n:2d} formations in one graph, per formation-step',
+            lambda: lockstep_one_process(max(args.steps // n, 500), n, 'events'),
+            pingpong_one_process)
+
+    if args.before:
+        r = before_and_after(args.before, args.steps, args.round_trips, args.batch_n)
+        res['before_after'] = r
+        for k in r['before']:
+            log(f'[bench] {k:24s}: before ({args.before}) {r["before"][k]:10.3f}, '
+                f'after {r["after"][k]:10.3f}')
+
+    if args.memory_steps and on('memory'):
+        r = memory(args.memory_steps)
+        res['memory'] = r
+        first, last = r['trace'][0], r['trace'][-1]
+        for name in first['rss_kib']:
+            a, b = first['rss_kib'][name], last['rss_kib'][name]
+            log(f'[bench] memory {name:9s}: RSS {a["rss"] / 1024:.1f} MiB at step '
+                f'{first["rows"]} -> {b["rss"] / 1024:.1f} MiB at step {last["rows"]} '
+                f'(peak {b["hwm"] / 1024:.1f} MiB; {len(r["trace"])} samples)')
+    return res
+
+
+def parser() -> argparse.ArgumentParser:
+    """The options of ``scripts/benchmark.sh``."""
+    p = argparse.ArgumentParser(prog='triflex-benchmark',
+                                description=package.__doc__.split('\n\n')[0])
+    p.add_argument('--round-trips', type=int, default=5000)
+    p.add_argument('--steps', type=int, default=5000, help='lockstep steps per measurement')
+    p.add_argument('--free-seconds', type=float, default=10.0,
+                   help='wall seconds per free-running rate')
+    p.add_argument('--batch-n', type=int, default=10000)
+    p.add_argument('--repeats', type=int, default=3,
+                   help='rounds of each ratio measurement (each with its own baseline); '
+                        'the median is reported')
+    p.add_argument('--memory-steps', type=int, default=100000, help='0 skips the memory run')
+    p.add_argument('--before', default='', metavar='REV',
+                   help='also measure the code at this git revision (one process), '
+                        'alternating with this code')
+    p.add_argument('--out', default=str(ROOT / 'docs'))
+    p.add_argument('--only', default='',
+                   help='comma-separated sections: lockstep, processes, free, numpy, scale, '
+                        'memory (the ping-pong baselines always run)')
+    return p
+
+
+def main(argv=None) -> int:
+    """Run the benchmark (or a helper process's role); exit status."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ['pong']:
+        return serve_pong()
+    if argv[:1] == ['skeleton'] and len(argv) == 2:
+        return serve_skeleton(argv[1])
+    args = parser().parse_args(argv)
+    res = run_all(args)
+    os.makedirs(args.out, exist_ok=True)
+    with open(os.path.join(args.out, 'benchmark.json'), 'w', encoding='utf-8') as fh:
+        json.dump(res, fh, indent=2)
+    with open(os.path.join(args.out, 'benchmark.md'), 'w', encoding='utf-8') as fh:
+        fh.write(markdown(res))
+    log(f'[bench] wrote {os.path.join(args.out, "benchmark.md")} and benchmark.json')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,152 @@
+"""The bare step pattern ("skeleton"): one lockstep step's messages with no triflex logic.
+
+A bare "simulator" publishes three JointState measurements (the real messages, reused) and a
+PoseArray of three poses; three bare "agents" each answer with a TwistStamped carrying the
+stamp; a bare "monitor" takes the PoseArray; the next step starts when all three answers are
+in.  Same QoS and executor as the real nodes.  Its cost per step is the floor of the step's
+message pattern with rclpy; what the full system costs above it is triflex's own Python.
+
+The agents and the monitor also run as helper processes
+(``python -m tools.benchmark skeleton agent<i>|monitor``).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Dict
+
+from tools.benchmark.transport import (answering_node, measurement_message, serve,
+                                       spawn_helper, wait_matched)
+from tools.launch import stop_processes
+
+__all__ = ['skeleton', 'skeleton_one_process', 'serve_skeleton']
+
+
+def _skeleton_agent(context, i: int):
+    """A bare agent ``i``: answers each measurement with a command carrying its stamp."""
+    from triflex_agents.interface import cmd_vel_topic, range_bearing_topic
+    return answering_node(context, f'skel_agent{i}', range_bearing_topic(i), cmd_vel_topic(i))
+
+
+def _skeleton_monitor(context, state=None):
+    """A bare monitor: takes the ground truth and counts it in ``state['seen']``."""
+    import rclpy
+    from geometry_msgs.msg import PoseArray
+
+    from triflex_agents.interface import GROUND_TRUTH, TRUTH_QOS
+    mon = rclpy.create_node('skel_monitor', context=context)
+    state = {} if state is None else state
+    state.setdefault('seen', 0)
+
+    def seen(_msg):
+        state['seen'] += 1
+    mon.create_subscription(PoseArray, GROUND_TRUTH, seen, TRUTH_QOS)
+    return mon
+
+
+def serve_skeleton(role: str) -> int:
+    """Body of a bare agent or monitor process.
+
+    ``python -m tools.benchmark skeleton agent<i>|monitor``.
+    """
+    if role == 'monitor':
+        return serve(lambda: _skeleton_monitor(None))
+    return serve(lambda: _skeleton_agent(None, int(role[-1])))
+
+
+def skeleton(steps: int, kind: str = 'events', processes: bool = False,
+             timeout: float = 120.0) -> Dict:
+    """Run ``steps`` steps of the bare pattern; steps per second and cost per step.
+
+    Parameters
+    ----------
+    steps : int
+        Steps to run.
+    kind : str
+        Executor, ``single`` or ``events``.
+    processes : bool
+        All nodes in this process (False), or the agents and the monitor as four processes of
+        their own beside the simulator's, as ``scripts/run.sh`` runs the real ones.
+    timeout : float
+        Wall seconds for discovery and the run together.
+
+    Returns
+    -------
+    dict
+        ``executor``, ``processes``, ``steps``, ``wall_s`` (s), ``steps_per_s`` (1/s),
+        ``us_per_step`` (us).
+    """
+    import rclpy
+    from geometry_msgs.msg import Pose, PoseArray, TwistStamped
+    from rclpy.context import Context
+    from sensor_msgs.msg import JointState
+
+    from triflex_agents.domain import free_domain_id
+    from triflex_agents.interface import (AGENTS, GROUND_TRUTH, LINK_QOS, TRUTH_QOS,
+                                          agent_name, cmd_vel_topic, range_bearing_topic)
+    from triflex_agents.runner import make_executor
+    domain = free_domain_id()
+    children = []
+    if processes:
+        children = [spawn_helper(['skeleton', role], domain, kind)
+                    for role in [agent_name(i) for i in AGENTS] + ['monitor']]
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    nodes = []
+    try:
+        ex = make_executor(ctx, kind)
+        sim = rclpy.create_node('skel_sim', context=ctx)
+        nodes.append(sim)
+        meas = [(sim.create_publisher(JointState, range_bearing_topic(i), LINK_QOS),
+                 measurement_message()) for i in AGENTS]
+        truth_pub = sim.create_publisher(PoseArray, GROUND_TRUTH, TRUTH_QOS)
+        truth = PoseArray(poses=[Pose() for _ in AGENTS])
+        state = {'k': 0, 'got': 0, 'seen': steps if processes else 0}
+
+        def publish_step():
+            state['k'] += 1
+            state['got'] = 0
+            for pub, msg in meas:
+                msg.header.stamp.sec = state['k']
+                pub.publish(msg)
+            truth.header.stamp.sec = state['k']
+            truth_pub.publish(truth)
+
+        def on_cmd(msg):
+            if msg.header.stamp.sec == state['k']:
+                state['got'] += 1
+                if state['got'] == len(AGENTS) and state['k'] < steps:
+                    publish_step()
+        for i in AGENTS:
+            sim.create_subscription(TwistStamped, cmd_vel_topic(i), on_cmd, LINK_QOS)
+        if not processes:
+            nodes += [_skeleton_agent(ctx, i) for i in AGENTS] + [_skeleton_monitor(ctx, state)]
+        for n in nodes:
+            ex.add_node(n)
+        deadline = time.monotonic() + timeout
+
+        def matched():
+            return (truth_pub.get_subscription_count() > 0
+                    and all(p.get_subscription_count() > 0 for p, _ in meas)
+                    and all(sim.count_publishers(cmd_vel_topic(i)) > 0 for i in AGENTS))
+        wait_matched(ex, matched, deadline)
+        t0 = time.perf_counter()
+        publish_step()
+        while ((state['got'] < len(AGENTS) or state['k'] < steps or state['seen'] < steps)
+               and time.monotonic() < deadline):
+            ex.spin_once(timeout_sec=0.5)
+        wall = time.perf_counter() - t0
+        ex.shutdown(timeout_sec=1.0)
+        done = state['k']
+        return {'executor': kind, 'processes': 5 if processes else 1, 'steps': done,
+                'wall_s': wall, 'steps_per_s': done / wall, 'us_per_step': wall / done * 1e6}
+    finally:
+        for n in nodes:
+            n.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+        stop_processes(children)
+
+
+def skeleton_one_process(steps: int, kind: str = 'events') -> Dict:
+    """:func:`skeleton` with every node in this process."""
+    return skeleton(steps, kind, processes=False)

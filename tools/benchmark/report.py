@@ -1,0 +1,148 @@
+"""The benchmark's report: the machine, the markdown table and the performance targets.
+
+:func:`markdown` renders the dictionary that ``python -m tools.benchmark`` writes to
+``benchmark.json``; :func:`targets` judges it against the targets.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+from typing import Dict, List, Optional, Tuple
+
+__all__ = ['machine', 'markdown', 'targets']
+
+
+def machine() -> str:
+    """CPU model, core count, Python and kernel of this machine, in one line."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open('/proc/cpuinfo', encoding='ascii', errors='replace') as fh:
+            for line in fh:
+                if line.startswith('model name'):
+                    cpu = line.split(':', 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    return (f'{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, '
+            f'{platform.system()} {platform.release()}')
+
+
+def _spread(r: Dict) -> str:
+    rs = r['ratios']
+    return f' (median of {len(rs)}: {min(rs):.2f} to {max(rs):.2f})'
+
+
+def _mib(kib: float) -> str:
+    return f'{kib / 1024:.1f}'
+
+
+def markdown(res: Dict) -> str:
+    """The report of one run (``res`` as in ``benchmark.json``) as a markdown page."""
+    one, two = res['baseline_us']['one_process'], res['baseline_us']['two_processes']
+    lines = [f'Benchmark of {res["date"]} on {res["machine"]} ({res["rmw"]}); '
+             '`scripts/benchmark.sh` regenerates it.', '',
+             '| measurement | figure | baseline | ratio |', '|---|---|---|---|']
+    for key, r in res['pingpong'].items():
+        base = one if key.startswith('one') else two
+        lat = r['latency_us']
+        lines.append(f'| ping-pong {key} | {r["rt_per_s"]:.0f} round trips/s, p50 '
+                     f'{lat["p50"]:.0f} us, p99 {lat["p99"]:.0f} us | {base:.0f} us | '
+                     f'{lat["mean"] / base:.2f} |')
+    for key, r in res.get('skeleton', {}).items():
+        lines.append(f'| message pattern of a step alone (bare rclpy), {key} | '
+                     f'{r["steps_per_s"]:.0f} steps/s = {r["us_per_step"]:.0f} us | '
+                     f'{r["baseline_us"]:.0f} us round trip | '
+                     f'{r["round_trips_per_step"]:.2f} round trips{_spread(r)} |')
+    for key, r in res['lockstep'].items():
+        kind = 'two-process' if key == 'processes' else 'one-process'
+        lines.append(f'| lockstep step, {key} | {r["steps_per_s"]:.0f} steps/s = '
+                     f'{r["us_per_step"]:.0f} us | {r["baseline_us"]:.0f} us {kind} round trip | '
+                     f'{r["round_trips_per_step"]:.2f} round trips{_spread(r)} |')
+    for rate, r in res['free'].items():
+        per, age, jit = r['period_ms'], r['command_age_ms'], r['jitter_ms']
+        lines.append(f'| free-running {rate} Hz | achieved {r["rate_hz"]:.1f} Hz; period p50 '
+                     f'{per["p50"]:.2f} / p99 {per["p99"]:.2f} / max {per["max"]:.2f} ms; '
+                     f'command age p50 {age["p50"]:.2f} / p99 {age["p99"]:.2f} ms | '
+                     f'{1e3 / float(rate):.2f} ms period | jitter p50 {jit["p50"]:.2f} / p99 '
+                     f'{jit["p99"]:.2f} / max {jit["max"]:.2f} ms |')
+    r = res['numpy'] or {}
+    if r:
+        lines.append(f'| reference model, one formation | {r["reference_steps_per_s"]:.0f} '
+                     'steps/s | — | — |')
+    for name, v in (r.get('ivp') or {}).items():
+        lines.append(f'| batch integrator, {r["batch_n"]} formations, {r["horizon_s"]:g} s at '
+                     f'dt {r["dt"]:g} s | {r["batch_formation_steps_per_s"]:.3g} '
+                     f'formation-steps/s, {r["batch_s_per_formation"] * 1e3:.3f} ms per '
+                     f'formation | solve_ivp loop ({name} tolerances, {v["rhs_evaluations"]:.0f} '
+                     f'evaluations) {v["s_per_formation"] * 1e3:.1f} ms per formation | '
+                     f'{v["batch_speedup"]:.0f} x faster |')
+    for n, r in res['scale'].items():
+        lines.append(f'| {n} formations in one graph | {r["us_per_step"]:.0f} us per '
+                     f'formation-step | {r["baseline_us"]:.0f} us round trip | '
+                     f'{r["round_trips_per_step"]:.2f} round trips{_spread(r)} |')
+    if 'memory' in res:
+        m = res['memory']
+        first, last = m['trace'][0], m['trace'][-1]
+        for name in first['rss_kib']:
+            a, b = first['rss_kib'][name]['rss'], last['rss_kib'][name]['rss']
+            lines.append(f'| memory of {name}, {m["steps"]} lockstep steps | RSS {_mib(a)} MiB '
+                         f'at step {first["rows"]} -> {_mib(b)} MiB at step {last["rows"]} | — | '
+                         f'{b / a:.3f} |')
+    if 'before_after' in res:
+        b = res['before_after']
+        lines += ['', 'Before and after (one process, EventsExecutor; before = git revision '
+                  f'`{b["rev"]}`, the faster of two alternating runs each):', '',
+                  '| figure | before | after |', '|---|---|---|']
+        names = {'round_trip_us': 'bare round trip, us (the baseline: unchanged code)',
+                 'lockstep_us_per_step': 'lockstep step, us',
+                 'lockstep_round_trips': 'lockstep step, round trips',
+                 'reference_steps_per_s': 'reference model, steps/s',
+                 'batch_ms_per_formation': 'batch integrator, ms per formation '
+                                           '(100 s at dt 0.01 s)'}
+        for k, label in names.items():
+            lines.append(f'| {label} | {b["before"][k]:.3f} | {b["after"][k]:.3f} |')
+    lines += ['', 'Targets (ratios from this run):', '',
+              '| target | measured | met |', '|---|---|---|']
+    for text, value, ok in targets(res):
+        met = '—' if ok is None else 'yes' if ok else 'no'
+        lines.append(f'| {text} | {value} | {met} |')
+    return '\n'.join(lines) + '\n'
+
+
+def targets(res: Dict) -> List[Tuple[str, str, Optional[bool]]]:
+    """(target, measured, met) for the targets of the performance issue; met None: no target."""
+    out = []
+    lock = res['lockstep']
+    for key, where, limit, unit in (
+            ('one_process/events', 'one process', 4.0, 'round trips'),
+            ('processes', 'five processes', 2.0, 'two-process round trips')):
+        if key not in lock:
+            continue
+        v = lock[key]['round_trips_per_step']
+        out.append((f'lockstep step, {where}: at most {limit:g} {unit}', f'{v:.2f}', v <= limit))
+        sk = res.get('skeleton', {}).get(key)
+        if sk:
+            out.append((f'(for reference: the bare message pattern of a step, {where})',
+                        f'{sk["round_trips_per_step"]:.2f}', None))
+    if '100' in res['free']:
+        f = res['free']['100']
+        out.append(('free-running 100 Hz: p99 period jitter under 2 ms',
+                    f'{f["jitter_ms"]["p99"]:.2f} ms', f['jitter_ms']['p99'] < 2.0))
+        out.append(('free-running 100 Hz: p99 command age under 5 ms',
+                    f'{f["command_age_ms"]["p99"]:.2f} ms', f['command_age_ms']['p99'] < 5.0))
+    if res.get('numpy') and res['numpy'].get('ivp'):
+        v = res['numpy']['ivp']['default']['batch_speedup']
+        sp = res['numpy'].get('speedups_default') or [v]
+        out.append(('batch integrator at least 100 x faster per formation than a solve_ivp loop '
+                    '(scipy default tolerances)',
+                    f'{v:.0f} x (median of {len(sp)}: {min(sp):.0f} to {max(sp):.0f})',
+                    v >= 100.0))
+    if 'memory' in res:
+        m = res['memory']
+        first, last = m['trace'][0]['rss_kib'], m['trace'][-1]['rss_kib']
+        growth = max(last[n]['rss'] - first[n]['rss'] for n in first)
+        out.append((f'resident memory of every node flat over {m["steps"]} lockstep steps '
+                    '(growth under 1 MiB)', f'largest growth {growth / 1024:.2f} MiB',
+                    growth < 1024))
+    return out
