@@ -217,15 +217,21 @@ class Graph:
         Raises
         ------
         LaunchError
-            If a process of that name is still running.
+            If a process of that name is still running, or ``argv`` cannot
+            be executed (ros_ws not built, say).
         """
         old = self.procs.get(name)
         if old is not None and old.poll() is None:
             raise LaunchError(f'{name} is running (pid {old.pid}): stop it before a new start')
-        n = self.starts[name] = self.starts.get(name, 0) + 1
+        n = self.starts.get(name, 0) + 1
         with open(self.log_path(name, n), 'w', encoding='utf-8') as log:
-            p = subprocess.Popen([str(a) for a in argv], env=self.env, stdin=subprocess.DEVNULL,
-                                 stdout=log, stderr=subprocess.STDOUT)
+            try:
+                p = subprocess.Popen([str(a) for a in argv], env=self.env,
+                                     stdin=subprocess.DEVNULL, stdout=log,
+                                     stderr=subprocess.STDOUT)
+            except OSError as exc:
+                raise LaunchError(f'cannot start {name}: {exc}') from exc
+        self.starts[name] = n
         self.procs[name] = p
         self._all.append(p)
         if self.pids_file is not None:
@@ -496,12 +502,14 @@ def run(scenario: str = 'fig4_triangle', timeout: float = 900.0, out=None) -> in
     run_dir = Path(os.path.abspath(run_dir))
     shutil.copyfile(yaml, run_dir / 'scenario.yaml')
 
-    interrupted: List[int] = []
-    handlers = {s: signal.signal(s, lambda signum, _frame: interrupted.append(signum))
-                for s in (signal.SIGINT, signal.SIGTERM)}
     graph = Graph(run_dir / 'scenario.yaml', run_dir, out=run_dir, domain_id=domain,
                   ros_log_dir=run_dir / 'ros_log', pids_file=run_dir / 'pids')
     follow = _Follow(graph.log_path('monitor', 1), sys.stdout.buffer)
+    # Ctrl-C reaches the whole process group: the nodes stop by themselves,
+    # and this process notes it, stops what is left and says so.
+    interrupted: List[int] = []
+    handlers = {s: signal.signal(s, lambda signum, _frame: interrupted.append(signum))
+                for s in (signal.SIGINT, signal.SIGTERM)}
     status = 0
     try:
         _say(f'[triflex] scenario {name} ({yaml})')
@@ -509,9 +517,13 @@ def run(scenario: str = 'fig4_triangle', timeout: float = 900.0, out=None) -> in
              + graph.env.get('ROS_AUTOMATIC_DISCOVERY_RANGE', ''))
         _say(f'[triflex] run folder {run_dir}')
         t0 = time.monotonic()
-        for role in ROLES:
-            if not interrupted:
-                graph.start(role)
+        try:
+            for role in ROLES:
+                if not interrupted:
+                    graph.start(role)
+        except LaunchError as exc:
+            _say(f'[triflex] error: {exc}', err=True)
+            return 1
         monitor = graph.procs.get('monitor')
         while not interrupted:
             follow.pump()
@@ -542,7 +554,8 @@ def run(scenario: str = 'fig4_triangle', timeout: float = 900.0, out=None) -> in
                 png = run_dir / 'formation.png'
                 try:
                     from triflex_sim.plotting import plot_run
-                    _say(f'  picture: {plot_run(str(run_dir / "metrics.csv"), str(png))}')
+                    csv_path = summary.get('csv') or str(run_dir / 'metrics.csv')
+                    _say(f'  picture: {plot_run(csv_path, str(png))}')
                 except (OSError, ValueError) as exc:
                     _say(f'[triflex] warning: no picture ({exc})', err=True)
         elif not interrupted:
