@@ -177,10 +177,12 @@ def test_biased_flexible_formation_travels_at_a_third_of_the_bias():
 
 
 def test_cli_report_and_map(tmp_path, capsys):
-    assert an.main(['--c', '1', '--theta', '60']) == 0
+    from tools import analysis_cli as cli          # the command line, outside the package
+    assert cli.main(['--c', '1', '--theta', '60']) == 0
     out = capsys.readouterr().out
     assert 'eq. Je2' in out and 'U_d' in out and 'U_u' in out and '-2.5' in out
     csv_path, png = tmp_path / 'm.csv', tmp_path / 'm.png'
-    assert an.main(['map', '--nc', '5', '--ntheta', '7', '--csv', str(csv_path), '--png', str(png)]) == 0
+    assert cli.main(['map', '--nc', '5', '--ntheta', '7', '--csv', str(csv_path),
+                     '--png', str(png)]) == 0
     assert len(csv_path.read_text().splitlines()) == 1 + 35 and png.stat().st_size > 10000
-    assert an.main(['--theta', '180']) == 2
+    assert cli.main(['--theta', '180']) == 2

@@ -16,15 +16,12 @@ the paper's labels:
 * a stability map over (c, theta), a basin-of-attraction study with the
   vectorised batch integrator, and the drift of a biased flexible formation.
 
-Run ``python -m triflex_sim.analysis --help`` (or ``scripts/analysis.sh``).
+Its command line is ``scripts/analysis.sh`` (``tools/analysis_cli.py``, outside the package).
 """
 
 from __future__ import annotations
 
-import argparse
-import csv
 import math
-import sys
 from dataclasses import dataclass
 from typing import Dict, List, Optional, Sequence
 
@@ -38,8 +35,8 @@ __all__ = [
     'AnalysisError', 'a_collinear', 'jacobian_Ud', 'charpoly_Ud', 'triangle_coefficients',
     'jacobian_triangle', 'error_dynamics', 'numerical_error_jacobian', 'position_jacobian',
     'shape_eigenvalues', 'Equilibrium', 'equilibria', 'delay_margin_steps', 'slowest_rate',
-    'stability_map',
-    'random_initial_positions', 'basin_study', 'bias_drift_times', 'report', 'main',
+    'stability_map', 'random_initial_positions', 'basin_study', 'bias_drift_times',
+    'paper_settings', 'extra_settings', 'basin_studies',
 ]
 
 
@@ -377,73 +374,6 @@ def bias_drift_times(biases: Sequence[float], initial_positions, d1: float = 30.
     return times, angle
 
 
-def _fmt(a) -> str:
-    return np.array2string(np.asarray(a), precision=6, suppress_small=True, max_line_width=100)
-
-
-def report(d1: float, d2: float, c: float, theta_deg: float) -> str:
-    """The analysis of the module docstring as text."""
-    theta = math.radians(theta_deg)
-    a = a_collinear(d1, d2)
-    lines = [f'triflex analysis: d1 = {d1:g} m, d2 = {d2:g} m, c = {c:g} m/s, theta = {theta_deg:g} deg',
-             f'a = (d1 + d2)/(d1 d2) = {a:.6g} 1/m, ca = {c * a:.6g} 1/s', '']
-    for eq in equilibria(d1, d2, c, theta):
-        g = eq.gains
-        law = (f'biased law, mu1 = -mu2 = {g.mu1:g}' if g.law == 'biased'
-               else f'triangle law, c = {g.c:g}, theta = {math.degrees(g.theta):g} deg')
-        lines += [f'== {eq.name} ({law}): {eq.note}',
-                  f'positions (m), p2 at the origin:\n{_fmt(eq.positions)}',
-                  f'velocities there (m/s):\n{_fmt(eq.velocity)}']
-        jac6 = position_jacobian(eq.positions, g)
-        shape = shape_eigenvalues(jac6)
-        if eq.name == 'U_d':
-            je = jacobian_Ud(d1, d2, g.mu1)
-            ca = g.mu1 * a
-            lines += [f'J_e (eq. Je):\n{_fmt(je)}',
-                      f'eigenvalues of J_e: {_fmt(np.sort(np.linalg.eigvals(je).real))}; '
-                      f'eq. Pl roots -1, -3, -2ca = {-2 * ca:.6g}',
-                      f'position linearisation, shape eigenvalues: {_fmt(shape.real)} '
-                      f'(the angle decays at ca = {ca:.6g}, not 2ca: e3 - e1 - e2 is quadratic in it)']
-        elif eq.name == 'U_u':
-            l1, l2 = d1 - 2 * g.mu1 / 3, d2 - 2 * g.mu1 / 3
-            lines += [f'position linearisation, shape eigenvalues: {_fmt(shape.real)} '
-                      f'(found numerically, no closed form in the paper: the slow one is '
-                      f'(c/3)(1/|z1| + 1/|z2|) = {g.mu1 / 3 * (1 / l1 + 1 / l2):.6g}, '
-                      f'{"stable" if g.mu1 < 0 else "unstable"} for c {"<" if g.mu1 < 0 else ">"} 0)']
-        else:
-            je2 = jacobian_triangle(d1, d2, g.c, g.theta)
-            lines += [f'a1, a2, a3 (eqs. a1-a3, alpha = theta/2): {_fmt(triangle_coefficients(d1, d2, g.theta))}',
-                      f'J_e (eq. Je2):\n{_fmt(je2)}',
-                      f'eigenvalues of J_e: {_fmt(np.sort_complex(np.linalg.eigvals(je2)))}',
-                      f'J_e computed numerically from the position dynamics:\n'
-                      f'{_fmt(numerical_error_jacobian(g))}',
-                      f'position linearisation, shape eigenvalues: {_fmt(shape)}',
-                      f'slowest local rate: {slowest_rate(d1, d2, g.c, g.theta):.6g} 1/s',
-                      f'largest measurement delay the loop tolerates at dt = 0.01 s: '
-                      f'{delay_margin_steps(shape, 0.01)} steps']
-        lines += [f'position linearisation (6 x 6, 1/s):\n{_fmt(jac6)}', '']
-    return '\n'.join(lines)
-
-
-def _write_map(args) -> None:
-    cs = np.geomspace(args.c_min, args.c_max, args.nc)
-    thetas = np.linspace(-args.theta_max, args.theta_max, args.ntheta)
-    rates = stability_map(args.d1, args.d2, cs, thetas)
-    with open(args.csv, 'w', newline='', encoding='utf-8') as fh:
-        w = csv.writer(fh)
-        w.writerow(['theta_deg', 'c', 'slowest_rate'])
-        for i, th in enumerate(thetas):
-            for j, c in enumerate(cs):
-                w.writerow([f'{th:.6g}', f'{c:.6g}', f'{rates[i, j]:.6g}'])
-    print(f'stability map: {len(thetas)} x {len(cs)} points, slowest rate in '
-          f'[{rates.min():.4g}, {rates.max():.4g}] 1/s; Hurwitz everywhere: {bool((rates > 0).all())}')
-    print(f'CSV: {args.csv}')
-    if args.png:
-        from triflex_sim.plotting import plot_stability_map
-        plot_stability_map(cs, thetas, rates, args.d1, args.d2, args.png)
-        print(f'PNG: {args.png}')
-
-
 def paper_settings(d1: float = 30.0, d2: float = 10.0):
     """The settings of Figs. 2-4 with their targets (e1, e2, angle_deg, speed)."""
     return [
@@ -477,69 +407,3 @@ def basin_studies(d1, d2, n, box, seed, dt, t_end):
         r['name'] = name
         out.append(r)
     return out
-
-
-def print_basin(r) -> None:
-    print(f"{r['name']}: {r['fraction'] * 100:.1f} % of {r['n']} starts (square of half-width "
-          f"{r['box_m']:g} m, seed {r['seed']}) reach the target by t = {r['t_end']:g} s; "
-          f"time to converge median {r['median_time']:.1f} s, 95th percentile {r['p95_time']:.1f} s")
-    for label, count in r['end_states'].items():
-        print(f'    {count:6d}  {label}')
-
-
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog='triflex-analysis', description=__doc__.split('\n\n')[0])
-    sub = parser.add_subparsers(dest='cmd')
-    common = argparse.ArgumentParser(add_help=False)
-    common.add_argument('--d1', type=float, default=30.0, help='desired |z1|, m (30)')
-    common.add_argument('--d2', type=float, default=10.0, help='desired |z2|, m (10)')
-    rep = sub.add_parser('report', parents=[common], help='equilibria, Jacobians, eigenvalues (default)')
-    rep.add_argument('--c', type=float, default=1.0, help='gain c, m/s (1)')
-    rep.add_argument('--theta', type=float, default=60.0, help='angle theta, deg (60)')
-    mp = sub.add_parser('map', parents=[common], help='stability map over c and theta')
-    mp.add_argument('--c-min', type=float, default=0.01)
-    mp.add_argument('--c-max', type=float, default=100.0)
-    mp.add_argument('--nc', type=int, default=121)
-    mp.add_argument('--theta-max', type=float, default=175.0, help='deg')
-    mp.add_argument('--ntheta', type=int, default=141)
-    mp.add_argument('--csv', default='stability_map.csv')
-    mp.add_argument('--png', default='stability_map.png')
-    bs = sub.add_parser('basin', parents=[common], help='basin of attraction of the three laws')
-    bs.add_argument('--n', type=int, default=1000, help='initial conditions per law (1000)')
-    bs.add_argument('--box', type=float, default=50.0, help='half-width of the start square, m')
-    bs.add_argument('--seed', type=int, default=0)
-    bs.add_argument('--t-end', type=float, default=300.0, help='horizon, s')
-    bs.add_argument('--dt', type=float, default=0.01, help='step, s')
-    dr = sub.add_parser('drift', parents=[common], help='drift of a biased flexible formation')
-    dr.add_argument('--biases', type=float, nargs='+', default=[0.01, 0.02, 0.05, 0.1, 0.2, 0.5])
-    argv = list(sys.argv[1:] if argv is None else argv)
-    if not argv or argv[0] not in ('report', 'map', 'basin', 'drift', '-h', '--help'):
-        argv = ['report'] + argv
-    args = parser.parse_args(argv)
-    try:
-        if args.cmd == 'report':
-            print(report(args.d1, args.d2, args.c, args.theta))
-        elif args.cmd == 'map':
-            _write_map(args)
-        elif args.cmd == 'basin':
-            for r in basin_studies(args.d1, args.d2, args.n, args.box, args.seed, args.dt, args.t_end):
-                print_basin(r)
-        elif args.cmd == 'drift':
-            p0 = np.array([[-20.0, 10.0], [0.0, 0.0], [5.0, 12.0]])
-            times, angle = bias_drift_times(args.biases, p0, args.d1, args.d2)
-            print('bias of agent 2\'s range to agent 1 (m) | time to collinear within 1 deg (s) | '
-                  'time x |bias| (m s) | final angle (deg)')
-            for b, t, a in zip(args.biases, times, angle):
-                print(f'{b:+10.4f} | {t:10.1f} | {t * abs(b):8.2f} | {a:+8.2f}')
-            ok = ~np.isnan(times)
-            if ok.sum() >= 2:
-                slope = np.polyfit(np.log(np.abs(np.asarray(args.biases)[ok])), np.log(times[ok]), 1)[0]
-                print(f'log-log slope of time against |bias|: {slope:.3f} (time ~ 1/|bias|)')
-    except (AnalysisError, ValueError) as exc:
-        print(f'error: {exc}', file=sys.stderr)
-        return 2
-    return 0
-
-
-if __name__ == '__main__':
-    raise SystemExit(main())
