@@ -16,12 +16,13 @@ import sys
 import tempfile
 from typing import Dict
 
-from tools.paths import ROOT, SCENARIOS
+from tools.paths import ROOT, SCENARIOS, WORKSPACE
 
 __all__ = ['core_sections', 'before_and_after']
 
-#: The scenario of the lockstep figure, relative to a checkout's root.
-_SCENARIO = os.path.join('ros_ws', 'src', 'triflex_sim', 'scenarios', 'fig4_triangle.yaml')
+#: The scenario of the lockstep figure and the package sources, relative to a checkout's root.
+_SCENARIO = (SCENARIOS / 'fig4_triangle.yaml').relative_to(ROOT)
+_PACKAGES = [(WORKSPACE / 'src' / p).relative_to(ROOT) for p in ('triflex_agents', 'triflex_sim')]
 
 
 def core_sections(steps: int, round_trips: int, batch_n: int, scenario: str = '') -> Dict:
@@ -77,8 +78,7 @@ def before_and_after(rev: str, steps: int, round_trips: int, batch_n: int) -> Di
     subprocess.run(['git', '-C', str(ROOT), 'worktree', 'add', '--detach', tree, rev],
                    check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
-        old_path = os.pathsep.join([os.path.join(tree, 'ros_ws', 'src', 'triflex_agents'),
-                                    os.path.join(tree, 'ros_ws', 'src', 'triflex_sim')])
+        old_path = os.pathsep.join(os.path.join(tree, p) for p in _PACKAGES)
         sides = {'before': (old_path, os.path.join(tree, _SCENARIO)),
                  'after': ('', str(SCENARIOS / 'fig4_triangle.yaml'))}
         out = {'rev': rev, 'before': [], 'after': []}

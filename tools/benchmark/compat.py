@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import functools
 import importlib.util
-import os
 
 __all__ = ['qos', 'percentiles']
 
@@ -37,8 +36,8 @@ def _timing():
     try:
         from triflex_sim import timing
     except ImportError:       # an older revision on the path: this checkout's module
-        from tools.paths import ROOT
-        path = os.path.join(ROOT, 'ros_ws', 'src', 'triflex_sim', 'triflex_sim', 'timing.py')
+        from tools.paths import WORKSPACE
+        path = WORKSPACE / 'src' / 'triflex_sim' / 'triflex_sim' / 'timing.py'
         spec = importlib.util.spec_from_file_location('_triflex_timing', path)
         timing = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(timing)
