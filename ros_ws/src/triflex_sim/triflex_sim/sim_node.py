@@ -20,6 +20,13 @@ Stepping modes
     agent silent for ``command_timeout`` (simulated time) is treated as
     stopped until it speaks again.
 
+A dead agent in lockstep: the step's measurements go again to a silent agent
+every ``resend_after`` wall seconds; after ``lockstep_timeout`` wall seconds
+the step proceeds with that agent held still, and it rejoins when it answers
+again.  The decisions (loss and delay lines, barrier, hold, timeouts,
+resends) are in :mod:`triflex_sim.stepping`; this node carries its messages,
+timers and logs.
+
 Lossy and slow links: each measurement message can be dropped with
 probability ``drop_probability`` and every measurement can arrive
 ``delay_steps`` steps late (it then carries the stamp of the step it was
@@ -29,8 +36,11 @@ waits only for the agents that were sent a measurement.
 
 Topics (relative names): publishes ``agent<i>/range_bearing``
 (sensor_msgs/JointState, agent i's frame), ``ground_truth``
-(geometry_msgs/PoseArray, frame ``world``, agents 1, 2, 3 in order) and
-``/clock``; subscribes to ``agent<i>/cmd_vel`` (geometry_msgs/TwistStamped).
+(geometry_msgs/PoseArray, frame ``world``, agents 1, 2, 3 in order),
+``diagnostics`` (diagnostic_msgs/DiagnosticArray: steps, lockstep timeouts,
+held agents, rejoins, resends, rejected commands, lost messages; once a
+second and at once when an agent is held or released) and ``/clock``;
+subscribes to ``agent<i>/cmd_vel`` (geometry_msgs/TwistStamped).
 """
 
 from __future__ import annotations
@@ -38,27 +48,31 @@ from __future__ import annotations
 import json
 import math
 import time
-from collections import Counter, deque
 
 import numpy as np
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Pose, PoseArray, TwistStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
-from triflex_agents.interface import (AGENTS, CLOCK, CLOCK_QOS, GROUND_TRUTH, LINK_QOS, SIMULATOR,
-                                      TRUTH_QOS, WORLD_FRAME, cmd_vel_topic, frame_name,
-                                      range_bearing_topic)
+from triflex_agents.interface import (AGENTS, CLOCK, CLOCK_QOS, DIAGNOSTICS, DIAGNOSTICS_QOS,
+                                      GROUND_TRUTH, LINK_QOS, SIMULATOR, TRUTH_QOS, WORLD_FRAME,
+                                      cmd_vel_topic, frame_name, range_bearing_topic)
 from triflex_agents.messages import encode_range_bearing, ns_to_stamp, stamp_to_ns
 from triflex_agents.params import CheckedNode, StartupError, declare
 from triflex_agents.runner import run_node
 from triflex_sim.specs import SIM_SPECS
+from triflex_sim.stepping import Stepper
 from triflex_sim.timing import Ring, percentiles
 from triflex_sim.world import LocalFrame, SensorModel, World, WorldError, random_frames
 
 __all__ = ['SimulatorNode', 'main']
+
+#: Events after which the diagnostics go out at once (an agent held or released).
+_REPORT_AT_ONCE = frozenset({'timeout', 'rejoin', 'silent', 'speaks'})
 
 
 def _frames(values):
@@ -78,10 +92,10 @@ class SimulatorNode(CheckedNode):
     ----------
     world : triflex_sim.world.World
         The true state.
+    stepper : triflex_sim.stepping.Stepper
+        The stepping decisions and their counters.
     step : int
         Index of the step whose measurements were last published.
-    rejected : collections.Counter
-        Commands not used, by reason.
     finished : rclpy.task.Future
         Done when ``duration`` is reached.
     """
@@ -92,37 +106,33 @@ class SimulatorNode(CheckedNode):
         try:
             self.world = World(
                 values['initial_positions'], _frames(values), values['dt'],
-                SensorModel(values['range_noise_std'], math.radians(values['bearing_noise_std_deg']),
+                SensorModel(values['range_noise_std'],
+                            math.radians(values['bearing_noise_std_deg']),
                             values['range_bias'], values['noise_seed']))
         except WorldError as exc:
             raise StartupError(str(exc)) from None
         self.mode = values['mode']
         self._rate_hz = values['rate_hz']
         self.dt_ns = int(round(values['dt'] * 1e9))
-        self.max_steps = int(round(values['duration'] / values['dt'])) if values['duration'] > 0 else None
+        self.max_steps = (int(round(values['duration'] / values['dt']))
+                          if values['duration'] > 0 else None)
         self._wait_for_monitor = values['wait_for_monitor']
         self._resend_after = values['resend_after']
-        self._timeout_ns = int(values['command_timeout'] * 1e9)
-        self._drop_p = values['drop_probability']
-        self._delay = values['delay_steps']
-        self._link_rng = np.random.default_rng(values['link_seed'])
+        self._lockstep_timeout = values['lockstep_timeout']
+        self.stepper = Stepper(
+            AGENTS, self.mode, delay_steps=values['delay_steps'],
+            drop_probability=values['drop_probability'], link_seed=values['link_seed'],
+            resend_after=self._resend_after,
+            command_timeout_ns=int(values['command_timeout'] * 1e9),
+            lockstep_timeout=self._lockstep_timeout)
 
         self.step = 0
         self.started = False
         self.finished = Future()
-        self.rejected = Counter()
-        self.dropped = Counter()                # measurement messages lost on purpose, by agent
-        self.resends = 0
-        self.silent = set()                     # free mode: agents treated as stopped
-        self._latest = [(0.0, 0.0)] * 3         # newest command of each agent
-        self._latest_ns = [None] * 3            # simulated time it arrived
-        self._pending = {}                      # lockstep: agent -> command for the awaited stamp
-        self._awaiting = {}                     # lockstep: agent -> stamp (ns) it was sent
-        self._history = deque(maxlen=self._delay + 1)   # (stamp_ns, measurements) of recent steps
         # Benchmark records (constant memory), only when asked for.
         self._stats_file = values['stats_file']
         self._step_times = Ring() if self._stats_file else None     # wall time of each step, s
-        self._ages = Ring() if self._stats_file else None           # measurement sent -> command in, s
+        self._ages = Ring() if self._stats_file else None           # measurement sent -> answer, s
         self._sent_at = {}                                          # stamp_ns -> wall time sent
         self._meas_msgs = [JointState() for _ in AGENTS]
         for i, msg in zip(AGENTS, self._meas_msgs):
@@ -141,25 +151,60 @@ class SimulatorNode(CheckedNode):
         self._clock_pub = (self.create_publisher(ClockMsg, CLOCK, CLOCK_QOS)
                            if values['publish_clock'] else None)
         self._clock_every = max(1, int(round(values['clock_period'] / values['dt'])))
+        self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAGNOSTICS_QOS)
 
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._last_progress = time.monotonic()
         self._wait_timer = self.create_timer(0.02, self._try_start, clock=steady)
         self._tick_timer = None
-        self._resend_timer = None
+        self._poll_timer = None
+        self._idle_timer = None
+        self._idle_commands = None
         if self.mode == 'free':
             self._tick_timer = self.create_timer(1.0 / values['rate_hz'], self._tick, clock=steady,
                                                  autostart=False)
         else:
-            self._resend_timer = self.create_timer(
-                min(self._resend_after, 0.5), self._maybe_resend, clock=steady)
-        frames = ', '.join(f'agent{i}: {math.degrees(f.angle):.1f} deg, tau=({f.translation[0]:.2f}, '
-                           f'{f.translation[1]:.2f}) m' for i, f in zip(AGENTS, self.world.frames))
-        links = (f'; links: drop {self._drop_p:g}, delay {self._delay} steps'
-                 if (self._drop_p or self._delay) else '')
+            period = min(self._resend_after, 0.5)
+            if self._lockstep_timeout > 0:      # a timeout is declared at the second late poll
+                period = min(period, self._lockstep_timeout / 4.0)
+            self._poll_timer = self.create_timer(period, self._poll, clock=steady)
+            # Every agent held: nothing to wait for, so steps go at real time, not in a busy loop.
+            self._idle_timer = self.create_timer(values['dt'], self._idle_step, clock=steady,
+                                                 autostart=False)
+        self._diag_timer = self.create_timer(1.0, self._publish_diagnostics, clock=steady)
+        frames = ', '.join(f'agent{i}: {math.degrees(f.angle):.1f} deg, '
+                           f'tau=({f.translation[0]:.2f}, {f.translation[1]:.2f}) m'
+                           for i, f in zip(AGENTS, self.world.frames))
+        drop_p, delay = values['drop_probability'], values['delay_steps']
+        links = f'; links: drop {drop_p:g}, delay {delay} steps' if (drop_p or delay) else ''
         self.get_logger().info(
             f'simulator up: mode={self.mode} dt={values["dt"]:g} s frames [{frames}]{links}; '
             'waiting for the agents' + (' and the monitor' if self._wait_for_monitor else ''))
+
+    # -- the stepper's counters, under their old names ----------------------------
+    @property
+    def rejected(self):
+        """Commands not used, by reason (collections.Counter)."""
+        return self.stepper.rejected
+
+    @property
+    def dropped(self):
+        """Measurement messages lost on purpose, by agent (collections.Counter)."""
+        return self.stepper.dropped
+
+    @property
+    def resends(self) -> int:
+        """Lockstep resend rounds."""
+        return self.stepper.resends
+
+    @property
+    def silent(self) -> set:
+        """Free mode: agents held still after ``command_timeout``."""
+        return self.stepper.silent
+
+    @property
+    def held(self) -> set:
+        """Lockstep: agents held still after ``lockstep_timeout``."""
+        return self.stepper.held
 
     # -- start-up -------------------------------------------------------------
     def _graph_ready(self) -> bool:
@@ -184,7 +229,7 @@ class SimulatorNode(CheckedNode):
     # -- stepping -------------------------------------------------------------
     @property
     def stamp_ns(self) -> int:
-        """Simulated time of the current step, ns."""
+        """Return the simulated time of the current step, ns."""
         return self.step * self.dt_ns
 
     def _publish_truth(self) -> None:
@@ -194,41 +239,35 @@ class SimulatorNode(CheckedNode):
             pose.position.x, pose.position.y = float(x), float(y)
         self._truth_pub.publish(truth)
 
+    def _send(self, agent: int, stamp_ns: int, measurements) -> None:
+        msg = self._meas_msgs[agent - 1]
+        ns_to_stamp(stamp_ns, msg.header.stamp)
+        encode_range_bearing(msg, measurements)
+        self._meas_pubs[agent - 1].publish(msg)
+
     def _publish_step(self) -> None:
-        """Publish the clock, the measurements due at this step and the
-        ground truth; in lockstep, note which agents are awaited."""
+        """Publish the clock, the measurements due at this step and the ground truth.
+
+        The stepper notes which agents the step waits for.
+        """
         ns = self.stamp_ns
         if self._clock_pub is not None and self.step % self._clock_every == 0:
             ns_to_stamp(ns, self._clock_msg.clock)
             self._clock_pub.publish(self._clock_msg)
         # Noise is drawn every step, whatever is lost, so a run's noise does
         # not depend on its losses.
-        self._history.append((ns, self.world.measure()))
-        self._awaiting = {}
-        if len(self._history) > self._delay:    # else nothing has arrived yet
-            self._publish_measurements()
+        sends = self.stepper.publish_step(self.step, ns, self.world.measure(), time.monotonic())
+        if self._step_times is not None and self.stepper.arrived_ns is not None:
+            now = time.perf_counter()
+            self._step_times.record(now)
+            self._sent_at[self.stepper.arrived_ns] = now
+            if len(self._sent_at) > 64:
+                self._sent_at.pop(next(iter(self._sent_at)))
+        for agent, src_ns, measurements in sends:
+            self._send(agent, src_ns, measurements)
         # The ground truth goes last: the agents' measurements are the
         # critical path, the monitor only records.
         self._publish_truth()
-
-    def _publish_measurements(self) -> None:
-        """Send each agent the oldest measurements in the delay line (unless lost)."""
-        src_ns, measurements = self._history[0]
-        if self._step_times is not None:
-            now = time.perf_counter()
-            self._step_times.record(now)
-            self._sent_at[src_ns] = now
-            if len(self._sent_at) > 64:
-                self._sent_at.pop(next(iter(self._sent_at)))
-        for i, msg, pub in zip(AGENTS, self._meas_msgs, self._meas_pubs):
-            if self._drop_p and self._link_rng.random() < self._drop_p:
-                self.dropped[i] += 1
-                continue
-            ns_to_stamp(src_ns, msg.header.stamp)
-            encode_range_bearing(msg, measurements[i])
-            pub.publish(msg)
-            self._awaiting[i] = src_ns
-        self._last_progress = time.monotonic()
 
     def _integrate(self, commands) -> bool:
         """One Euler step; False once the duration is reached."""
@@ -240,24 +279,37 @@ class SimulatorNode(CheckedNode):
         return True
 
     def _run_lockstep(self, commands=None) -> None:
-        """Integrate (if given commands) and publish steps until one awaits
-        an agent's answer."""
+        """Integrate (if given commands) and publish steps until one awaits an answer."""
         while True:
             if commands is not None and not self._integrate(commands):
                 return
             self._publish_step()
-            if self._awaiting:
+            commands = self.stepper.released()  # None: the step waits; else zero-order hold
+            if commands is None:
                 return
-            commands = list(self._latest)       # nobody was sent anything: zero-order hold
+            if self.stepper.idle:               # every agent held: the next step on a timer
+                self._idle_commands = commands
+                self._idle_timer.reset()
+                return
+
+    def _idle_step(self) -> None:
+        try:
+            self._idle_timer.cancel()
+            if self._idle_commands is None or self.finished.done():
+                return
+            commands, self._idle_commands = self._idle_commands, None
+            self._run_lockstep(commands)
+        except Exception as exc:  # never raise out of a callback
+            self.get_logger().error(f'step {self.step} failed: {exc!r}', throttle_duration_sec=5.0)
 
     def _stop(self) -> None:
-        if self._tick_timer is not None:
-            self._tick_timer.cancel()
-        if self._resend_timer is not None:
-            self._resend_timer.cancel()
+        for timer in (self._tick_timer, self._poll_timer, self._idle_timer):
+            if timer is not None:
+                timer.cancel()
         self._publish_truth()                   # the final state still reaches the monitor
         self.get_logger().info(f'duration reached after {self.step} steps')
         self.write_stats()
+        self._publish_diagnostics()
         if not self.finished.done():
             self.finished.set_result(self.step)
 
@@ -269,7 +321,8 @@ class SimulatorNode(CheckedNode):
         period = np.diff(t)
         out = {'mode': self.mode, 'steps': self.step,
                'rate_hz': float((t.size - 1) / (t[-1] - t[0])) if t.size > 1 else float('nan'),
-               'period_ms': percentiles(period, 1e3), 'command_age_ms': percentiles(self._ages.values(), 1e3)}
+               'period_ms': percentiles(period, 1e3),
+               'command_age_ms': percentiles(self._ages.values(), 1e3)}
         if self.mode == 'free':
             # jitter: how far each step period is from the requested one
             out['jitter_ms'] = percentiles(np.abs(period - 1.0 / self._rate_hz), 1e3)
@@ -294,72 +347,103 @@ class SimulatorNode(CheckedNode):
         try:
             u = (msg.twist.linear.x, msg.twist.linear.y)
             if not all(math.isfinite(v) for v in u):
-                self.rejected['non-finite'] += 1
+                self.stepper.rejected['non-finite'] += 1
                 self.get_logger().warning(f'agent{agent}: non-finite command dropped',
                                           throttle_duration_sec=5.0)
                 return
             if self.finished.done() or not self.started:
                 return
+            stamp_ns = stamp_to_ns(msg.header.stamp)
             if self._ages is not None:
-                sent = self._sent_at.get(stamp_to_ns(msg.header.stamp))
+                sent = self._sent_at.get(stamp_ns)
                 if sent is not None:
                     self._ages.record(time.perf_counter() - sent)
-            if self.mode == 'free':
-                self._latest[agent - 1] = u
-                self._latest_ns[agent - 1] = self.stamp_ns
-                if agent in self.silent:
-                    self.silent.discard(agent)
-                    self.get_logger().info(f'agent{agent} speaks again')
-                return
-            if self._awaiting.get(agent) != stamp_to_ns(msg.header.stamp):
-                self.rejected['stale'] += 1
-                return
-            self._pending[agent] = u
-            if len(self._pending) == len(self._awaiting):
-                for i, cmd in self._pending.items():
-                    self._latest[i - 1] = cmd
-                self._pending = {}
-                self._run_lockstep(list(self._latest))
+            now = self.stamp_ns if self.mode == 'free' else time.monotonic()
+            commands = self.stepper.on_command(agent, stamp_ns, u, now)
+            if self.stepper.events:
+                self._report()
+            if commands is not None:
+                self._run_lockstep(commands)
         except Exception as exc:  # never raise out of a callback
-            self.rejected['error'] += 1
+            self.stepper.rejected['error'] += 1
             self.get_logger().error(f'command from agent{agent} not used: {exc!r}',
                                     throttle_duration_sec=5.0)
-
-    def _free_commands(self):
-        """Latest commands, zero for agents silent longer than the timeout."""
-        out = []
-        for i, (u, t) in zip(AGENTS, zip(self._latest, self._latest_ns)):
-            silent = self._timeout_ns > 0 and (t is None or self.stamp_ns - t > self._timeout_ns)
-            if silent and t is not None and i not in self.silent:
-                self.silent.add(i)
-                self.get_logger().warning(
-                    f'agent{i} silent for more than {self._timeout_ns * 1e-9:g} s: treated as stopped')
-            out.append((0.0, 0.0) if silent else u)
-        return out
 
     def _tick(self) -> None:
         try:
             if self.finished.done():
                 return
-            if self._integrate(self._free_commands()):
+            commands = self.stepper.free_commands(self.stamp_ns)
+            if self.stepper.events:
+                self._report()
+            if self._integrate(commands):
                 self._publish_step()
         except Exception as exc:  # never raise out of a callback
             self.get_logger().error(f'step {self.step} failed: {exc!r}', throttle_duration_sec=5.0)
 
-    def _maybe_resend(self) -> None:
-        if not self.started or self.finished.done() or not self._awaiting:
-            return
-        if time.monotonic() - self._last_progress < self._resend_after:
-            return
-        # Same step, same messages: the noise is not drawn again.
-        missing = [i for i in self._awaiting if i not in self._pending]
-        for i in missing:
-            self._meas_pubs[i - 1].publish(self._meas_msgs[i - 1])
-        self.resends += 1
-        self._last_progress = time.monotonic()
-        self.get_logger().warning(
-            f'step {self.step}: no command from agents {missing} for {self._resend_after:g} s, '
-            'measurements sent again', throttle_duration_sec=5.0)
+    def _poll(self) -> None:
+        """Lockstep policies on a steady timer: lockstep timeout and resend."""
+        try:
+            if not self.started or self.finished.done():
+                return
+            result = self.stepper.poll(time.monotonic())
+            for agent, src_ns, measurements in result.resend:   # same step: noise not redrawn
+                self._send(agent, src_ns, measurements)
+            if self.stepper.events:
+                self._report()
+            if result.commands is not None:
+                self._run_lockstep(result.commands)
+        except Exception as exc:  # never raise out of a callback
+            self.get_logger().error(f'step {self.step}: poll failed: {exc!r}',
+                                    throttle_duration_sec=5.0)
+
+    # -- logs and diagnostics ------------------------------------------------------
+    def _report(self) -> None:
+        """Log the stepper's events; publish the diagnostics if an agent was held or released."""
+        log = self.get_logger()
+        at_once = False
+        for ev in self.stepper.take_events():
+            names = ', '.join(f'agent{i}' for i in ev.agents)
+            at_once = at_once or ev.kind in _REPORT_AT_ONCE
+            if ev.kind == 'timeout':
+                log.warning(f'step {ev.step}: no command from {names} for '
+                            f'{self._lockstep_timeout:g} s (lockstep_timeout): held still, the '
+                            'lockstep goes on without it until it answers again')
+            elif ev.kind == 'rejoin':
+                log.info(f'{names} answers again: rejoins the lockstep from step {ev.step + 1}')
+            elif ev.kind == 'resend':
+                log.warning(f'step {ev.step}: no command from agents {list(ev.agents)} for '
+                            f'{self._resend_after:g} s, measurements sent again',
+                            throttle_duration_sec=5.0)
+            elif ev.kind == 'silent':
+                log.warning(f'{names} silent for more than '
+                            f'{self.stepper.timeout_ns * 1e-9:g} s: treated as stopped')
+            elif ev.kind == 'speaks':
+                log.info(f'{names} speaks again')
+        if at_once:
+            self._publish_diagnostics()
+
+    def diagnostics(self) -> dict:
+        """Counters of this node, by name."""
+        return {'steps': self.step, **self.stepper.counters()}
+
+    def _publish_diagnostics(self) -> None:
+        try:
+            values = self.diagnostics()
+            held = values['agents held'] != 'none'
+            state = ('finished' if self.finished.done() else
+                     'stepping' if self.started else 'waiting for the graph')
+            status = DiagnosticStatus(
+                level=DiagnosticStatus.WARN if held else DiagnosticStatus.OK,
+                name=self.get_fully_qualified_name(), hardware_id=self.get_name(),
+                message=state + (f'; held still: {values["agents held"]}' if held else ''),
+                values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+            arr = DiagnosticArray(status=[status])
+            arr.header.stamp = self.get_clock().now().to_msg()
+            self._diag_pub.publish(arr)
+        except Exception as exc:  # never raise out of a callback
+            self.get_logger().error(f'diagnostics not published: {exc!r}',
+                                    throttle_duration_sec=5.0)
 
 
 def main(args=None):

@@ -63,6 +63,12 @@ SIM_SPECS = (
     fixed('wait_for_monitor', True, '', 'Start only once ground_truth has a subscriber'),
     fixed('resend_after', 1.0, 's', 'Lockstep: wall time without progress after which the '
           "step's measurements are sent again", bounds=(0.01, 3600.0)),
+    fixed('lockstep_timeout', 5.0, 's', 'Lockstep: wall time a step waits for an agent before '
+          'it proceeds with that agent held still (zero command); the agent still gets its '
+          'measurements and rejoins when it answers one sent within this time; 0: wait for '
+          'ever.  5 s: a dead agent pauses the run for seconds, never for ever, and a healthy '
+          'agent on a loaded machine (its message lost and resent every resend_after = 1 s, its '
+          'process short of CPU for a while) is not declared dead', bounds=(0.0, 3600.0)),
     fixed('command_timeout', 1.0, 's', 'Free mode: an agent whose newest command is older '
           'than this (simulated time) is treated as stopped; 0 disables', bounds=(0.0, 3600.0)),
     fixed('drop_probability', 0.0, '', 'Probability that a measurement message is lost '
