@@ -10,6 +10,11 @@ exists already), logs progress every ``log_period`` simulated seconds and,
 when the run has converged or ``max_time`` has passed, logs a summary and
 writes ``summary.json`` beside the CSV.
 
+It also listens to ``diagnostics`` (diagnostic_msgs/DiagnosticArray): the
+newest status of each node it heard (the simulator's counters, the agents')
+goes into the summary under ``diagnostics``, by node name, and the
+simulator's lockstep timeouts under ``lockstep_timeouts``.
+
 Ground truth is for the simulator and the monitor only: no agent reads it.
 """
 
@@ -21,12 +26,13 @@ import os
 import time
 from typing import Optional
 
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseArray
 from rclpy.task import Future
 from sensor_msgs.msg import JointState
 
-from triflex_agents.interface import (GROUND_TRUTH, METRICS, METRICS_QOS, MONITOR, TRUTH_QOS,
-                                      WORLD_FRAME)
+from triflex_agents.interface import (DIAGNOSTICS, DIAGNOSTICS_QOS, GROUND_TRUTH, METRICS,
+                                      METRICS_QOS, MONITOR, TRUTH_QOS, WORLD_FRAME)
 from triflex_agents.messages import fill_named, stamp_to_ns
 from triflex_agents.params import CheckedNode, declare
 from triflex_agents.runner import run_node
@@ -67,6 +73,9 @@ class MonitorNode(CheckedNode):
         Done (with the summary) when the run has ended.
     finished : rclpy.task.Future or None
         ``done`` if ``exit_on_done``: the process ends with the run.
+    diagnostics : dict
+        Node name (relative to this node's namespace) -> its newest diagnostic values,
+        key -> value string.
     """
 
     def __init__(self, node_name: str = MONITOR, **kwargs):
@@ -103,6 +112,9 @@ class MonitorNode(CheckedNode):
         self._msg = JointState()
         self._msg.header.frame_id = WORLD_FRAME
         self._sub = self.create_subscription(PoseArray, GROUND_TRUTH, self._on_truth, TRUTH_QOS)
+        self.diagnostics = {}
+        self._diag_sub = self.create_subscription(DiagnosticArray, DIAGNOSTICS,
+                                                  self._on_diagnostics, DIAGNOSTICS_QOS)
         self.get_logger().info(
             f'monitor up: d1={self.d1:g} m d2={self.d2:g} m d3*={self.d3_target:g} m'
             + (f', writing {self.csv_path}' if self.csv_path else ''))
@@ -113,6 +125,26 @@ class MonitorNode(CheckedNode):
         except Exception as exc:  # never raise out of a callback
             self.get_logger().error(f'ground truth sample not used: {exc!r}',
                                     throttle_duration_sec=5.0)
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        try:
+            prefix = self.get_namespace().rstrip('/') + '/'
+            for status in msg.status:
+                name = status.name
+                name = name[len(prefix):] if name.startswith(prefix) else name
+                self.diagnostics[name] = {kv.key: kv.value for kv in status.values}
+        except Exception as exc:  # never raise out of a callback
+            self.get_logger().error(f'diagnostics not used: {exc!r}', throttle_duration_sec=5.0)
+
+    def lockstep_timeouts(self) -> int:
+        """Lockstep timeouts the simulator has reported (0 if none)."""
+        total = 0
+        for values in self.diagnostics.values():
+            try:
+                total += int(values.get('lockstep timeouts', 0))
+            except ValueError:
+                pass
+        return total
 
     def _handle(self, msg: PoseArray) -> None:
         if self.summary is not None:
@@ -179,14 +211,18 @@ class MonitorNode(CheckedNode):
             'final_positions': self.last_positions,
             'expected': {k: x for k, x in self.expected.items() if math.isfinite(x)},
             'csv': self.csv_path,
+            'lockstep_timeouts': self.lockstep_timeouts(),
+            'diagnostics': {name: dict(v) for name, v in sorted(self.diagnostics.items())},
         }
         verdict = (f'converged within tolerance at t={since:.2f} s (held {self.params["hold_time"]:g} s)'
                    if converged else f'NOT converged by t={t:.2f} s' + (' (interrupted)' if interrupted else ''))
         f = self.summary['final']
+        timeouts = self.summary['lockstep_timeouts']
         self.get_logger().info(
             f'summary: {verdict}; final e1={f["e1"]:+.6f} m e2={f["e2"]:+.6f} m '
             f'd3={f["d3"]:.6f} m angle={f["angle_deg"]:+.4f} deg speed={f["speed"]:.6f} m/s; '
-            f'{self.samples} samples' + (f'; CSV {self.csv_path}' if self.csv_path else ''))
+            f'{self.samples} samples' + (f'; CSV {self.csv_path}' if self.csv_path else '')
+            + (f'; {timeouts} lockstep timeouts' if timeouts else ''))
         if self._csv is not None:
             self._csv.flush()
             path = os.path.join(os.path.dirname(self.csv_path), 'summary.json')
