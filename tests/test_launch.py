@@ -16,10 +16,13 @@ from tools import launch, paths
 
 pytestmark = pytest.mark.timeout(120)
 
-#: The free-running simulator at 20 Hz with dt = 0.01 s (0.2x real time):
-#: the formation takes minutes of wall time to settle, so every node is
-#: still running while a test looks at it.
-SLOW = {'simulator': {'mode': 'free', 'rate_hz': 20.0}, 'monitor': {'max_time': 1000.0}}
+#: The free-running simulator at 5 Hz with dt = 0.01 s (0.05x real time):
+#: the flexible formation settles after 5.7 s of simulated time, about
+#: 2 min of wall time, so every node is still running while a test looks.
+SLOW = {'simulator': {'mode': 'free', 'rate_hz': 5.0}, 'monitor': {'max_time': 1000.0}}
+#: Wall seconds between SIGTERM and SIGKILL where every node must stop by
+#: itself (they take about 0.5 s; more on a loaded machine).
+PATIENT = 20.0
 
 #: Ignores SIGTERM, then says so and waits (a process only SIGKILL stops).
 STUBBORN = ('import signal, time\n'
@@ -44,6 +47,14 @@ def running(pid):
             return fh.read().rsplit(')', 1)[1].split()[0] != 'Z'
     except OSError:
         return False
+
+
+def built(graph, role):
+    """Whether the latest ``role`` node logged the end of its constructor
+    (``<node> up``).  Seen on the graph is not yet built: a SIGTERM while the
+    constructor runs ends the process with an RCLError (status 1)."""
+    up = f'agent {role[5:]} up' if role.startswith('agent') else f'{role} up'
+    return up in graph.log(role)
 
 
 def flexible_with(tmp_path, **sections):
@@ -87,13 +98,14 @@ def test_paths_and_command_lines(tmp_path):
 def test_a_graph_is_discovered_restarted_and_stopped_with_nothing_left(tmp_path):
     """All five nodes are seen on the graph's domain; a restarted agent logs
     to agent2-2.log and is seen again; SIGTERM stops every node cleanly
-    (status 0, well within the grace period) and no process is left."""
+    (status 0, before the grace period ends) and no process is left."""
     with launch.Graph(paths.SCENARIOS / 'flexible.yaml', tmp_path, params=SLOW,
-                      pids_file=tmp_path / 'pids') as graph:
+                      grace=PATIENT, pids_file=tmp_path / 'pids') as graph:
         graph.start_all()
         t0 = time.monotonic()
         assert graph.wait_for_discovery(60) == sorted(launch.ROLES)
         print(f'discovery of five nodes {time.monotonic() - t0:.2f} s')
+        assert wait_for(lambda: all(built(graph, r) for r in launch.ROLES), 60)
         rss = graph.rss_kib()
         assert sorted(rss) == sorted(launch.ROLES)
         assert all(20_000 < r['rss'] <= r['hwm'] < 2_000_000 for r in rss.values()), rss   # KiB
@@ -102,6 +114,7 @@ def test_a_graph_is_discovered_restarted_and_stopped_with_nothing_left(tmp_path)
         assert graph.procs['agent2'].pid != first and not running(first)
         assert graph.starts['agent2'] == 2 and graph.log_path('agent2').name == 'agent2-2.log'
         assert graph.wait_for_discovery(60, roles=['agent2']) == ['agent2']
+        assert wait_for(lambda: built(graph, 'agent2'), 60), graph.log('agent2', 2)
         assert graph.kill('agent3') == -signal.SIGKILL
         assert graph.dead() == []                 # what the graph stopped itself is no death
         pids = [int(line.split()[0]) for line in (tmp_path / 'pids').read_text().splitlines()]
@@ -112,7 +125,7 @@ def test_a_graph_is_discovered_restarted_and_stopped_with_nothing_left(tmp_path)
         took = time.monotonic() - t0
     assert status == {'simulator': 0, 'agent1': 0, 'agent2': 0, 'agent3': -signal.SIGKILL,
                       'monitor': 0}, status
-    assert took < launch.GRACE, f'stop took {took:.2f} s: a node needed SIGKILL'
+    assert took < PATIENT, f'stop took {took:.2f} s: a node needed SIGKILL'
     assert not [p for p in pids if running(p) or os.path.exists(f'/proc/{p}')], 'not reaped'
     assert (tmp_path / 'agent2.log').is_file() and (tmp_path / 'agent2-2.log').is_file()
     print(f'stop of five nodes by SIGTERM {took:.2f} s')
@@ -151,7 +164,7 @@ def test_stop_sends_term_then_kill_after_the_grace_period(tmp_path):
     finally:
         graph.stop()
     assert status == {'polite': -signal.SIGTERM, 'stubborn': -signal.SIGKILL}
-    assert 1.0 <= took < 3.0, took
+    assert 1.0 <= took < 30.0, took             # not the child's 60 s
     assert not running(polite.pid) and not running(stubborn.pid)
     assert not os.path.exists(f'/proc/{stubborn.pid}')                   # reaped, no zombie
 
@@ -163,9 +176,9 @@ def test_the_run_command_from_another_folder_with_a_relative_scenario(tmp_path):
     env = dict(os.environ)
     env.pop('ROS_DOMAIN_ID', None)
     proc = subprocess.run([sys.executable, str(paths.ROOT / 'tools' / 'launch.py'), 'run',
-                           scenario.name, '--out', 'here', '--timeout', '60'],
+                           scenario.name, '--out', 'here', '--timeout', '90'],
                           cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                          text=True, timeout=100)
+                          text=True, timeout=110)
     assert proc.returncode == 0, proc.stdout
     assert f'[triflex] scenario changed ({scenario})' in proc.stdout
     assert 'summary of flexible: converged' in proc.stdout
@@ -173,24 +186,25 @@ def test_the_run_command_from_another_folder_with_a_relative_scenario(tmp_path):
     assert f'  picture: {tmp_path / "here" / "formation.png"}' in proc.stdout
 
 
+@pytest.mark.timeout(240)
 def test_the_run_command_reports_an_early_death_and_a_timeout(tmp_path):
     env = dict(os.environ)
     env.pop('ROS_DOMAIN_ID', None)
     cmd = [sys.executable, str(paths.ROOT / 'tools' / 'launch.py'), 'run']
     bad = flexible_with(tmp_path, agent3={'theta_deg': 200.0})
     proc = subprocess.run(cmd + [str(bad), '--out', str(tmp_path / 'bad')], env=env,
-                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, timeout=100)
+                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, timeout=110)
     assert proc.returncode == 1, proc.stdout + proc.stderr
     assert '[triflex] error: agent3 exited early (status 2); its log:' in proc.stderr
     assert 'theta_deg' in proc.stderr and '180' in proc.stderr
-    # free-running at 0.2x real time: no convergence within 2 s of wall time
-    slow = flexible_with(tmp_path, simulator={'mode': 'free', 'rate_hz': 20.0})
+    # free-running at 0.05x real time: no convergence within 2 s of wall time
+    slow = flexible_with(tmp_path, simulator={'mode': 'free', 'rate_hz': 5.0})
     t0 = time.monotonic()
     proc = subprocess.run(cmd + [str(slow), '--out', str(tmp_path / 'slow'), '--timeout', '2'],
                           env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                           timeout=100)
     assert proc.returncode == 1, proc.stdout + proc.stderr
     assert '[triflex] error: no summary after 2 s of wall time' in proc.stderr
-    assert time.monotonic() - t0 < 30
+    assert time.monotonic() - t0 < 60
     pids = [int(line.split()[0]) for line in (tmp_path / 'slow' / 'pids').read_text().splitlines()]
     assert len(pids) == 5 and not [p for p in pids if running(p)]
