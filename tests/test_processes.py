@@ -101,7 +101,8 @@ def graph(tmp_path):
 
 
 def agent_track(rows, agent):
-    a = np.array([[float(r[0]), float(r[1 + 2 * (agent - 1)]), float(r[2 + 2 * (agent - 1)])] for r in rows])
+    a = np.array([[float(r[0]), float(r[1 + 2 * (agent - 1)]), float(r[2 + 2 * (agent - 1)])]
+                  for r in rows])
     return a[:, 0], a[:, 1:]
 
 
@@ -118,7 +119,8 @@ def test_killed_agent_is_held_still_and_the_formation_recovers_after_restart(gra
     assert wait_for(lambda: last_t(csv_path) >= t_kill + 10.0, 30)
     t_restart = last_t(csv_path)
     graph.start('agent2')
-    assert wait_for(lambda: graph.procs['monitor'].poll() is not None, 90), 'no convergence after restart'
+    assert wait_for(lambda: graph.procs['monitor'].poll() is not None, 90), \
+        'no convergence after restart'
     assert graph.procs['monitor'].returncode == 0
     summary = json.loads((graph.out / 'summary.json').read_text())
     assert summary['converged'], summary
@@ -128,8 +130,9 @@ def test_killed_agent_is_held_still_and_the_formation_recovers_after_restart(gra
     held = (t > t_kill + 1.0) & (t < t_restart)
     assert held.sum() > 100
     assert np.max(np.abs(p2[held] - p2[held][0])) < 1e-12      # agent 2 did not move
-    print(f'agent 2 killed at t = {t_kill:.2f} s, restarted at t = {t_restart:.2f} s, in band from '
-          f't = {summary["settling_time"]:.2f} s (recovery {summary["settling_time"] - t_restart:.2f} s); '
+    print(f'agent 2 killed at t = {t_kill:.2f} s, restarted at t = {t_restart:.2f} s, in band '
+          f'from t = {summary["settling_time"]:.2f} s '
+          f'(recovery {summary["settling_time"] - t_restart:.2f} s); '
           f'final e1 {summary["final"]["e1"]:+.5f} m e2 {summary["final"]["e2"]:+.5f} m '
           f'angle {summary["final"]["angle_deg"]:+.4f} deg')
     assert 'treated as stopped' in graph.log('simulator')
@@ -164,14 +167,17 @@ def test_ctrl_c_on_the_script_stops_everything_and_closes_the_csv(tmp_path):
     out = tmp_path / 'run'
     env = dict(os.environ)
     env.pop('ROS_DOMAIN_ID', None)
-    proc = subprocess.Popen([str(ROOT / 'scripts' / 'run.sh'), 'fig3_travelling', '--out', str(out)],
+    proc = subprocess.Popen([str(ROOT / 'scripts' / 'run.sh'), 'fig3_travelling',
+                             '--out', str(out)],
                             env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                             start_new_session=True)
     try:
         assert wait_for(lambda: len(csv_rows(out / 'metrics.csv')) > 200, 90)
-        pids = {line.split()[1]: int(line.split()[0]) for line in (out / 'pids').read_text().splitlines()}
+        pids = {line.split()[1]: int(line.split()[0])
+                for line in (out / 'pids').read_text().splitlines()}
         environ = dict(kv.split('=', 1) for kv in
-                       pathlib.Path(f'/proc/{pids["agent2"]}/environ').read_text().split('\0') if '=' in kv)
+                       pathlib.Path(f'/proc/{pids["agent2"]}/environ').read_text().split('\0')
+                       if '=' in kv)
         assert environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
         domain = environ['ROS_DOMAIN_ID']
         os.killpg(proc.pid, signal.SIGINT)
