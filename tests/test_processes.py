@@ -1,7 +1,7 @@
 """Process faults and isolation, with the real executables as separate
 processes on a free domain: killing and restarting an agent, killing and
-restarting the monitor, Ctrl-C on scripts/run.sh, and DDS traffic kept on
-this machine."""
+restarting the monitor, and Ctrl-C on scripts/run.sh (DDS traffic kept on
+this machine: test_isolation.py)."""
 
 import json
 import os
@@ -198,41 +198,3 @@ def test_ctrl_c_on_the_script_stops_everything_and_closes_the_csv(tmp_path):
     assert summary['interrupted'] and not summary['converged']
     assert summary['samples'] == len(text.splitlines()) - 1
 
-
-def _tx_packets():
-    total = 0
-    for line in pathlib.Path('/proc/net/dev').read_text().splitlines()[2:]:
-        name, data = line.split(':', 1)
-        if name.strip() != 'lo':
-            total += int(data.split()[9])
-    return total
-
-
-def _domain_sockets(domain):
-    base = 7400 + 250 * domain
-    found = []
-    for table in ('/proc/net/udp', '/proc/net/udp6'):
-        for line in pathlib.Path(table).read_text().splitlines()[1:]:
-            addr, port = line.split()[1].rsplit(':', 1)
-            if base <= int(port, 16) < base + 250:
-                found.append(addr)
-    return found
-
-
-def test_dds_traffic_stays_on_this_machine(graph):
-    """With the default set-up (discovery on localhost and triflex's Fast DDS
-    profile) every DDS port of the run's domain is bound to 127.0.0.1, and
-    while the formation runs no packet leaves by another interface (the
-    other interfaces' transmit counters move by at most 3 packets of
-    unrelated traffic in 3 s)."""
-    assert os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE') == 'LOCALHOST'
-    assert os.environ.get('FASTRTPS_DEFAULT_PROFILES_FILE', '').endswith('fastdds_localhost.xml')
-    tx0 = _tx_packets()
-    graph.start_all()
-    assert wait_for(lambda: last_t(graph.out / 'metrics.csv') >= 3.0, 60)
-    socks = _domain_sockets(int(graph.env['ROS_DOMAIN_ID']))
-    assert len(socks) >= 10
-    assert set(socks) == {'0100007F'}, socks                    # 127.0.0.1, little-endian hex
-    t0 = time.monotonic()
-    wait_for(lambda: time.monotonic() - t0 > 3.0, 5)
-    assert _tx_packets() - tx0 <= 3
