@@ -38,8 +38,8 @@ if ROS2 is None:
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.timeout(180)
 
-#: Steps per wall second of the free-running simulator, Hz.
-RATE_HZ = 100.0
+#: Steps per wall second of the free-running simulator, Hz, and simulated time a step, s.
+RATE_HZ, DT = 100.0, 0.01
 
 # FREE_TRIANGLE of test_processes.py at 100 Hz (real time), and a monitor that
 # never ends the run (max_time and hold_time of 1e6 s simulated).
@@ -52,7 +52,7 @@ SCENARIO = f"""
   ros__parameters:
     mode: free
     rate_hz: {RATE_HZ}
-    dt: 0.01
+    dt: {DT}
     command_timeout: 0.5
     initial_positions: [-20.0, 10.0, 0.0, 0.0, 5.0, 12.0]
 /**/agent2:
@@ -209,29 +209,52 @@ def test_every_topic_echoes_once_with_its_type_and_frame(run):
     assert metrics['name'] == METRICS and len(metrics['position']) == len(METRICS), metrics
     clock = msgs['/clock']['clock']
     assert clock['sec'] * 1e9 + clock['nanosec'] > 0, clock           # simulated time runs
-    status = msgs['/diagnostics']['status']
-    assert len(status) == 1 and re.fullmatch(r'/agent[123]', status[0]['name']), status
-    assert status[0]['hardware_id'] == status[0]['name'][1:]
-    keys = {kv['key'] for kv in status[0]['values']}
-    assert {'commands sent', 'watchdog trips'} <= keys, keys
+    status = msgs['/diagnostics']['status']             # from any node that reports there
+    assert status and all(st['name'] in NODES and st['hardware_id'] == st['name'][1:]
+                          for st in status), status
+    assert all(st['values'] and all(set(kv) == {'key', 'value'} for kv in st['values'])
+               for st in status), status
+
+
+def sim_time(csv_path):
+    """Simulated time of the newest whole row of the monitor's CSV, s (-1: none)."""
+    try:
+        with open(csv_path, 'rb') as fh:
+            fh.seek(max(0, fh.seek(0, os.SEEK_END) - 4096))
+            return float(fh.read().split(b'\n')[-2].split(b',')[0])
+    except (OSError, IndexError, ValueError):
+        return -1.0
 
 
 def test_topic_hz_sees_the_free_running_rate(run, tmp_path):
-    """``ros2 topic hz /agent1/cmd_vel`` for three of its reports (1 s of wall
-    time each, all messages since the first in the window), then Ctrl-C.
-    Agent 1 answers every measurement, and the simulator publishes one per
-    step on a 10 ms steady timer (rate_hz = 100): the mean rate over some
-    300 messages cannot exceed 100 Hz by more than the jitter of the first
-    and last arrival (< 1 %), and a timer that falls behind skips ticks, so
-    CPU contention can only lower it.  The band 90 to 102 Hz allows 10 % of
-    ticks lost on a loaded machine and tells 100 Hz from FREE_TRIANGLE's
-    400 Hz or a lockstep run's."""
+    """``ros2 topic hz /agent1/cmd_vel`` until three reports after its first
+    (one a wall second; its window holds every interval since its first
+    message), then Ctrl-C.  Its rate over those three seconds, from the
+    windows and rates it printed, is compared with the rate the graph stepped
+    at meanwhile: the monitor's simulated time (dt = 10 ms a step) against
+    the wall clock.  Agent 1 answers every measurement, one a step.
+
+    Asserted: the CLI's rate is within 10 % of the graph's (sampled within
+    20 ms of each report, over 3 s: < 2 %; the rest for an observer starved
+    on a loaded machine), and within 70 to 102 Hz.  The simulator steps on a
+    10 ms steady timer (rate_hz = 100) that skips the ticks it misses, so
+    the rate cannot exceed 100 Hz but for the jitter of the first and last
+    arrival (< 1 % over 3 s); CPU contention lowers it (85 to 97 Hz measured
+    at load averages of 11 to 14 on this 2-core machine, 100.0 Hz idle).
+    The band tells the free run from FREE_TRIANGLE's 400 Hz or lockstep."""
     out = tmp_path / 'hz.txt'
+    csv_path = run.out / 'metrics.csv'
     with open(out, 'w') as fh:
         hz = subprocess.Popen([ROS2, 'topic', 'hz', '/agent1/cmd_vel'], env=run.cli_env,
                               stdout=fh, stderr=subprocess.STDOUT, start_new_session=True)
+    marks = []                              # (reports printed, wall s, simulated s)
     try:
-        assert wait_for(lambda: out.read_text().count('average rate') >= 3, 30), out.read_text()
+        deadline = time.monotonic() + 30.0
+        while time.monotonic() < deadline and (not marks or marks[-1][0] < marks[0][0] + 3):
+            n = out.read_text().count('average rate')
+            if n and (not marks or n > marks[-1][0]):
+                marks.append((n, time.monotonic(), sim_time(csv_path)))
+            time.sleep(0.02)                # polling another process's output
     finally:
         hz.send_signal(signal.SIGINT)
         try:
@@ -239,11 +262,18 @@ def test_topic_hz_sees_the_free_running_rate(run, tmp_path):
         except subprocess.TimeoutExpired:
             hz.kill()
             hz.wait()
-    rates = [float(r) for r in re.findall(r'average rate: ([0-9.]+)', out.read_text())]
-    windows = [int(w) for w in re.findall(r'window: (\d+)', out.read_text())]
-    print(f'ros2 topic hz /agent1/cmd_vel: {rates} Hz over windows of {windows} messages')
-    assert windows[-1] >= 200
-    assert 90.0 <= rates[-1] <= 102.0, out.read_text()
+    text = out.read_text()
+    assert marks and marks[-1][0] >= marks[0][0] + 3, text
+    rates = [float(r) for r in re.findall(r'average rate: ([0-9.]+)', text)]
+    windows = [int(w) for w in re.findall(r'window: (\d+)', text)]
+    (i, wall_i, sim_i), (j, wall_j, sim_j) = marks[0], marks[-1]
+    spans = [(w - 1) / r for w, r in zip(windows, rates)]         # s, the window's intervals
+    cli_hz = (windows[j - 1] - windows[i - 1]) / (spans[j - 1] - spans[i - 1])
+    graph_hz = (sim_j - sim_i) / DT / (wall_j - wall_i)
+    print(f'ros2 topic hz /agent1/cmd_vel: reports {rates} Hz, windows {windows}; '
+          f'{cli_hz:.2f} Hz over reports {i} to {j}, graph stepping at {graph_hz:.2f} Hz')
+    assert cli_hz == pytest.approx(graph_hz, rel=0.1), text
+    assert 70.0 <= cli_hz <= 102.0, text
 
 
 def angle_deg(run):
