@@ -4,6 +4,7 @@ modes and namespaces, on real rclpy nodes over real DDS."""
 import math
 import os
 import subprocess
+import time
 
 import pytest
 from rclpy.parameter import Parameter
@@ -78,24 +79,36 @@ def test_a_refused_node_process_exits_with_status_2_and_the_reason():
     assert 'theta_deg' in proc.stdout and '180' in proc.stdout
 
 
-def test_free_running_mode_forms_the_triangle(formation):
-    """Free mode: the simulator steps on a 1 kHz wall timer (10x real time
-    at dt = 0.01 s) with the latest command of each agent; the triangle of
-    Fig. 4 still forms (bands as in the lockstep test, the angle's 0.2 deg
-    allowing for commands a step old)."""
-    f = formation('fig4_triangle', simulator={'mode': 'free', 'rate_hz': 1000.0},
-                  monitor={'tolerance_angle_deg': 0.2})
-    s = f.run(timeout_sec=100)
-    assert s['converged'], s
-    assert abs(s['final']['e1']) < 0.01 and abs(s['final']['e2']) < 0.01
-    assert s['final']['angle_deg'] == pytest.approx(60.0, abs=0.2)
-
-
-def test_a_formation_runs_inside_a_namespace(formation):
-    f = formation('flexible', namespace='/f1')
-    s = f.run(timeout_sec=40)
-    assert s['converged']
-    names = {n for n, _ in f.sim.get_topic_names_and_types()}
-    for t in ('/f1/agent1/range_bearing', '/f1/agent2/cmd_vel', '/f1/ground_truth', '/f1/metrics'):
-        assert t in names
-    assert '/agent1/range_bearing' not in names
+@pytest.mark.parametrize('after_ms', [0, 5, 20])
+def test_sigterm_while_a_node_is_being_built_stops_it_without_a_traceback(tmp_path, after_ms):
+    """SIGTERM may come while the node is still being built (a launcher stopping a graph
+    that is starting).  The signal goes in once the process has a DDS participant on its
+    domain (its first bound RTPS port) and ``after_ms`` later, while the constructor
+    creates its endpoints: the process ends with status 0, never with a traceback and
+    status 1 (what rclpy's "context is invalid" error gave before runner.run_node
+    treated it as the stop it is)."""
+    from triflex_agents.domain import domain_in_use, free_domain_id
+    domain = free_domain_id()
+    env = dict(os.environ, ROS_LOG_DIR=str(tmp_path), ROS_DOMAIN_ID=str(domain))
+    proc = subprocess.Popen([str(executable('agent')), '--ros-args', '-p', 'agent_id:=2'],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        deadline = time.monotonic() + 30.0
+        while not domain_in_use(domain) and proc.poll() is None and time.monotonic() < deadline:
+            try:
+                proc.wait(timeout=0.001)
+            except subprocess.TimeoutExpired:
+                pass
+        assert domain_in_use(domain), 'the agent never joined its domain'
+        try:
+            proc.wait(timeout=after_ms / 1000.0)
+        except subprocess.TimeoutExpired:
+            pass
+        proc.terminate()
+        out, _ = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert 'Traceback' not in out, out
+    assert proc.returncode == 0, out

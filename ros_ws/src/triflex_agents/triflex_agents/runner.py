@@ -80,6 +80,10 @@ def run_node(factory: Callable[[], Node], args=None) -> int:
         except (StartupError, ParameterError) as exc:
             rclpy.logging.get_logger('triflex').fatal(f'cannot start: {exc}')
             return 2
+        except Exception:
+            if not rclpy.ok():      # SIGTERM while the node was being built: a clean stop
+                return 0
+            raise
         executor = make_executor()
         executor.add_node(node)
         spin(executor, getattr(node, 'finished', None), stop=interrupted)
