@@ -28,7 +28,6 @@ os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 @pytest.fixture
 def ros_context():
     """A fresh, initialised rclpy Context on a free domain; shut down after."""
-    import rclpy
     from rclpy.context import Context
 
     from triflex_agents.domain import free_domain_id

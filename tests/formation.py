@@ -34,8 +34,8 @@ class Formation:
             if i == 2:
                 values.update(agent2 or {})
             self.agents.append(AgentNode(f'agent{i}', parameter_overrides=_params(values), **kw))
-        self.monitor = MonitorNode(parameter_overrides=_params(dict(monitor or {}, use_sim_time=True)),
-                                   **kw)
+        self.monitor = MonitorNode(
+            parameter_overrides=_params(dict(monitor or {}, use_sim_time=True)), **kw)
         self.nodes = [self.sim, *self.agents, self.monitor]
         self.executor = make_executor(context)
         for n in self.nodes:

@@ -20,14 +20,16 @@ D = [(30.0, 10.0), (10.0, 10.0), (5.0, 40.0)]
 def test_characteristic_polynomial_of_Je_is_eq_Pl(d1, d2, c):
     """Eq. Pl: det(l I - J_e) = (l + 1)(l + 3)(l + 2ca), a = (d1 + d2)/(d1 d2);
     coefficients to 1e-12 (exact arithmetic up to rounding)."""
-    np.testing.assert_allclose(np.poly(an.jacobian_Ud(d1, d2, c)), an.charpoly_Ud(d1, d2, c), atol=1e-12)
+    np.testing.assert_allclose(np.poly(an.jacobian_Ud(d1, d2, c)), an.charpoly_Ud(d1, d2, c),
+                               atol=1e-12)
     a = (d1 + d2) / (d1 * d2)
     np.testing.assert_allclose(an.charpoly_Ud(d1, d2, c),
                                np.polymul(np.polymul([1, 1], [1, 3]), [1, 2 * c * a]), atol=1e-12)
 
 
 @pytest.mark.parametrize('d1,d2', D)
-@pytest.mark.parametrize('theta_deg', [-170.0, -120.0, -60.0, -15.0, 10.0, 45.0, 60.0, 90.0, 150.0, 170.0])
+@pytest.mark.parametrize('theta_deg', [-170.0, -120.0, -60.0, -15.0, 10.0, 45.0, 60.0, 90.0,
+                                       150.0, 170.0])
 @pytest.mark.parametrize('c', [0.1, 1.0, 5.0])
 def test_Je2_equals_the_numerical_jacobian_away_from_collinear(d1, d2, theta_deg, c):
     """Eq. Je2 (with eqs. a1-a3) against the Jacobian of the error dynamics
@@ -53,7 +55,8 @@ def test_erratum_angle_decays_at_ca_near_the_collinear_set(c):
     angle decays at ca (fitted over 5 time constants, to 2 %)."""
     d1, d2 = 30.0, 10.0
     ca = c * (d1 + d2) / (d1 * d2)
-    assert sorted(np.linalg.eigvals(an.jacobian_Ud(d1, d2, c)).real) == pytest.approx([-3, -1, -2 * ca])
+    eig = sorted(np.linalg.eigvals(an.jacobian_Ud(d1, d2, c)).real)
+    assert eig == pytest.approx([-3, -1, -2 * ca])
     ud = an.equilibria(d1, d2, c, 0.5)[0]
     assert ud.name == 'U_d'
     np.testing.assert_allclose(ud.velocity, 0.0, atol=1e-12)
@@ -90,7 +93,8 @@ def test_U_u_is_stable_for_negative_c_with_the_rate_found_numerically(c):
     uu = [e for e in an.equilibria(30.0, 10.0, c, 1.0) if e.name == 'U_u'][0]
     shape = an.shape_eigenvalues(an.position_jacobian(uu.positions, uu.gains)).real
     l1, l2 = 30.0 - 2 * c / 3, 10.0 - 2 * c / 3
-    np.testing.assert_allclose(sorted(shape), sorted([-3.0, -1.0, c / 3 * (1 / l1 + 1 / l2)]), atol=1e-6)
+    np.testing.assert_allclose(sorted(shape), sorted([-3.0, -1.0, c / 3 * (1 / l1 + 1 / l2)]),
+                               atol=1e-6)
 
 
 def test_notes_on_theorem_1_the_rate_stays_below_one_and_vanishes_near_180():
@@ -115,7 +119,8 @@ def test_batch_integrator_matches_the_single_formation_reference():
     p0 = an.random_initial_positions(16, 40.0, seed=3)
     res = integrate_batch(p0, g, 0.01, 500)
     for i in range(16):
-        np.testing.assert_allclose(res.final[i], simulate(p0[i], g, 0.01, 500)[-1], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(res.final[i], simulate(p0[i], g, 0.01, 500)[-1],
+                                   rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize('gains, bias', [
@@ -132,11 +137,12 @@ def test_batch_kernel_equals_the_law_for_every_controller_and_bias(gains, bias):
     p0 = an.random_initial_positions(40, 40.0, seed=5)
     p0[0, 1] = p0[0, 0]                      # agents 1 and 2 coincide
     one = integrate_batch(p0, gains, 0.01, 1, range_bias=bias).final
-    np.testing.assert_allclose(one, p0 + 0.01 * formation_velocity(p0, gains, bias), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(one, p0 + 0.01 * formation_velocity(p0, gains, bias),
+                               rtol=0, atol=1e-12)
     res = integrate_batch(p0, gains, 0.01, 300, range_bias=bias)
     for i in range(1, 40):
-        np.testing.assert_allclose(res.final[i], simulate(p0[i], gains, 0.01, 300, range_bias=bias)[-1],
-                                   rtol=0, atol=1e-11)
+        ref = simulate(p0[i], gains, 0.01, 300, range_bias=bias)[-1]
+        np.testing.assert_allclose(res.final[i], ref, rtol=0, atol=1e-11)
 
 
 def test_basin_of_the_triangle_law_and_its_end_states():

@@ -9,8 +9,8 @@ import math
 import numpy as np
 import pytest
 
-from triflex_agents.control import (FormationGains, MeasurementError, ParameterError, agent_command,
-                                    formation_velocity, rotation)
+from triflex_agents.control import (FormationGains, MeasurementError, ParameterError,
+                                    agent_command, formation_velocity, rotation)
 from triflex_sim.world import LocalFrame, World
 
 RNG = np.random.default_rng(20170709)
@@ -45,8 +45,8 @@ def test_lemma_local_frames_give_the_same_world_velocity(gains):
     agent's frame gives the same world velocity R_i^T u_i."""
     for _ in range(50):
         p = RNG.uniform(-40.0, 40.0, (3, 2))
-        frames = [LocalFrame(float(RNG.uniform(-math.pi, math.pi)), tuple(RNG.uniform(-100, 100, 2)))
-                  for _ in range(3)]
+        frames = [LocalFrame(float(RNG.uniform(-math.pi, math.pi)),
+                             tuple(RNG.uniform(-100, 100, 2))) for _ in range(3)]
         local, world = _local_commands(p, frames, gains)
         ident, _ = _local_commands(p, [LocalFrame()] * 3, gains)
         np.testing.assert_allclose(world.world_velocities(local), np.array(ident), atol=1e-12)
@@ -60,7 +60,8 @@ def test_flexible_law_is_the_gradient_of_the_potential():
     g = FormationGains(law='flexible', d1=7.0, d2=3.0)
 
     def potential(p):
-        return 0.5 * (np.linalg.norm(p[0] - p[1]) - g.d1) ** 2 + 0.5 * (np.linalg.norm(p[1] - p[2]) - g.d2) ** 2
+        return (0.5 * (np.linalg.norm(p[0] - p[1]) - g.d1) ** 2
+                + 0.5 * (np.linalg.norm(p[1] - p[2]) - g.d2) ** 2)
 
     p = RNG.uniform(-10, 10, (3, 2))
     grad = np.zeros_like(p)
@@ -77,7 +78,8 @@ def test_every_point_of_Z_is_an_equilibrium_of_the_flexible_law():
     """Eq. noshape: with c = 0 any angle between the links is an equilibrium."""
     g = FormationGains(law='flexible')
     for theta in np.linspace(-3.0, 3.0, 13):
-        np.testing.assert_allclose(formation_velocity(_triangle(g.d1, g.d2, theta), g), 0.0, atol=1e-12)
+        np.testing.assert_allclose(formation_velocity(_triangle(g.d1, g.d2, theta), g), 0.0,
+                                   atol=1e-12)
 
 
 @pytest.mark.parametrize('c', [0.5, 1.0, 3.0])

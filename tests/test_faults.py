@@ -8,14 +8,13 @@ import time
 
 import numpy as np
 import pytest
-from builtin_interfaces.msg import Time
 from geometry_msgs.msg import TwistStamped
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from sensor_msgs.msg import JointState
 
 from triflex_agents.agent_node import AgentNode
-from triflex_agents.interface import LINK_QOS
+from triflex_agents.interface import LINK_QOS, cmd_vel_topic, range_bearing_topic
 from triflex_agents.control import FormationGains
 from triflex_agents.messages import encode_range_bearing, ns_to_stamp
 from triflex_agents.runner import make_executor
@@ -85,9 +84,10 @@ class Prober:
         self.agent = AgentNode(f'agent{agent_id}', context=context, parameter_overrides=[
             Parameter(k, value=v) for k, v in dict(agent_params, agent_id=agent_id).items()])
         self.node = rclpy.create_node('prober', context=context)
-        self.pub = self.node.create_publisher(JointState, f'agent{agent_id}/range_bearing', LINK_QOS)
+        self.pub = self.node.create_publisher(JointState, range_bearing_topic(agent_id), LINK_QOS)
         self.cmds = []
-        self.node.create_subscription(TwistStamped, f'agent{agent_id}/cmd_vel', self.cmds.append, LINK_QOS)
+        self.node.create_subscription(TwistStamped, cmd_vel_topic(agent_id), self.cmds.append,
+                                      LINK_QOS)
         self.executor = make_executor(context)
         self.executor.add_node(self.agent)
         self.executor.add_node(self.node)
@@ -140,7 +140,8 @@ def test_bad_measurements_are_dropped_counted_and_never_crash_the_agent(ros_cont
         send('malformed', names=['speed'], values=[1.0])
         send('future stamp', measurements=good, stamp_ns=p.now_ns() + 10 * 10**9)
         send('stale stamp', measurements=good, stamp_ns=p.now_ns() - 10 * 10**9)
-        send('ok', measurements=[(1, 0.0, 0.5), (3, 10.0, 2.0)])       # coincident: link 1 is silent
+        # coincident: link 1 is silent
+        send('ok', measurements=[(1, 0.0, 0.5), (3, 10.0, 2.0)])
         send('ok', measurements=good)
         n_ok = sent.count('ok')
         assert processed() == len(sent)
@@ -183,7 +184,8 @@ def test_free_running_simulator_stops_a_silent_agent_and_it_recovers(formation):
     """Agent 2 goes silent (its node leaves the executor); after
     command_timeout the simulator holds it still instead of applying its
     last command forever; when it returns the triangle forms."""
-    f = formation('fig4_triangle', simulator={'mode': 'free', 'rate_hz': 500.0, 'command_timeout': 0.5},
+    f = formation('fig4_triangle',
+                  simulator={'mode': 'free', 'rate_hz': 500.0, 'command_timeout': 0.5},
                   agent2={'c': 5.0}, monitor={'hold_time': 2.0, 'tolerance_angle_deg': 0.2})
     ex = f.executor
     assert spin_until(ex, lambda: f.sim.step > 500, 30)
@@ -212,7 +214,8 @@ def test_triangle_forms_with_thirty_percent_of_measurements_lost(formation):
     assert s['converged'], s
     assert abs(s['final']['e1']) < 0.01 and s['final']['angle_deg'] == pytest.approx(60.0, abs=0.1)
     lost = sum(f.sim.dropped.values()) / (3 * f.sim.step)
-    print(f'30 % loss: lost {lost:.3f} of messages, in band from t = {s["settling_time"]:.2f} s, final '
+    print(f'30 % loss: lost {lost:.3f} of messages, in band from t = '
+          f'{s["settling_time"]:.2f} s, final '
           f'e1 {s["final"]["e1"]:+.5f} m angle {s["final"]["angle_deg"]:+.4f} deg')
     assert lost == pytest.approx(0.3, abs=0.02)
 

@@ -59,7 +59,8 @@ def test_fig3_collinear_travelling_with_agent2_leading(formation, tmp_path):
     -2c/3 = 2/3 m, the formation travels at 2|c|/3 = 2/3 m/s (docs/paper.md,
     errata: not 3|c|/2), agents 1 and 3 behind agent 2 (angle 180 deg).
     Bands: 1 cm, 0.01 m/s; angle 0.5 deg (its last mode decays slowly)."""
-    f = formation('fig3_travelling', monitor={'output_dir': str(tmp_path), 'tolerance_angle_deg': 0.5})
+    f = formation('fig3_travelling',
+                  monitor={'output_dir': str(tmp_path), 'tolerance_angle_deg': 0.5})
     assert_frames_not_identity(f.sim)
     s = f.run(timeout_sec=90)
     assert s['converged'], s
@@ -140,7 +141,8 @@ def test_biased_flexible_formation_drifts_to_collinear(formation, tmp_path):
     assert s['converged'], s
     fin = s['final']
     assert abs(fin['angle_deg']) < 1.0
-    assert fin['e1'] == pytest.approx(-mu / 3, abs=0.005) and fin['e2'] == pytest.approx(mu / 3, abs=0.005)
+    assert fin['e1'] == pytest.approx(-mu / 3, abs=0.005)
+    assert fin['e2'] == pytest.approx(mu / 3, abs=0.005)
     assert fin['speed'] == pytest.approx(mu / 3, abs=0.005)
     data = read_csv(s['csv'])
     assert abs(data['angle_deg'][0]) > 45.0          # it started far from collinear

@@ -19,7 +19,8 @@ pytestmark = pytest.mark.timeout(120)
 
 
 def test_agent_parameters_have_units_and_ranges(ros_context):
-    node = AgentNode('agent2', context=ros_context, parameter_overrides=[Parameter('agent_id', value=2)])
+    node = AgentNode('agent2', context=ros_context,
+                     parameter_overrides=[Parameter('agent_id', value=2)])
     try:
         # open ends as the next double inside: the descriptor's range is exactly the set
         # of values the node (and FormationGains) accept, (-180, 180) deg and (0, 1e4] m
@@ -44,11 +45,13 @@ def test_agent_parameters_have_units_and_ranges(ros_context):
 def test_agent_refuses_bad_start_up_values_naming_the_parameter(ros_context, name, value, words):
     with pytest.raises(StartupError, match=words):
         AgentNode('agent9', context=ros_context,
-                  parameter_overrides=[Parameter('agent_id', value=2), Parameter(name, value=value)])
+                  parameter_overrides=[Parameter('agent_id', value=2),
+                                       Parameter(name, value=value)])
 
 
 def test_agent_refuses_bad_run_time_values_and_keeps_the_old_one(ros_context):
-    node = AgentNode('agent2', context=ros_context, parameter_overrides=[Parameter('agent_id', value=2)])
+    node = AgentNode('agent2', context=ros_context,
+                     parameter_overrides=[Parameter('agent_id', value=2)])
     try:
         for name, value in [('theta_deg', -180.0), ('d1', 0.0), ('c', math.nan), ('law', 'x')]:
             before = node.gains
@@ -63,7 +66,8 @@ def test_agent_refuses_bad_run_time_values_and_keeps_the_old_one(ros_context):
 
 def test_simulator_and_monitor_refuse_bad_values(ros_context):
     with pytest.raises(StartupError, match='initial_positions'):
-        SimulatorNode(context=ros_context, parameter_overrides=[Parameter('initial_positions', value=[1.0, 2.0])])
+        SimulatorNode(context=ros_context,
+                      parameter_overrides=[Parameter('initial_positions', value=[1.0, 2.0])])
     with pytest.raises(StartupError, match='mode'):
         SimulatorNode(context=ros_context, parameter_overrides=[Parameter('mode', value='fast')])
     with pytest.raises(StartupError, match='d1'):
@@ -72,7 +76,8 @@ def test_simulator_and_monitor_refuse_bad_values(ros_context):
 
 def test_a_refused_node_process_exits_with_status_2_and_the_reason():
     agent = executable('agent')
-    proc = subprocess.run([str(agent), '--ros-args', '-p', 'agent_id:=2', '-p', 'theta_deg:=200.0'],
+    proc = subprocess.run([str(agent), '--ros-args', '-p', 'agent_id:=2',
+                           '-p', 'theta_deg:=200.0'],
                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=60,
                           env=dict(os.environ, ROS_LOG_DIR=os.environ.get('TMPDIR', '/tmp')))
     assert proc.returncode == 2, proc.stdout

@@ -4,7 +4,6 @@ import csv
 import math
 
 import numpy as np
-import pytest
 
 from triflex_agents.control import FormationGains
 from triflex_sim import plotting
@@ -30,7 +29,8 @@ def test_a_run_is_drawn_with_the_agents_colours(tmp_path):
     traj = simulate([-20, 10, 0, 0, 5, 12], g, 0.05, 1200)
     path = tmp_path / 'metrics.csv'
     write_csv(path, traj, 0.05)
-    png = plotting.plot_run(str(path), str(tmp_path / 'run.png'), title='test', target_angle_deg=60.0)
+    png = plotting.plot_run(str(path), str(tmp_path / 'run.png'), title='test',
+                            target_angle_deg=60.0)
     import matplotlib.image
     img = matplotlib.image.imread(png)
     assert img.shape[0] > 500 and img.shape[1] > 900

@@ -197,4 +197,3 @@ def test_ctrl_c_on_the_script_stops_everything_and_closes_the_csv(tmp_path):
     summary = json.loads((out / 'summary.json').read_text())
     assert summary['interrupted'] and not summary['converged']
     assert summary['samples'] == len(text.splitlines()) - 1
-

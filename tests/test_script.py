@@ -34,10 +34,12 @@ def test_run_script_runs_a_short_scenario_and_stops_everything(tmp_path):
     out = tmp_path / 'run'
     env = dict(os.environ)
     env.pop('ROS_DOMAIN_ID', None)   # the script picks a free one
-    proc = subprocess.run([str(ROOT / 'scripts' / 'run.sh'), 'flexible', '--out', str(out), '--timeout', '90'],
-                          env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=110)
+    proc = subprocess.run([str(ROOT / 'scripts' / 'run.sh'), 'flexible', '--out', str(out),
+                           '--timeout', '90'], env=env, stdout=subprocess.PIPE,
+                          stderr=subprocess.STDOUT, text=True, timeout=110)
     assert proc.returncode == 0, proc.stdout
-    assert 'ROS_DOMAIN_ID=' in proc.stdout and 'summary of flexible: converged' in proc.stdout, proc.stdout
+    assert 'ROS_DOMAIN_ID=' in proc.stdout, proc.stdout
+    assert 'summary of flexible: converged' in proc.stdout, proc.stdout
 
     pids = [int(line.split()[0]) for line in (out / 'pids').read_text().splitlines()]
     names = [line.split()[1] for line in (out / 'pids').read_text().splitlines()]

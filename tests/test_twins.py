@@ -86,4 +86,3 @@ def test_one_angle_wrap_for_scalars_and_arrays():
     assert np.all((w > -180.0) & (w <= 180.0))
     np.testing.assert_allclose(np.cos(np.radians(w)), np.cos(np.radians(x)), atol=1e-9)
     np.testing.assert_allclose([wrap_deg(float(v)) for v in x], w, atol=1e-9)
-

@@ -38,8 +38,8 @@ def test_a_step_moves_each_agent_by_dt_times_its_command_rotated_to_the_world():
     frames = [LocalFrame(math.radians(90.0)), LocalFrame(0.0), LocalFrame(math.pi)]
     world = World(P, frames, dt=0.5)
     world.step([(1.0, 0.0), (0.0, 2.0), (1.0, 1.0)])
-    np.testing.assert_allclose(world.positions, P + 0.5 * np.array([[0.0, -1.0], [0.0, 2.0], [-1.0, -1.0]]),
-                               atol=1e-15)
+    moved = 0.5 * np.array([[0.0, -1.0], [0.0, 2.0], [-1.0, -1.0]])
+    np.testing.assert_allclose(world.positions, P + moved, atol=1e-15)
 
 
 def test_range_bias_is_added_per_measuring_agent_and_link():
@@ -58,7 +58,8 @@ def test_noise_is_seeded_and_has_the_requested_spread():
     def draws(seed):
         w = World(P, [LocalFrame()] * 3, dt=0.01,
                   sensors=SensorModel(range_noise_std=0.2, bearing_noise_std=0.01, seed=seed))
-        return np.array([[m[1:] for meas in w.measure().values() for m in meas] for _ in range(2000)])
+        return np.array([[m[1:] for meas in w.measure().values() for m in meas]
+                         for _ in range(2000)])
     a, b, c = draws(1), draws(1), draws(2)
     np.testing.assert_array_equal(a, b)
     assert not np.array_equal(a, c)

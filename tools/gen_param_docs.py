@@ -61,13 +61,14 @@ def render() -> str:
 
     lines = [HEADER]
     for node, title in SECTIONS:
-        lines += [f'## {title}', '', '| parameter | unit | default | allowed | read-only | meaning |',
+        lines += [f'## {title}', '',
+                  '| parameter | unit | default | allowed | read-only | meaning |',
                   '|---|---|---|---|---|---|']
         for s in NODE_SPECS[node]:
             allowed = s.range_text().replace('|', '\\|')
             if allowed == 'any':
-                allowed = {'bool': 'true, false', 'string': 'any string'}.get(s.type_name,
-                                                                                allowed)
+                words = {'bool': 'true, false', 'string': 'any string'}
+                allowed = words.get(s.type_name, allowed)
             lines.append(f'| `{s.name}` | {s.unit or "-"} | {_value(s.default)} | {allowed} | '
                          f'{"yes" if s.read_only else "no"} | {s.description} |')
         lines.append('')
