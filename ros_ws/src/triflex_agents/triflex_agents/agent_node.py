@@ -87,11 +87,13 @@ class AgentNode(CheckedNode):
         self._cmd = TwistStamped()
         self._cmd.header.frame_id = self._frame
         if self._watchdog_timeout > 0:
-            self._watchdog = self.create_timer(min(self._watchdog_timeout / 4.0, 0.25), self._check_watchdog)
+            self._watchdog = self.create_timer(min(self._watchdog_timeout / 4.0, 0.25),
+                                               self._check_watchdog)
         self._diag_timer = self.create_timer(1.0, self._publish_diagnostics,
                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
-            f'agent {self.agent_id} up: law={self.gains.law if self.agent_id == 2 else "flexible"} '
+            f'agent {self.agent_id} up: '
+            f'law={self.gains.law if self.agent_id == 2 else "flexible"} '
             f'd1={self.gains.d1:g} m d2={self.gains.d2:g} m c={self.gains.c:g} '
             f'mu=({self.gains.mu1:g}, {self.gains.mu2:g}) theta={values["theta_deg"]:g} deg')
 
@@ -120,7 +122,8 @@ class AgentNode(CheckedNode):
     def _drop(self, kind: str, detail: str) -> None:
         self.dropped[kind] += 1
         self.get_logger().warning(
-            f'dropped a measurement ({kind}: {detail}); {sum(self.dropped.values())} dropped so far',
+            f'dropped a measurement ({kind}: {detail}); '
+            f'{sum(self.dropped.values())} dropped so far',
             throttle_duration_sec=5.0)
 
     def _check_stamp(self, stamp_ns: int, now_ns: int) -> None:
@@ -128,7 +131,8 @@ class AgentNode(CheckedNode):
             raise MeasurementError(f'stamped {(stamp_ns - now_ns) * 1e-9:.3f} s in the future',
                                    'future stamp')
         if self._max_age_ns and now_ns - stamp_ns > self._max_age_ns:
-            raise MeasurementError(f'stamped {(now_ns - stamp_ns) * 1e-9:.3f} s ago', 'stale stamp')
+            raise MeasurementError(f'stamped {(now_ns - stamp_ns) * 1e-9:.3f} s ago',
+                                   'stale stamp')
 
     def _on_measurement(self, msg: JointState) -> None:
         try:
@@ -142,8 +146,9 @@ class AgentNode(CheckedNode):
                 return
             if any(r == 0.0 for r, _ in measurements.values()):
                 self.coincident += 1
-                self.get_logger().warning('a neighbour at range 0 (coincident): that link contributes '
-                                          'nothing', throttle_duration_sec=5.0)
+                self.get_logger().warning(
+                    'a neighbour at range 0 (coincident): that link contributes nothing',
+                    throttle_duration_sec=5.0)
             self._last_fresh_ns = now_ns
             if self.stopped_by_watchdog:
                 self.stopped_by_watchdog = False
@@ -173,8 +178,8 @@ class AgentNode(CheckedNode):
                 self.watchdog_trips += 1
                 self._send(now.to_msg(), 0.0, 0.0)
                 self.get_logger().warning(
-                    f'no fresh measurement for {age:.2f} s (timeout {self._watchdog_timeout:g} s): '
-                    'commanding zero velocity')
+                    f'no fresh measurement for {age:.2f} s '
+                    f'(timeout {self._watchdog_timeout:g} s): commanding zero velocity')
         except Exception as exc:
             self.get_logger().error(f'watchdog: {exc!r}', throttle_duration_sec=5.0)
 
@@ -188,7 +193,8 @@ class AgentNode(CheckedNode):
 
     def _publish_diagnostics(self) -> None:
         status = DiagnosticStatus(
-            level=DiagnosticStatus.WARN if (self.stopped_by_watchdog or self.dropped) else DiagnosticStatus.OK,
+            level=(DiagnosticStatus.WARN if (self.stopped_by_watchdog or self.dropped)
+                   else DiagnosticStatus.OK),
             name=f'{self.get_fully_qualified_name()}', hardware_id=self._frame,
             message='stopped by watchdog' if self.stopped_by_watchdog else 'running',
             values=[KeyValue(key=k, value=str(v)) for k, v in self.diagnostics().items()])

@@ -1,9 +1,9 @@
-"""Control laws of the flexible triangular formation.
+r"""Control laws of the flexible triangular formation.
 
 Pure NumPy, no ROS. The laws are those of H. Garcia de Marina, Z. Sun, M. Cao
 and B.D.O. Anderson, "Controlling a triangular flexible formation of
 autonomous agents", IFAC World Congress 2017 (equation names are the paper's
-``\\label``s):
+``\label``s):
 
 * ``flexible`` -- eq. 3flex, the distance gradient on the two links
   ``z1 = p1 - p2`` and ``z2 = p2 - p3``;
@@ -155,9 +155,10 @@ def rotation(angle):
 
 
 def wrap_angle(angle, half_turn: float = math.pi):
-    """An angle wrapped to ``(-half_turn, half_turn]``: rad by default, degrees with
-    ``half_turn=180``.  The one angle-wrapping convention of triflex, that of ``atan2``
-    (bearings, the inter-angle).
+    """Wrap an angle to ``(-half_turn, half_turn]``.
+
+    The angle is in rad by default, in degrees with ``half_turn=180``.  The one
+    angle-wrapping convention of triflex, that of ``atan2`` (bearings, the inter-angle).
 
     A float (or int) in range comes back unchanged, exactly; outside, it is reduced with
     the exact IEEE remainder.  An array is wrapped element-wise (to rounding outside the
@@ -174,8 +175,11 @@ def wrap_angle(angle, half_turn: float = math.pi):
 
 
 def _unit_and_norm(z):
-    """Unit vector and norm along the last axis; the unit vector of a zero
-    vector is zero, so coincident agents contribute nothing on that link."""
+    """Return the unit vector and norm along the last axis.
+
+    The unit vector of a zero vector is zero, so coincident agents contribute nothing on
+    that link.
+    """
     z = np.asarray(z, dtype=float)
     norm = np.sqrt(np.sum(z * z, axis=-1))
     safe = np.where(norm > 0.0, norm, 1.0)
@@ -188,7 +192,7 @@ def _apply(matrix, v):
 
 
 def _agent2_extra(zh1, zh2, gains: FormationGains):
-    """The term agent 2 adds to the gradient of eq. 3flex."""
+    """Return the term agent 2 adds to the gradient of eq. 3flex."""
     if gains.law == 'biased':
         return gains.mu1 * zh1 + gains.mu2 * zh2
     if gains.law == 'triangle':
@@ -210,7 +214,7 @@ def _agent3(zh2, e2):
 
 
 def link_from_range_bearing(rng: float, bearing: float) -> Tuple[Tuple[float, float], float]:
-    """Unit vector and range of a neighbour seen at ``(rng, bearing)``.
+    """Return the unit vector and range of a neighbour seen at ``(rng, bearing)``.
 
     Parameters
     ----------
@@ -285,7 +289,8 @@ def agent_command(agent_id: int, measurements: Mapping[int, Tuple[float, float]]
         extra = set(measurements) - set(expected)
         raise MeasurementError(
             f'agent {agent_id} needs measurements of {sorted(expected)}, '
-            f'got {sorted(measurements)}', 'unexpected neighbour' if extra else 'missing neighbour')
+            f'got {sorted(measurements)}',
+            'unexpected neighbour' if extra else 'missing neighbour')
     links = {j: link_from_range_bearing(*measurements[j]) for j in expected}
     if agent_id == 1:
         # z1 = p1 - p2 points from agent 2 to agent 1: minus the bearing to 2;

@@ -43,7 +43,7 @@ def domain_in_use(domain: int, ports: Optional[Set[int]] = None) -> bool:
 
 
 def free_domain_id(rng: Optional[random.Random] = None) -> int:
-    """A random domain id in 1..101 with no bound RTPS port.
+    """Return a random domain id in 1..101 with no bound RTPS port.
 
     Raises
     ------

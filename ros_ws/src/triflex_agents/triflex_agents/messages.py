@@ -32,7 +32,7 @@ __all__ = [
 
 
 def stamp_to_ns(stamp) -> int:
-    """A builtin_interfaces/Time as integer nanoseconds."""
+    """Return a builtin_interfaces/Time as integer nanoseconds."""
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
@@ -49,7 +49,7 @@ def fill_named(msg: JointState, names: Iterable[str], values: Iterable[float]) -
 
 
 def named_values(msg: JointState) -> Dict[str, float]:
-    """The channels of a JointState as a dict; MeasurementError if malformed."""
+    """Return the channels of a JointState as a dict; MeasurementError if malformed."""
     if len(msg.name) != len(msg.position):
         raise MeasurementError(
             f'{len(msg.name)} names for {len(msg.position)} values')
@@ -63,19 +63,24 @@ _NAMES = {}
 
 
 def _names_cache(neighbours: Tuple[int, ...]):
-    """:func:`range_bearing_names`, built once per tuple of neighbours (shared:
-    encode puts the same list into every message, decode compares with it)."""
+    """Return :func:`range_bearing_names`, built once per tuple of neighbours.
+
+    The list is shared: encode puts the same list into every message, decode compares
+    with it.
+    """
     names = _NAMES.get(neighbours)
     if names is None:
         names = _NAMES[neighbours] = range_bearing_names(neighbours)
     return names
 
 
-def encode_range_bearing(msg: JointState, measurements: Iterable[Tuple[int, float, float]]) -> JointState:
+def encode_range_bearing(msg: JointState,
+                         measurements: Iterable[Tuple[int, float, float]]) -> JointState:
     """Fill ``msg`` with ``[(neighbour, range_m, bearing_rad), ...]``.
 
     The names are only rebuilt when the neighbours change, so a message
-    object reused every step costs one array of four floats."""
+    object reused every step costs one array of four floats.
+    """
     measurements = list(measurements)
     names = _names_cache(tuple(m[0] for m in measurements))
     if msg.name is not names:
@@ -105,9 +110,11 @@ def decode_range_bearing(msg: JointState, expected=None) -> Mapping[int, Tuple[f
                 rng, bearing = pos[2 * k], pos[2 * k + 1]
                 if not (math.isfinite(rng) and math.isfinite(bearing)):
                     raise MeasurementError(
-                        f'non-finite value in the measurement of agent{j}: {rng!r}, {bearing!r}', 'non-finite')
+                        f'non-finite value in the measurement of agent{j}: {rng!r}, {bearing!r}',
+                        'non-finite')
                 if rng < 0.0:
-                    raise MeasurementError(f'negative range {rng!r} m to agent{j}', 'negative range')
+                    raise MeasurementError(f'negative range {rng!r} m to agent{j}',
+                                           'negative range')
                 out[j] = (rng, bearing)
             return out
     channels = named_values(msg)

@@ -38,14 +38,17 @@ _TYPES = {
 
 
 def parameter_type(spec: ParamSpec) -> Parameter.Type:
-    """The rclpy type of a spec's parameter."""
+    """Return the rclpy type of a spec's parameter."""
     return _TYPES[spec.type_name]
 
 
 def descriptor(spec: ParamSpec) -> ParameterDescriptor:
-    """The ``ParameterDescriptor`` of a spec: unit in the description, the allowed values
-    in ``additional_constraints``, the numeric range (an open end as the next double
-    inside, so the range is exactly the spec's) and ``read_only``."""
+    """Return the ``ParameterDescriptor`` of a spec.
+
+    It has the unit in the description, the allowed values in ``additional_constraints``,
+    the numeric range (an open end as the next double inside, so the range is exactly the
+    spec's) and ``read_only``.
+    """
     unit = f' [{spec.unit}]' if spec.unit else ''
     ptype = parameter_type(spec)
     d = ParameterDescriptor(
@@ -74,9 +77,12 @@ def _coerce(spec: ParamSpec, param: Parameter) -> Parameter:
 
 
 class CheckedNode(Node):
-    """A Node whose ``set_parameters`` refuse a value its spec refuses, a value of the
-    wrong type included, with a reason that names the parameter and the allowed values
-    (rclpy's own refusal of a wrong type names neither).  Used with :func:`declare`."""
+    """A Node whose ``set_parameters`` refuse a value its spec refuses.
+
+    A value of the wrong type is refused too, with a reason that names the parameter and
+    the allowed values (rclpy's own refusal of a wrong type names neither).  Used with
+    :func:`declare`.
+    """
 
     def _type_refusal(self, params) -> Optional[str]:
         specs = getattr(self, '_triflex_specs', {})

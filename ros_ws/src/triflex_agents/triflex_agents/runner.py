@@ -35,7 +35,7 @@ EXECUTOR_ENV = 'TRIFLEX_EXECUTOR'
 
 
 def make_executor(context=None, kind: Optional[str] = None):
-    """rclpy's EventsExecutor, or a SingleThreadedExecutor if asked for.
+    """Return rclpy's EventsExecutor, or a SingleThreadedExecutor if asked for.
 
     ``kind`` defaults to the ``TRIFLEX_EXECUTOR`` environment variable
     (``events`` when unset).
@@ -51,15 +51,17 @@ def make_executor(context=None, kind: Optional[str] = None):
 
 def spin(executor, until: Optional[Future] = None, poll: float = 0.1,
          stop: Optional[threading.Event] = None) -> None:
-    """Spin ``executor`` until its context shuts down, ``until`` is done or
-    ``stop`` is set (checked between callbacks, at least every ``poll`` s).
+    """Spin ``executor`` until its context shuts down, ``until`` is done or ``stop`` is set.
+
+    ``stop`` is checked between callbacks, at least every ``poll`` s.
 
     Driven by ``spin_once`` in a loop, which also works for the
     EventsExecutor (whose ``spin()`` has been seen to hang with the PyPI
     wheels).
     """
     context = executor.context
-    while context.ok() and (until is None or not until.done()) and (stop is None or not stop.is_set()):
+    while (context.ok() and (until is None or not until.done())
+           and (stop is None or not stop.is_set())):
         executor.spin_once(timeout_sec=poll)
 
 
@@ -97,4 +99,3 @@ def run_node(factory: Callable[[], Node], args=None) -> int:
         rclpy.try_shutdown()
         signal.signal(signal.SIGINT, previous)
     return 0
-

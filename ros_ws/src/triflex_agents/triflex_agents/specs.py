@@ -77,9 +77,12 @@ class ParamSpec:
         return self.type_name.split('_')[0] in ('integer', 'double')
 
     def closed_bounds(self) -> Optional[Tuple[float, float]]:
-        """The bounds as a closed interval of doubles: an open end moves to the next
-        double inside, so ``(0, 1e4]`` is ``[5e-324, 1e4]``, exactly the same set of
-        doubles.  What a ``FloatingPointRange`` descriptor can hold."""
+        """Return the bounds as a closed interval of doubles.
+
+        An open end moves to the next double inside, so ``(0, 1e4]`` is
+        ``[5e-324, 1e4]``, exactly the same set of doubles.  What a
+        ``FloatingPointRange`` descriptor can hold.
+        """
         if self.bounds is None:
             return None
         low, high = (float(b) for b in self.bounds)
@@ -90,7 +93,7 @@ class ParamSpec:
         return low, high
 
     def range_text(self) -> str:
-        """The allowed values in words, as refusals and the docs print them."""
+        """Return the allowed values in words, as refusals and the docs print them."""
         parts = []
         if self.bounds is not None:
             lo, hi = (str(b) if type(b) is int else f'{b:g}' for b in self.bounds)
@@ -108,7 +111,8 @@ class ParamSpec:
         """Why ``value`` is refused, or None if it is accepted.
 
         ``value`` is what a node would hold: an integer given for a floating-point
-        parameter counts as that number (see :func:`coerce`)."""
+        parameter counts as that number (see :func:`coerce`).
+        """
         where = f'parameter {self.name!r}'
         value = coerce(self, value)
         want = self.type_name
@@ -146,8 +150,10 @@ def _article(type_name: str) -> str:
 
 
 def coerce(spec: ParamSpec, value):
-    """An integer (or list of integers) given for a floating-point parameter, as floats;
-    any other value unchanged (``-p d1:=30`` means 30.0 m)."""
+    """Return an integer (or list of integers) given for a floating-point parameter as floats.
+
+    Any other value comes back unchanged (``-p d1:=30`` means 30.0 m).
+    """
     if spec.type_name == 'double' and type(value) is int:
         return float(value)
     if (spec.type_name == 'double_array' and isinstance(value, (list, tuple))
@@ -194,7 +200,7 @@ GAIN_NAMES = ('d1', 'd2', 'law', 'c', 'mu1', 'mu2', 'theta_deg')
 
 
 def gains_from(values: Mapping[str, Any]) -> FormationGains:
-    """FormationGains from agent parameter values (theta in degrees).
+    """Build FormationGains from agent parameter values (theta in degrees).
 
     Raises
     ------
