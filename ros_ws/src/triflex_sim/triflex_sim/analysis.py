@@ -50,14 +50,16 @@ def _check_lengths(d1, d2):
 
 
 def a_collinear(d1: float, d2: float) -> float:
-    """``a = (d1 + d2) / (d1 d2)`` of eq. Je, 1/m."""
+    """Return ``a = (d1 + d2) / (d1 d2)`` of eq. Je, 1/m."""
     _check_lengths(d1, d2)
     return (d1 + d2) / (d1 * d2)
 
 
 def jacobian_Ud(d1: float, d2: float, c: float) -> np.ndarray:
-    """Eq. Je: Jacobian of the augmented error system (eq. eaug) at U_d
-    (``e = 0`` with ``d3 = d1 + d2``) for ``mu1 = -mu2 = c``, 1/s."""
+    """Return eq. Je, the Jacobian of the augmented error system (eq. eaug) at U_d, 1/s.
+
+    U_d is ``e = 0`` with ``d3 = d1 + d2``; the law has ``mu1 = -mu2 = c``.
+    """
     ca = c * a_collinear(d1, d2)
     return np.array([[-2.0 - ca, 1.0 - ca, ca],
                      [1.0 - ca, -2.0 - ca, ca],
@@ -70,8 +72,10 @@ def charpoly_Ud(d1: float, d2: float, c: float) -> np.ndarray:
 
 
 def triangle_coefficients(d1: float, d2: float, theta: float, alpha: Optional[float] = None):
-    """``(a1, a2, a3)`` of eqs. a1, a2, a3a, 1/m, for angle theta (rad) and
-    the constant angle alpha (default ``theta / 2``, as in eq. 3flexW2).
+    """Return ``(a1, a2, a3)`` of eqs. a1, a2, a3a, 1/m.
+
+    For angle theta (rad) and the constant angle alpha (default ``theta / 2``,
+    as in eq. 3flexW2).
 
     ``sin(theta - alpha) / sin(theta)`` is evaluated as ``1 / (2 cos(theta/2))``
     when ``alpha = theta / 2``, which removes the removable singularity at
@@ -92,8 +96,10 @@ def triangle_coefficients(d1: float, d2: float, theta: float, alpha: Optional[fl
 
 
 def jacobian_triangle(d1: float, d2: float, c: float, theta: float) -> np.ndarray:
-    """Eq. Je2: Jacobian of the augmented error system of the triangle law
-    (eq. edynmW with gain c, eq. 3flexW3) at ``e = 0``, 1/s."""
+    """Return eq. Je2, the Jacobian of the triangle law's augmented error system, 1/s.
+
+    The error system is eq. edynmW with gain c (eq. 3flexW3), taken at ``e = 0``.
+    """
     a1, a2, a3 = triangle_coefficients(d1, d2, theta)
     d3 = third_side(d1, d2, math.degrees(theta))
     cos = math.cos(theta)
@@ -103,8 +109,10 @@ def jacobian_triangle(d1: float, d2: float, c: float, theta: float) -> np.ndarra
 
 
 def _positions_from_errors(e, d1, d2, d3, sign):
-    """Positions with |z1| = d1 + e1, |z2| = d2 + e2, |z3| = d3 + e3 and the
-    angle from z1 to z2 of the given sign (law of cosines, eq. zz)."""
+    """Return positions with |z1| = d1 + e1, |z2| = d2 + e2, |z3| = d3 + e3.
+
+    The angle from z1 to z2 has the given sign (law of cosines, eq. zz).
+    """
     l1, l2, l3 = d1 + e[0], d2 + e[1], d3 + e[2]
     cos = (l3 * l3 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
     if not -1.0 <= cos <= 1.0:
@@ -116,8 +124,10 @@ def _positions_from_errors(e, d1, d2, d3, sign):
 
 
 def error_dynamics(e, gains: FormationGains, d3: float, sign: float = 1.0) -> np.ndarray:
-    """``(e1', e2', e3')`` of the augmented system at errors e, computed from
-    the position dynamics: ``e_k' = zh_k . z_k'``, 1/s times m."""
+    """Return ``(e1', e2', e3')`` of the augmented system at errors e, 1/s times m.
+
+    Computed from the position dynamics: ``e_k' = zh_k . z_k'``.
+    """
     p = _positions_from_errors(e, gains.d1, gains.d2, d3, sign)
     u = formation_velocity(p, gains)
     z = (p[0] - p[1], p[1] - p[2], p[2] - p[0])
@@ -126,21 +136,27 @@ def error_dynamics(e, gains: FormationGains, d3: float, sign: float = 1.0) -> np
 
 
 def numerical_error_jacobian(gains: FormationGains, h: float = 1e-6) -> np.ndarray:
-    """Jacobian of :func:`error_dynamics` at ``e = 0`` for the triangle law's
-    target (``d3`` from theta), by central differences of step h (m)."""
+    """Return the Jacobian of :func:`error_dynamics` at ``e = 0``, by central differences.
+
+    At the triangle law's target (``d3`` from theta), with a step h (m).
+    """
     d3 = third_side(gains.d1, gains.d2, math.degrees(gains.theta))
     sign = 1.0 if gains.theta >= 0 else -1.0
     jac = np.zeros((3, 3))
     for k in range(3):
         step = np.zeros(3)
         step[k] = h
-        jac[:, k] = (error_dynamics(step, gains, d3, sign) - error_dynamics(-step, gains, d3, sign)) / (2 * h)
+        jac[:, k] = (error_dynamics(step, gains, d3, sign)
+                     - error_dynamics(-step, gains, d3, sign)) / (2 * h)
     return jac
 
 
-def position_jacobian(positions, gains: FormationGains, h: float = 1e-6, range_bias=None) -> np.ndarray:
-    """Numerical linearisation of ``p' = u(p)`` (6 x 6, order x1 y1 x2 y2 x3
-    y3), central differences of step h (m), 1/s."""
+def position_jacobian(positions, gains: FormationGains, h: float = 1e-6,
+                      range_bias=None) -> np.ndarray:
+    """Return the numerical linearisation of ``p' = u(p)``, 1/s.
+
+    6 x 6, order x1 y1 x2 y2 x3 y3, by central differences of step h (m).
+    """
     p = np.asarray(positions, dtype=float).reshape(6)
     jac = np.zeros((6, 6))
     for k in range(6):
@@ -153,8 +169,11 @@ def position_jacobian(positions, gains: FormationGains, h: float = 1e-6, range_b
 
 
 def shape_eigenvalues(jac6: np.ndarray) -> np.ndarray:
-    """The three eigenvalues of a 6 x 6 position Jacobian that are not the
-    rigid motions' (the three closest to zero are dropped), sorted by real part."""
+    """Return the shape eigenvalues of a 6 x 6 position Jacobian, sorted by real part.
+
+    These are the three eigenvalues that are not the rigid motions' (the three
+    closest to zero are dropped).
+    """
     ev = np.linalg.eigvals(jac6)
     keep = np.argsort(np.abs(ev))[3:]
     return np.sort_complex(ev[keep])
@@ -186,8 +205,11 @@ class Equilibrium:
 
 
 def equilibria(d1: float, d2: float, c: float, theta: float) -> List[Equilibrium]:
-    """U_d and U_u of the biased law ``mu1 = -mu2 = c`` and U of the triangle
-    law with gain |c| and angle theta (rad)."""
+    """Return U_d and U_u of the biased law and U of the triangle law.
+
+    The biased law has ``mu1 = -mu2 = c``; the triangle law has gain |c| and
+    angle theta (rad).
+    """
     _check_lengths(d1, d2)
     out = []
     if c != 0.0:
@@ -200,8 +222,10 @@ def equilibria(d1: float, d2: float, c: float, theta: float) -> List[Equilibrium
         if d1 + e > 0 and d2 + e > 0:
             p = np.array([[d1 + e, 0.0], [0.0, 0.0], [d2 + e, 0.0]])
             out.append(Equilibrium('U_u', biased, p, formation_velocity(p, biased),
-                                   f'collinear, agents 1 and 3 on one side, e1 = e2 = -2c/3 = {e:g} m, '
-                                   f'travelling at 2|c|/3 = {2 * abs(c) / 3:g} m/s; stable for c < 0'))
+                                   f'collinear, agents 1 and 3 on one side, '
+                                   f'e1 = e2 = -2c/3 = {e:g} m, '
+                                   f'travelling at 2|c|/3 = {2 * abs(c) / 3:g} m/s; '
+                                   'stable for c < 0'))
     tri = FormationGains(d1=d1, d2=d2, law='triangle', c=abs(c) if c else 1.0, theta=theta)
     zh1 = np.array([1.0, 0.0])
     p = np.stack([d1 * zh1, np.zeros(2), -d2 * (rotation(theta) @ zh1)])
@@ -212,15 +236,16 @@ def equilibria(d1: float, d2: float, c: float, theta: float) -> List[Equilibrium
 
 
 def delay_margin_steps(eigenvalues, dt: float, max_steps: int = 100000) -> int:
-    """Largest measurement delay d (steps) for which the linearised Euler
-    loop ``x_{k+1} = x_k + dt J x_{k-d}`` stays stable.
+    """Return the largest measurement delay d (steps) keeping the linearised Euler loop stable.
+
+    The loop is ``x_{k+1} = x_k + dt J x_{k-d}``.
 
     Each eigenvalue l of J gives the characteristic equation
     ``z^(d+1) - z^d - dt l = 0``; the loop is stable while all its roots lie
     inside the unit circle.  Zero eigenvalues (rigid motions) are ignored.
     For a real l < 0 the continuous-time limit is ``d dt < pi / (2 |l|)``.
     """
-    lams = [complex(l) for l in np.atleast_1d(eigenvalues) if abs(l) > 1e-9]
+    lams = [complex(ev) for ev in np.atleast_1d(eigenvalues) if abs(ev) > 1e-9]
     if not lams:
         return max_steps
 
@@ -247,18 +272,21 @@ def delay_margin_steps(eigenvalues, dt: float, max_steps: int = 100000) -> int:
 
 
 def slowest_rate(d1: float, d2: float, c: float, theta: float) -> float:
-    """The slowest local convergence rate of the triangle law,
-    ``-max Re eig(J_e)`` of eq. Je2, 1/s (negative: unstable)."""
+    """Return the slowest local convergence rate of the triangle law, 1/s.
+
+    That is ``-max Re eig(J_e)`` of eq. Je2 (negative: unstable).
+    """
     return float(-np.max(np.linalg.eigvals(jacobian_triangle(d1, d2, c, theta)).real))
 
 
-def stability_map(d1: float, d2: float, cs: Sequence[float], thetas_deg: Sequence[float]) -> np.ndarray:
+def stability_map(d1: float, d2: float, cs: Sequence[float],
+                  thetas_deg: Sequence[float]) -> np.ndarray:
     """:func:`slowest_rate` on a grid: shape (len(thetas), len(cs)), 1/s."""
     return np.array([[slowest_rate(d1, d2, c, math.radians(th)) for c in cs] for th in thetas_deg])
 
 
 def random_initial_positions(n: int, box: float, seed: int) -> np.ndarray:
-    """n formations with each agent uniform in the square ``[-box, box]^2``, m."""
+    """Draw n formations with each agent uniform in the square ``[-box, box]^2``, m."""
     return np.random.default_rng(seed).uniform(-box, box, (n, 3, 2))
 
 
@@ -291,7 +319,8 @@ def basin_study(gains: FormationGains, target, n: int = 1000, box: float = 50.0,
     steps = int(round(t_end / dt))
     res = integrate_batch(p0, gains, dt, steps, target=target[:3], tol_m=tol_m, tol_deg=tol_deg)
     e1, e2, ang = batch_metrics(res.final, gains.d1, gains.d2)
-    rel = np.linalg.norm(res.final_velocity - res.final_velocity.mean(axis=1, keepdims=True), axis=(1, 2))
+    rel = np.linalg.norm(res.final_velocity - res.final_velocity.mean(axis=1, keepdims=True),
+                         axis=(1, 2))
     speed = np.linalg.norm(res.final_velocity.mean(axis=1), axis=1)
     ok = ~np.isnan(res.converge_time)
     labels = []
@@ -308,7 +337,8 @@ def basin_study(gains: FormationGains, target, n: int = 1000, box: float = 50.0,
         else:
             kind = 'collinear' if min(abs(a), 180 - abs(a)) < 1.0 else 'triangle'
             moving = 'travelling' if speed[i] > 1e-3 else 'stationary'
-            labels.append(f'{kind} {moving}: e1={e1[i]:+.2f} m e2={e2[i]:+.2f} m angle={round(a):+d} deg')
+            labels.append(f'{kind} {moving}: e1={e1[i]:+.2f} m e2={e2[i]:+.2f} m '
+                          f'angle={round(a):+d} deg')
     counts: Dict[str, int] = {}
     for lab in labels:
         counts[lab] = counts.get(lab, 0) + 1
@@ -323,11 +353,13 @@ def basin_study(gains: FormationGains, target, n: int = 1000, box: float = 50.0,
     }
 
 
-def bias_drift_times(biases: Sequence[float], initial_positions, d1: float = 30.0, d2: float = 10.0,
-                     link: int = 1, dt: float = 0.05, t_max: float = 20000.0,
+def bias_drift_times(biases: Sequence[float], initial_positions, d1: float = 30.0,
+                     d2: float = 10.0, link: int = 1, dt: float = 0.05, t_max: float = 20000.0,
                      collinear_deg: float = 1.0):
-    """How long a plain flexible formation (eq. 3flex) with one biased range
-    sensor takes to become collinear (Section 3, first remark; eqs. ukib/ukjb).
+    """Return how long a biased flexible formation takes to become collinear.
+
+    The formation is a plain flexible one (eq. 3flex) with one biased range
+    sensor (Section 3, first remark; eqs. ukib/ukjb).
 
     All biases are integrated together (one batch, the bias varying along
     the batch).
@@ -375,11 +407,13 @@ def bias_drift_times(biases: Sequence[float], initial_positions, d1: float = 30.
 
 
 def paper_settings(d1: float = 30.0, d2: float = 10.0):
-    """The settings of Figs. 2-4 with their targets (e1, e2, angle_deg, speed)."""
+    """Return the settings of Figs. 2-4 with their targets (e1, e2, angle_deg, speed)."""
     return [
-        ('Fig. 2 (biased, mu1 = -mu2 = 1)', FormationGains(d1=d1, d2=d2, law='biased', mu1=1.0, mu2=-1.0),
+        ('Fig. 2 (biased, mu1 = -mu2 = 1)',
+         FormationGains(d1=d1, d2=d2, law='biased', mu1=1.0, mu2=-1.0),
          (0.0, 0.0, 0.0, 0.0)),
-        ('Fig. 3 (biased, mu2 = -mu1 = 1)', FormationGains(d1=d1, d2=d2, law='biased', mu1=-1.0, mu2=1.0),
+        ('Fig. 3 (biased, mu2 = -mu1 = 1)',
+         FormationGains(d1=d1, d2=d2, law='biased', mu1=-1.0, mu2=1.0),
          (2.0 / 3.0, 2.0 / 3.0, 180.0, 2.0 / 3.0)),
         ('Fig. 4 (triangle, c = 1, 60 deg)', FormationGains(d1=d1, d2=d2, law='triangle', c=1.0,
                                                             theta=math.radians(60.0)),
@@ -388,13 +422,17 @@ def paper_settings(d1: float = 30.0, d2: float = 10.0):
 
 
 def extra_settings(d1: float = 30.0, d2: float = 10.0):
-    """Settings beyond the paper's figures: a wide angle at the default gain,
-    and the same angle at ten times the gain."""
+    """Return settings beyond the paper's figures.
+
+    A wide angle at the default gain, and the same angle at ten times the gain.
+    """
     return [
-        ('triangle, c = 1, 160 deg', FormationGains(d1=d1, d2=d2, law='triangle', c=1.0,
-                                                    theta=math.radians(160.0)), (0.0, 0.0, 160.0, 0.0)),
-        ('triangle, c = 10, 160 deg', FormationGains(d1=d1, d2=d2, law='triangle', c=10.0,
-                                                     theta=math.radians(160.0)), (0.0, 0.0, 160.0, 0.0)),
+        ('triangle, c = 1, 160 deg',
+         FormationGains(d1=d1, d2=d2, law='triangle', c=1.0, theta=math.radians(160.0)),
+         (0.0, 0.0, 160.0, 0.0)),
+        ('triangle, c = 10, 160 deg',
+         FormationGains(d1=d1, d2=d2, law='triangle', c=10.0, theta=math.radians(160.0)),
+         (0.0, 0.0, 160.0, 0.0)),
     ]
 
 

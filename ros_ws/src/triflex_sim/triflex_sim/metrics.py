@@ -53,20 +53,23 @@ def inter_angle_deg(z1, z2) -> float:
 
 
 def wrap_deg(a):
-    """Degrees wrapped to (-180, 180] (:func:`triflex_agents.control.wrap_angle`);
-    floats or arrays."""
+    """Wrap degrees to (-180, 180] (:func:`triflex_agents.control.wrap_angle`).
+
+    Takes floats or arrays.
+    """
     return wrap_angle(a, 180.0)
 
 
 def angle_difference_deg(a: float, b: float) -> float:
-    """``a - b`` wrapped to (-180, 180] degrees."""
+    """Return ``a - b`` wrapped to (-180, 180] degrees."""
     return wrap_deg(a - b)
 
 
 def formation_metrics(positions, d1: float, d2: float, d3_target: float = math.nan,
                       speed: float = math.nan) -> Dict[str, float]:
-    """The metrics of :data:`METRIC_NAMES` for world positions ((x, y) of
-    agents 1, 2, 3), m.
+    """Return the metrics of :data:`METRIC_NAMES` for world positions, m.
+
+    The positions are the (x, y) of agents 1, 2, 3.
 
     ``e3`` is NaN where ``d3_target`` is NaN; ``speed`` is passed through.
     """
@@ -169,6 +172,8 @@ class ConvergenceTracker:
 
     @property
     def in_band_since(self) -> Optional[float]:
-        """Start of the current stretch within tolerance of the expected
-        values, s, or None: the settling time when the run ends in band."""
+        """Start of the current stretch within tolerance of the expected values, s, or None.
+
+        This is the settling time when the run ends in band.
+        """
         return self._in_band_since

@@ -46,8 +46,10 @@ NAN = float('nan')
 
 
 def open_new_csv(folder: str, stem: str = 'metrics'):
-    """Open ``folder/stem.csv`` for writing, or ``stem-1.csv``, ``stem-2.csv``...
-    if it exists: an earlier file is never overwritten."""
+    """Open ``folder/stem.csv`` for writing, or ``stem-1.csv``, ``stem-2.csv``... if it exists.
+
+    An earlier file is never overwritten.
+    """
     os.makedirs(folder, exist_ok=True)
     n = 0
     while True:
@@ -205,7 +207,8 @@ class MonitorNode(CheckedNode):
             't_end': t,
             'settling_time': since if (converged and since is not None) else None,
             'samples': self.samples,
-            'wall_s': (self._wall_last - self._wall_first) if self._wall_first is not None else None,
+            'wall_s': ((self._wall_last - self._wall_first)
+                       if self._wall_first is not None else None),
             'out_of_order': self.out_of_order,
             'final': {k: self.last[k] for k in METRIC_NAMES},
             'final_positions': self.last_positions,
@@ -214,8 +217,10 @@ class MonitorNode(CheckedNode):
             'lockstep_timeouts': self.lockstep_timeouts(),
             'diagnostics': {name: dict(v) for name, v in sorted(self.diagnostics.items())},
         }
-        verdict = (f'converged within tolerance at t={since:.2f} s (held {self.params["hold_time"]:g} s)'
-                   if converged else f'NOT converged by t={t:.2f} s' + (' (interrupted)' if interrupted else ''))
+        verdict = (f'converged within tolerance at t={since:.2f} s '
+                   f'(held {self.params["hold_time"]:g} s)'
+                   if converged else
+                   f'NOT converged by t={t:.2f} s' + (' (interrupted)' if interrupted else ''))
         f = self.summary['final']
         timeouts = self.summary['lockstep_timeouts']
         self.get_logger().info(

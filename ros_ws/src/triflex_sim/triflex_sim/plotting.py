@@ -34,7 +34,7 @@ def _pyplot():
 
 
 def load_run(csv_path: str) -> Dict[str, np.ndarray]:
-    """The columns of a monitor CSV as float arrays."""
+    """Return the columns of a monitor CSV as float arrays."""
     with open(csv_path, newline='', encoding='utf-8') as fh:
         reader = csv.reader(fh)
         header = next(reader)
@@ -63,7 +63,8 @@ def plot_run(csv_path: str, png_path: str, title: Optional[str] = None,
     if target_angle_deg is None and summary:
         target_angle_deg = summary.get('expected', {}).get('angle_deg')
     if title is None:
-        title = (summary or {}).get('scenario') or os.path.basename(os.path.dirname(os.path.abspath(csv_path)))
+        title = ((summary or {}).get('scenario')
+                 or os.path.basename(os.path.dirname(os.path.abspath(csv_path))))
     t = d['t']
     xy = [np.stack([d[f'x{i}'], d[f'y{i}']], axis=1) for i in (1, 2, 3)]
 
@@ -81,7 +82,8 @@ def plot_run(csv_path: str, png_path: str, title: Optional[str] = None,
     ax.plot(end[[2, 0], 0], end[[2, 0], 1], color='k', lw=1.0, ls='--')
     if t.size > 1:
         k0 = max(0, t.size - 1 - max(1, int(round(1.0 / max(t[-1] - t[-2], 1e-9)))))
-        v = (end.mean(axis=0) - np.array([p[k0] for p in xy]).mean(axis=0)) / max(t[-1] - t[k0], 1e-9)
+        v = ((end.mean(axis=0) - np.array([p[k0] for p in xy]).mean(axis=0))
+             / max(t[-1] - t[k0], 1e-9))
         speed = float(np.hypot(*v))
         if speed > 1e-3:
             span = np.ptp(np.concatenate(xy), axis=0).max()
@@ -100,7 +102,8 @@ def plot_run(csv_path: str, png_path: str, title: Optional[str] = None,
     ax_a = fig.add_subplot(grid[0, 1])
     ax_a.plot(t, d['angle_deg'], color='k', lw=1.4, label='inter-angle')
     if target_angle_deg is not None and math.isfinite(target_angle_deg):
-        ax_a.axhline(target_angle_deg, color='0.5', ls='--', lw=1.0, label=f'{target_angle_deg:g} deg')
+        ax_a.axhline(target_angle_deg, color='0.5', ls='--', lw=1.0,
+                     label=f'{target_angle_deg:g} deg')
     ax_a.set_ylabel('angle from z1 to z2 [deg]')
     ax_a.grid(True, alpha=0.3)
     ax_a.legend(fontsize=9)
@@ -133,9 +136,11 @@ def plot_stability_map(cs: Sequence[float], thetas_deg: Sequence[float], rates: 
     positive = np.where(rates > 0, rates, np.nan)
     mesh = ax.pcolormesh(cs, thetas, positive, shading='nearest', cmap='viridis',
                          norm=LogNorm(vmin=max(np.nanmin(positive), 1e-4), vmax=1.0))
-    fig.colorbar(mesh, ax=ax, label='slowest local convergence rate [1/s] (-max Re eig of eq. Je2)')
+    fig.colorbar(mesh, ax=ax,
+                 label='slowest local convergence rate [1/s] (-max Re eig of eq. Je2)')
     if (rates <= 0).any():
-        ax.contourf(cs, thetas, (rates <= 0).astype(float), levels=[0.5, 1.5], colors='red', alpha=0.6)
+        ax.contourf(cs, thetas, (rates <= 0).astype(float), levels=[0.5, 1.5], colors='red',
+                    alpha=0.6)
     cont = ax.contour(cs, thetas, rates, levels=[0.01, 0.1, 0.5, 0.9], colors='w', linewidths=0.8)
     ax.clabel(cont, fmt='%g', fontsize=8)
     ax.set_xscale('log')
@@ -158,7 +163,8 @@ def plot_drift(biases: Sequence[float], times: Sequence[float], png_path: str,
     b = np.abs(np.asarray(biases, dtype=float))
     t = np.asarray(times, dtype=float)
     ncols = 2 if csv_path else 1
-    fig, axes = plt.subplots(1, ncols, figsize=(5.2 * ncols, 4.4), layout='constrained', squeeze=False)
+    fig, axes = plt.subplots(1, ncols, figsize=(5.2 * ncols, 4.4), layout='constrained',
+                             squeeze=False)
     ax = axes[0, 0]
     ax.loglog(b, t, 'ko-', label='reference model')
     ok = np.isfinite(t)
@@ -184,7 +190,8 @@ def plot_drift(biases: Sequence[float], times: Sequence[float], png_path: str,
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog='triflex-plot', description='Draw a triflex run CSV as a PNG.')
+    parser = argparse.ArgumentParser(prog='triflex-plot',
+                                     description='Draw a triflex run CSV as a PNG.')
     parser.add_argument('csv', help='a monitor CSV (metrics.csv)')
     parser.add_argument('-o', '--output', help='PNG path (default: formation.png beside the CSV)')
     parser.add_argument('--title', help='title (default: the scenario name)')

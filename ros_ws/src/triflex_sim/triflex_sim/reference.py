@@ -177,7 +177,8 @@ class _EulerKernel:
         n = p0.shape[0]
         self.state = np.ascontiguousarray(p0.reshape(n, 6).T)      # (6, N)
         self.dt = float(dt)
-        b12, b21, b23, b32 = (0.0,) * 4 if range_bias is None else tuple(float(v) for v in range_bias)
+        b12, b21, b23, b32 = ((0.0,) * 4 if range_bias is None
+                              else tuple(float(v) for v in range_bias))
         d = np.array([gains.d1, gains.d2])
         # |z_k| + bias - d_k = |z_k| - offset; agents 1 and 3 use (b12, b32), agent 2 (b21, b23)
         self.off_ends = (d - [b12, b32])[:, None]

@@ -51,7 +51,8 @@ class ScenarioValues:
         self.path = path
         self.simulator = dict(_DEFAULTS['simulator'], **node_parameters(path, 'simulator'))
         self.monitor = dict(_DEFAULTS['monitor'], **node_parameters(path, 'monitor'))
-        self.agents = {i: dict(_DEFAULTS['agent'], **node_parameters(path, f'agent{i}'), agent_id=i)
+        self.agents = {i: dict(_DEFAULTS['agent'], **node_parameters(path, f'agent{i}'),
+                               agent_id=i)
                        for i in (1, 2, 3)}
         self.gains: FormationGains = gains_from(self.agents[2])
 

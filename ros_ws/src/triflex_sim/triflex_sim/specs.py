@@ -21,7 +21,7 @@ SEED = (0, 2**31 - 1)
 
 
 def fixed(*args, **kwargs) -> ParamSpec:
-    """A :class:`ParamSpec` that is read-only once the node runs."""
+    """Return a :class:`ParamSpec` that is read-only once the node runs."""
     return ParamSpec(*args, read_only=True, **kwargs)
 
 

@@ -29,11 +29,11 @@ class Ring:
 
     @property
     def count(self) -> int:
-        """Samples recorded in all (including those overwritten)."""
+        """Return the number of samples recorded in all (including those overwritten)."""
         return self._n
 
     def values(self) -> np.ndarray:
-        """The kept samples (order not guaranteed once wrapped)."""
+        """Return the kept samples (order not guaranteed once wrapped)."""
         return self._data[:min(self._n, self._data.size)].copy()
 
 
@@ -43,5 +43,5 @@ def percentiles(values, scale: float = 1.0) -> Dict[str, float]:
     if v.size == 0:
         return {'count': 0, 'p50': float('nan'), 'p99': float('nan'), 'max': float('nan'),
                 'mean': float('nan')}
-    return {'count': int(v.size), 'p50': float(np.percentile(v, 50)), 'p99': float(np.percentile(v, 99)),
-            'max': float(v.max()), 'mean': float(v.mean())}
+    return {'count': int(v.size), 'p50': float(np.percentile(v, 50)),
+            'p99': float(np.percentile(v, 99)), 'max': float(v.max()), 'mean': float(v.mean())}

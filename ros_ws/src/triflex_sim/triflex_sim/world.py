@@ -60,15 +60,15 @@ class LocalFrame:
         return rotation(self.angle)
 
     def point_to_local(self, p) -> np.ndarray:
-        """A world point in this frame, m."""
+        """Return a world point in this frame, m."""
         return self.matrix @ np.asarray(p, float) + np.asarray(self.translation, float)
 
     def vector_to_local(self, v) -> np.ndarray:
-        """A world vector (difference of points, velocity) in this frame."""
+        """Return a world vector (difference of points, velocity) in this frame."""
         return self.matrix @ np.asarray(v, float)
 
     def vector_to_world(self, v) -> np.ndarray:
-        """A vector of this frame in the world: ``R_i^T v``."""
+        """Return a vector of this frame in the world: ``R_i^T v``."""
         return self.matrix.T @ np.asarray(v, float)
 
 
@@ -84,7 +84,8 @@ def random_frames(seed: int, max_translation: float = 50.0) -> Tuple[LocalFrame,
     """
     rng = np.random.default_rng(seed)
     return tuple(LocalFrame(float(rng.uniform(-math.pi, math.pi)),
-                            tuple(float(x) for x in rng.uniform(-max_translation, max_translation, 2)))
+                            tuple(float(x)
+                                  for x in rng.uniform(-max_translation, max_translation, 2)))
                  for _ in range(3))
 
 
@@ -163,7 +164,8 @@ class World:
                  sensors: Optional[SensorModel] = None):
         p = np.array(positions, dtype=float).reshape(-1)
         if p.shape != (6,) or not np.all(np.isfinite(p)):
-            raise WorldError(f'positions must be 6 finite numbers (x1 y1 x2 y2 x3 y3), got {positions!r}')
+            raise WorldError('positions must be 6 finite numbers (x1 y1 x2 y2 x3 y3), '
+                             f'got {positions!r}')
         if len(frames) != 3:
             raise WorldError(f'need 3 frames, got {len(frames)}')
         if not (math.isfinite(dt) and dt > 0.0):
