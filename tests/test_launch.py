@@ -92,7 +92,7 @@ def test_paths_and_command_lines(tmp_path):
     assert yaml.safe_load(written.read_text()) == \
         {'/**/agent2': {'ros__parameters': {'theta_deg': 90.0, 'w': [1.0, 2.0]}}}
     assert launch.environment(7, '/l', base={}) == {'ROS_DOMAIN_ID': '7', 'ROS_LOG_DIR': '/l'}
-    assert 1 <= int(launch.environment(base={})['ROS_DOMAIN_ID']) <= 101
+    assert 1 <= int(launch.environment(base={})['ROS_DOMAIN_ID']) <= 100
 
 
 def test_a_graph_is_discovered_restarted_and_stopped_with_nothing_left(tmp_path):

@@ -14,9 +14,9 @@ from typing import Iterable, Optional, Set
 
 __all__ = ['bound_udp_ports', 'domain_in_use', 'free_domain_id']
 
-#: Domains tried: 0 is everybody's default, and ids above 101 collide with
-#: Linux's ephemeral port range.
-CANDIDATES = range(1, 102)
+#: Domains tried: 0 is everybody's default, and the RTPS ports of a domain above 100
+#: reach Linux's ephemeral port range (32768 and up: 7400 + 250 * 101 + 249 = 32899).
+CANDIDATES = range(1, 101)
 
 
 def bound_udp_ports(tables: Iterable[str] = ('/proc/net/udp', '/proc/net/udp6')) -> Set[int]:
@@ -43,7 +43,7 @@ def domain_in_use(domain: int, ports: Optional[Set[int]] = None) -> bool:
 
 
 def free_domain_id(rng: Optional[random.Random] = None) -> int:
-    """Return a random domain id in 1..101 with no bound RTPS port.
+    """Return a random domain id in 1..100 with no bound RTPS port.
 
     Raises
     ------
@@ -57,7 +57,7 @@ def free_domain_id(rng: Optional[random.Random] = None) -> int:
     for d in order:
         if not domain_in_use(d, ports):
             return d
-    raise RuntimeError('no free ROS domain id in 1..101')
+    raise RuntimeError('no free ROS domain id in 1..100')
 
 
 if __name__ == '__main__':
