@@ -79,10 +79,10 @@ _triflex_build() {
 _triflex_lock
 if _triflex_system_ros; then
     TRIFLEX_PY=python3
-    for mod in numpy scipy matplotlib yaml pytest pytest_timeout colcon ament_flake8 ament_pep257; do
+    for mod in numpy scipy matplotlib yaml pytest pytest_timeout hypothesis colcon ament_flake8 ament_pep257; do
         python3 -c "import $mod" >/dev/null 2>&1 || triflex_die \
             "ROS 2 Jazzy is sourced but python3 has no $mod (apt install python3-numpy python3-scipy" \
-            "python3-matplotlib python3-yaml python3-pytest python3-pytest-timeout" \
+            "python3-matplotlib python3-yaml python3-pytest python3-pytest-timeout python3-hypothesis" \
             "python3-colcon-common-extensions ros-jazzy-ament-flake8 ros-jazzy-ament-pep257)"
     done
     triflex_log "using the sourced ROS 2 Jazzy"
