@@ -47,12 +47,20 @@ class AgentNode(CheckedNode):
 
     Attributes
     ----------
+    received : int
+        Measurement messages received: every entry into the subscription callback.
+    used : int
+        Measurement messages a command was computed from and published for.  Every
+        message received is either used or dropped, so ``received == used +
+        sum(dropped.values())`` always holds.
     dropped : collections.Counter
-        Measurements dropped, by kind (see MeasurementError).
+        Measurements dropped, by kind (see MeasurementError; ``error`` for anything else
+        that went wrong in the callback, which should never happen).
     coincident : int
-        Measurements with a neighbour at range 0.
+        Measurements used with a neighbour at range 0.
     commands_sent : int
-        Commands published.
+        Commands published: one per message used plus the watchdog's zero commands, so it
+        is ``used + watchdog_trips``.
     stopped_by_watchdog : bool
         Whether the watchdog has stopped the agent and no fresh data came since.
     """
@@ -69,6 +77,8 @@ class AgentNode(CheckedNode):
         self.add_on_set_parameters_callback(self._check_gains)
         self.add_post_set_parameters_callback(self._apply_gains)
 
+        self.received = 0
+        self.used = 0
         self.dropped = Counter()
         self.coincident = 0
         self.commands_sent = 0
@@ -121,10 +131,13 @@ class AgentNode(CheckedNode):
     # -- measurements -------------------------------------------------------
     def _drop(self, kind: str, detail: str) -> None:
         self.dropped[kind] += 1
-        self.get_logger().warning(
-            f'dropped a measurement ({kind}: {detail}); '
-            f'{sum(self.dropped.values())} dropped so far',
-            throttle_duration_sec=5.0)
+        try:                    # counted once whatever the logger does
+            self.get_logger().warning(
+                f'dropped a measurement ({kind}: {detail}); '
+                f'{sum(self.dropped.values())} dropped so far',
+                throttle_duration_sec=5.0)
+        except Exception:       # pragma: no cover - a logger that raises
+            pass
 
     def _check_stamp(self, stamp_ns: int, now_ns: int) -> None:
         if self._max_future_ns and stamp_ns - now_ns > self._max_future_ns:
@@ -135,6 +148,7 @@ class AgentNode(CheckedNode):
                                    'stale stamp')
 
     def _on_measurement(self, msg: JointState) -> None:
+        self.received += 1      # then exactly one of: used += 1, or a drop
         try:
             now_ns = self.get_clock().now().nanoseconds
             try:
@@ -154,6 +168,7 @@ class AgentNode(CheckedNode):
                 self.stopped_by_watchdog = False
                 self.get_logger().info('fresh measurements again: resuming')
             self._send(msg.header.stamp, u[0], u[1])
+            self.used += 1
         except Exception as exc:  # a node never raises out of a callback
             self._drop('error', repr(exc))
 
@@ -184,9 +199,14 @@ class AgentNode(CheckedNode):
             self.get_logger().error(f'watchdog: {exc!r}', throttle_duration_sec=5.0)
 
     def diagnostics(self) -> dict:
-        """Counters of this node, by name."""
+        """Counters of this node, by name.
+
+        ``measurements received`` = ``measurements used`` + the ``dropped <kind>`` counts;
+        ``commands sent`` includes the watchdog's zero commands.
+        """
         out = {f'dropped {k}': v for k, v in sorted(self.dropped.items())}
-        out.update({'commands sent': self.commands_sent, 'coincident neighbour': self.coincident,
+        out.update({'measurements received': self.received, 'measurements used': self.used,
+                    'commands sent': self.commands_sent, 'coincident neighbour': self.coincident,
                     'watchdog trips': self.watchdog_trips,
                     'stopped by watchdog': self.stopped_by_watchdog})
         return out

@@ -38,7 +38,7 @@ Topics (relative names): publishes ``agent<i>/range_bearing``
 (sensor_msgs/JointState, agent i's frame), ``ground_truth``
 (geometry_msgs/PoseArray, frame ``world``, agents 1, 2, 3 in order),
 ``diagnostics`` (diagnostic_msgs/DiagnosticArray: steps, lockstep timeouts,
-held agents, rejoins, resends, rejected commands, lost messages; once a
+held agents, rejoins, resends, rejected commands, lost and sent messages; once a
 second and at once when an agent is held or released) and ``/clock``;
 subscribes to ``agent<i>/cmd_vel`` (geometry_msgs/TwistStamped).
 """
@@ -48,6 +48,7 @@ from __future__ import annotations
 import json
 import math
 import time
+from collections import Counter
 
 import numpy as np
 
@@ -96,6 +97,9 @@ class SimulatorNode(CheckedNode):
         The stepping decisions and their counters.
     step : int
         Index of the step whose measurements were last published.
+    sent : collections.Counter
+        Measurement messages published, by agent (resends included; the loss line's are
+        not sent, so not counted).
     finished : rclpy.task.Future
         Done when ``duration`` is reached.
     """
@@ -127,6 +131,7 @@ class SimulatorNode(CheckedNode):
             lockstep_timeout=self._lockstep_timeout)
 
         self.step = 0
+        self.sent = Counter()
         self.started = False
         self.finished = Future()
         # Benchmark records (constant memory), only when asked for.
@@ -244,6 +249,7 @@ class SimulatorNode(CheckedNode):
         ns_to_stamp(stamp_ns, msg.header.stamp)
         encode_range_bearing(msg, measurements)
         self._meas_pubs[agent - 1].publish(msg)
+        self.sent[agent] += 1
 
     def _publish_step(self) -> None:
         """Publish the clock, the measurements due at this step and the ground truth.
@@ -424,8 +430,9 @@ class SimulatorNode(CheckedNode):
             self._publish_diagnostics()
 
     def diagnostics(self) -> dict:
-        """Counters of this node, by name."""
-        return {'steps': self.step, **self.stepper.counters()}
+        """Counters of this node, by name: the stepper's and the messages sent to each agent."""
+        return {'steps': self.step, **self.stepper.counters(),
+                **{f'sent agent{i}': self.sent[i] for i in AGENTS}}
 
     def _publish_diagnostics(self) -> None:
         try:
