@@ -272,7 +272,9 @@ def agent_command(agent_id: int, measurements: Mapping[int, Tuple[float, float]]
     Raises
     ------
     MeasurementError
-        If a neighbour is missing or unexpected, or a value is unusable.
+        If a neighbour is missing or unexpected, or a value is unusable; kind
+        ``non-finite`` also if agent 2's command overflows (finite ranges of
+        order 1e308 m).
 
     Notes
     -----
@@ -317,6 +319,9 @@ def agent_command(agent_id: int, measurements: Mapping[int, Tuple[float, float]]
         # c (W(theta/2) zh1 - W(theta/2)^T zh2)
         ux += gains.c * ((ch * x1 - sh * y1) - (ch * x2 + sh * y2))
         uy += gains.c * ((sh * x1 + ch * y1) - (-sh * x2 + ch * y2))
+    if not (math.isfinite(ux) and math.isfinite(uy)):    # both ranges near 1.8e308 m
+        raise MeasurementError(f'the command overflows: ranges {r1!r} m and {r3!r} m',
+                               'non-finite')
     return (ux, uy)
 
 

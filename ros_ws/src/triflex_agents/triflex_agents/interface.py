@@ -85,13 +85,20 @@ def range_bearing_names(neighbours: Iterable[int]) -> List[str]:
 
 
 def parse_channel(name: str):
-    """``(neighbour, 'range_m' | 'bearing_rad')`` of a channel name, or None if it is not one."""
+    """``(neighbour, 'range_m' | 'bearing_rad')`` of a channel name, or None if it is not one.
+
+    Only the exact names :func:`range_channel` and :func:`bearing_channel` write, for an id
+    of at most nine ASCII digits: ``agent01``, agent with a superscript two (``isdigit``
+    holds, ``int`` refuses it) or a 5000-digit id are not channels.  Never raises.
+    """
     head, _, kind = name.partition('/')
-    if not (head.startswith('agent') and head[5:].isdigit()):
+    digits = head[5:]
+    if not (head.startswith('agent') and digits.isascii() and digits.isdigit()
+            and len(digits) <= 9 and digits == str(int(digits))):
         return None
     if kind not in (RANGE_SUFFIX, BEARING_SUFFIX):
         return None
-    return int(head[5:]), kind
+    return int(digits), kind
 
 
 def _topic_types():
