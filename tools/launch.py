@@ -545,12 +545,14 @@ def run(scenario: str = 'fig4_triangle', timeout: float = 900.0, out=None) -> in
         if interrupted:
             _say('[triflex] interrupted: stopping every node', err=True)
         wall = time.monotonic() - t0
+        own = monitor.poll()            # the monitor's own exit status, before the stop
         graph.stop()
         follow.pump()
         summary = graph.summary()
+        failure = None if interrupted else _monitor_failure(graph, own, summary)
         if summary is not None:
             _print_summary(summary, wall)
-            if not interrupted:
+            if not interrupted and failure is None:
                 png = run_dir / 'formation.png'
                 try:
                     from triflex_sim.plotting import plot_run
@@ -558,7 +560,9 @@ def run(scenario: str = 'fig4_triangle', timeout: float = 900.0, out=None) -> in
                     _say(f'  picture: {plot_run(csv_path, str(png))}')
                 except (OSError, ValueError) as exc:
                     _say(f'[triflex] warning: no picture ({exc})', err=True)
-        elif not interrupted:
+        if failure is not None:
+            _say(f'[triflex] error: {failure}', err=True)
+        elif summary is None and not interrupted:
             _say('[triflex] error: the monitor wrote no summary '
                  f'(log: {graph.log_path("monitor")})', err=True)
             status = status or 1
@@ -568,6 +572,39 @@ def run(scenario: str = 'fig4_triangle', timeout: float = 900.0, out=None) -> in
         for s, h in handlers.items():
             signal.signal(s, h)
     return 130 if interrupted else status
+
+
+def _monitor_failure(graph: Graph, status: Optional[int], summary: Optional[dict]
+                     ) -> Optional[str]:
+    """Why the monitor ended with ``status`` (None: it did not end by itself), on one
+    line, or None if it ended normally.
+
+    Its output could not be written (status 3,
+    :data:`triflex_sim.csvlog.OUTPUT_FAILED`): the summary's ``output_error``, else
+    the monitor's log line saying so (the summary may not have fitted), else the
+    status alone.  It refused to start (status 2): its log line saying why.
+    """
+    from triflex_sim.csvlog import OUTPUT_FAILED
+    if not status:
+        return None
+    error = (summary or {}).get('output_error')
+    if error:
+        return f"the monitor {error['message']}"
+    try:
+        lines = graph.log('monitor').splitlines()
+    except OSError:
+        lines = []
+    marks = ('could not write ', 'cannot start: ')
+    for line in reversed(lines):
+        message = line.split(']: ', 1)[-1]
+        if message.startswith(marks):
+            return f'the monitor {message}'
+    if status == OUTPUT_FAILED:
+        return (f'the monitor could not write its output in {graph.out} (status {status}; '
+                'the folder is full, too large or read-only, and its log says no more)')
+    if status == 2:
+        return f'the monitor refused to start (status 2; log: {graph.log_path("monitor")})'
+    return f'the monitor exited with status {status} (log: {graph.log_path("monitor")})'
 
 
 def _seconds(text: str) -> float:

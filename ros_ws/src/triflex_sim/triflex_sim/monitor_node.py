@@ -5,10 +5,22 @@ and for every sample computes e1, e2, the third side and its error, the
 signed inter-angle from z1 to z2 and the formation's speed
 (triflex_sim.metrics).  It publishes them on ``metrics``
 (sensor_msgs/JointState, one named channel per metric), appends a row to
-``<output_dir>/metrics.csv`` (flushed per row; a new numbered file if one
+``<output_dir>/metrics.csv`` (one write per row; a new numbered file if one
 exists already), logs progress every ``log_period`` simulated seconds and,
 when the run has converged or ``max_time`` has passed, logs a summary and
 writes ``summary.json`` beside the CSV.
+
+Output that cannot be written (triflex_sim.csvlog).  An ``output_dir`` that
+cannot be created or written is refused at start-up (exit status 2, like a
+refused parameter).  While the CSV grows, 16 KiB stay allocated beside it
+(``.<csv name>.reserve``, removed when the monitor ends) for the summary and
+the last log lines.  When a row cannot be written (the device is full, a
+file size limit, read-only, I/O error) the monitor cuts the CSV back to its
+last whole row, logs one error naming the file and the OS error, stops
+writing, frees the reserve, writes the summary with ``output_error`` (or logs
+that it could not) and ends its process with status 3
+(:data:`triflex_sim.csvlog.OUTPUT_FAILED`), whatever ``exit_on_done`` says.
+A summary that cannot be written ends the process with status 3 too.
 
 It also listens to ``diagnostics`` (diagnostic_msgs/DiagnosticArray): the
 newest status of each node it heard (the simulator's counters, the agents')
@@ -34,30 +46,16 @@ from sensor_msgs.msg import JointState
 from triflex_agents.interface import (DIAGNOSTICS, DIAGNOSTICS_QOS, GROUND_TRUTH, METRICS,
                                       METRICS_QOS, MONITOR, TRUTH_QOS, WORLD_FRAME)
 from triflex_agents.messages import fill_named, stamp_to_ns
-from triflex_agents.params import CheckedNode, declare
+from triflex_agents.params import CheckedNode, StartupError, declare
 from triflex_agents.runner import run_node
+from triflex_sim.csvlog import OUTPUT_FAILED, RESERVE_BYTES, LineFile, Reserve, write_whole
 from triflex_sim.metrics import (COLUMNS, METRIC_NAMES, ConvergenceTracker, formation_metrics,
                                  third_side)
 from triflex_sim.specs import MONITOR_SPECS
 
-__all__ = ['MonitorNode', 'open_new_csv', 'main']
+__all__ = ['MonitorNode', 'main']
 
 NAN = float('nan')
-
-
-def open_new_csv(folder: str, stem: str = 'metrics'):
-    """Open ``folder/stem.csv`` for writing, or ``stem-1.csv``, ``stem-2.csv``... if it exists.
-
-    An earlier file is never overwritten.
-    """
-    os.makedirs(folder, exist_ok=True)
-    n = 0
-    while True:
-        path = os.path.join(folder, f'{stem}.csv' if n == 0 else f'{stem}-{n}.csv')
-        try:
-            return path, open(path, 'x', encoding='utf-8', buffering=1 << 16)
-        except FileExistsError:
-            n += 1
 
 
 class MonitorNode(CheckedNode):
@@ -73,8 +71,12 @@ class MonitorNode(CheckedNode):
         The summary, once the run has ended.
     done : rclpy.task.Future
         Done (with the summary) when the run has ended.
-    finished : rclpy.task.Future or None
-        ``done`` if ``exit_on_done``: the process ends with the run.
+    finished : rclpy.task.Future
+        Done when the process should end: with the run if ``exit_on_done``, and
+        whenever the output could not be written.
+    output_error : dict or None
+        What could not be written (``file``, ``error``, ``errno``, ``message``),
+        once something could not; also in the summary.
     diagnostics : dict
         Node name (relative to this node's namespace) -> its newest diagnostic values,
         key -> value string.
@@ -98,18 +100,19 @@ class MonitorNode(CheckedNode):
         self.last_positions = None
         self.summary: Optional[dict] = None
         self.done = Future()
-        # The process ends with the run unless asked to keep publishing.
-        self.finished = self.done if v['exit_on_done'] else None
+        # The process ends with the run unless asked to keep publishing, and
+        # always when its output cannot be written.
+        self.finished = Future()
+        self.output_error: Optional[dict] = None
         self._prev = None  # (t, centroid) of the previous sample
         self._wall_first = self._wall_last = None
         self._next_log = 0.0
 
         self.csv_path = None
-        self._csv = None
+        self._csv: Optional[LineFile] = None
+        self._reserve: Optional[Reserve] = None
         if v['output_dir']:
-            self.csv_path, self._csv = open_new_csv(v['output_dir'])
-            self._csv.write(','.join(COLUMNS) + '\n')
-            self._csv.flush()
+            self._open_output(v['output_dir'])
         self._pub = self.create_publisher(JointState, METRICS, METRICS_QOS)
         self._msg = JointState()
         self._msg.header.frame_id = WORLD_FRAME
@@ -120,6 +123,35 @@ class MonitorNode(CheckedNode):
         self.get_logger().info(
             f'monitor up: d1={self.d1:g} m d2={self.d2:g} m d3*={self.d3_target:g} m'
             + (f', writing {self.csv_path}' if self.csv_path else ''))
+
+    def _open_output(self, folder: str) -> None:
+        """Create the CSV (with its header) and the reserve, or refuse the folder."""
+        try:
+            self._csv = LineFile.create_numbered(folder, 'metrics', header=','.join(COLUMNS))
+            self.csv_path = self._csv.path
+            name = os.path.basename(self.csv_path)
+            self._reserve = Reserve(os.path.join(folder, f'.{name}.reserve'), RESERVE_BYTES)
+        except OSError as exc:
+            if self._csv is not None:       # the header fitted, the reserve did not
+                self._csv.close()
+                try:
+                    os.unlink(self.csv_path)
+                except OSError:
+                    pass
+            raise StartupError(f'output_dir {folder!r} cannot be created or written: {exc}'
+                               + (f' (with {RESERVE_BYTES // 1024} KiB kept for the summary)'
+                                  if self._csv is not None else '')) from None
+
+    def _output_failed(self, path: str, exc: OSError, detail: str) -> None:
+        """Record and log that ``path`` could not be written, once the reserve is freed."""
+        if self._reserve is not None:
+            self._reserve.release()         # room for this log line and the summary
+        name = os.path.basename(path)
+        message = f'could not write {name}: {exc} ({detail})'
+        self.get_logger().error(message)
+        if self.output_error is None:
+            self.output_error = {'file': path, 'error': str(exc), 'errno': exc.errno,
+                                 'message': message}
 
     def _on_truth(self, msg: PoseArray) -> None:
         try:
@@ -174,9 +206,17 @@ class MonitorNode(CheckedNode):
         if self._csv is not None:
             row = (t, *xy[0], *xy[1], *xy[2], *values)
             # One write per row, straight to the file: a row is on disk (and whole)
-            # before the next sample is handled.
-            self._csv.write(','.join(map(repr, row)) + '\n')
-            self._csv.flush()
+            # before the next sample is handled; a row that does not fit is undone.
+            try:
+                self._csv.write_line(','.join(map(repr, row)))
+            except OSError as exc:
+                self._output_failed(
+                    self.csv_path, exc,
+                    f'in {os.path.dirname(self.csv_path)}; the {self.samples} rows before it '
+                    + ('are whole' if self._csv.intact else 'are kept, the last may be cut')
+                    + '; stopping the run')
+                self._finish(False, self.last.get('t', NAN))
+                return
         self.samples += 1
         self._wall_last = time.monotonic()
         if self._wall_first is None:
@@ -210,17 +250,19 @@ class MonitorNode(CheckedNode):
             'wall_s': ((self._wall_last - self._wall_first)
                        if self._wall_first is not None else None),
             'out_of_order': self.out_of_order,
-            'final': {k: self.last[k] for k in METRIC_NAMES},
+            'final': {k: self.last.get(k, NAN) for k in METRIC_NAMES},
             'final_positions': self.last_positions,
             'expected': {k: x for k, x in self.expected.items() if math.isfinite(x)},
             'csv': self.csv_path,
+            'output_error': self.output_error,
             'lockstep_timeouts': self.lockstep_timeouts(),
             'diagnostics': {name: dict(v) for name, v in sorted(self.diagnostics.items())},
         }
         verdict = (f'converged within tolerance at t={since:.2f} s '
                    f'(held {self.params["hold_time"]:g} s)'
                    if converged else
-                   f'NOT converged by t={t:.2f} s' + (' (interrupted)' if interrupted else ''))
+                   f'NOT converged by t={t:.2f} s' + (' (interrupted)' if interrupted else '')
+                   + (' (output failed)' if self.output_error else ''))
         f = self.summary['final']
         timeouts = self.summary['lockstep_timeouts']
         self.get_logger().info(
@@ -228,27 +270,48 @@ class MonitorNode(CheckedNode):
             f'd3={f["d3"]:.6f} m angle={f["angle_deg"]:+.4f} deg speed={f["speed"]:.6f} m/s; '
             f'{self.samples} samples' + (f'; CSV {self.csv_path}' if self.csv_path else '')
             + (f'; {timeouts} lockstep timeouts' if timeouts else ''))
-        if self._csv is not None:
-            self._csv.flush()
-            path = os.path.join(os.path.dirname(self.csv_path), 'summary.json')
-            with open(path, 'w', encoding='utf-8') as fh:
-                json.dump(self.summary, fh, indent=2, allow_nan=True)
-                fh.write('\n')
+        if self.csv_path is not None:
+            self._write_summary()
         if not self.done.done():
             self.done.set_result(self.summary)
+        if (self.params['exit_on_done'] or self.output_error) and not self.finished.done():
+            self.finished.set_result(self.summary)
+
+    def _write_summary(self) -> None:
+        """Write summary.json beside the CSV, in the reserve's room; log if it cannot."""
+        if self._reserve is not None:
+            self._reserve.release()
+        path = os.path.join(os.path.dirname(self.csv_path), 'summary.json')
+        try:
+            write_whole(path, json.dumps(self.summary, indent=2, allow_nan=True) + '\n')
+        except OSError as exc:
+            self._output_failed(path, exc, 'the summary is in this log only')
+            self.summary['output_error'] = self.output_error
 
     def destroy_node(self):
         try:
             if self.summary is None and self.samples > 0:
                 self._finish(False, self.last['t'], interrupted=True)   # stopped before the end
         finally:
-            if self._csv is not None and not self._csv.closed:
+            if self._csv is not None:
                 self._csv.close()
+            if self._reserve is not None:
+                self._reserve.release()
         return super().destroy_node()
 
 
 def main(args=None):
-    return run_node(lambda: MonitorNode(), args=args)
+    """Run the monitor; status 3 if its output could not be written (else run_node's)."""
+    made = []
+
+    def build():
+        made.append(MonitorNode())
+        return made[-1]
+
+    status = run_node(build, args=args)
+    if status == 0 and made and made[0].output_error is not None:
+        return OUTPUT_FAILED
+    return status
 
 
 if __name__ == '__main__':
