@@ -27,6 +27,7 @@ from concurrent.futures import ThreadPoolExecutor
 import pytest
 import yaml
 
+from scenarios import triangle_yaml
 from test_processes import last_t, wait_for
 from triflex_agents.domain import free_domain_id
 
@@ -41,36 +42,11 @@ pytestmark = pytest.mark.timeout(180)
 #: Steps per wall second of the free-running simulator, Hz, and simulated time a step, s.
 RATE_HZ, DT = 100.0, 0.01
 
-# FREE_TRIANGLE of test_processes.py at 100 Hz (real time), and a monitor that
+# FREE_TRIANGLE of scenarios.py at 100 Hz (real time), and a monitor that
 # never ends the run (max_time and hold_time of 1e6 s simulated).
-SCENARIO = f"""
-/**:
-  ros__parameters:
-    d1: 30.0
-    d2: 10.0
-/**/simulator:
-  ros__parameters:
-    mode: free
-    rate_hz: {RATE_HZ}
-    dt: {DT}
-    command_timeout: 0.5
-    initial_positions: [-20.0, 10.0, 0.0, 0.0, 5.0, 12.0]
-/**/agent2:
-  ros__parameters:
-    law: triangle
-    c: 5.0
-    theta_deg: 60.0
-/**/monitor:
-  ros__parameters:
-    scenario: cli
-    expect_e1: 0.0
-    expect_e2: 0.0
-    expect_angle_deg: 60.0
-    tolerance_angle_deg: 0.2
-    max_time: 1000000.0
-    hold_time: 1000000.0
-    log_period: 0.0
-"""
+SCENARIO = triangle_yaml(
+    'cli', simulator={'mode': 'free', 'rate_hz': RATE_HZ, 'dt': DT, 'command_timeout': 0.5},
+    monitor={'tolerance_angle_deg': 0.2, 'max_time': 1e6, 'hold_time': 1e6})
 
 #: The README's topic table: name, type, header.frame_id (None: none documented).
 TOPICS = {

@@ -34,9 +34,13 @@ def test_relative_links_point_at_files_of_the_repository():
     assert not broken, broken
 
 
+#: What a file outside the repository is named by (built so this file does not name them).
+NEEDLES = ('NOTES' + '.md', '..' + '/shared')
+
+
 def test_nothing_points_outside_the_repository():
     """No file of the project refers to the steering repository's notes or shared folder
-    (.ci/run alone may install the ros2 CLI from ../shared)."""
+    (.ci/run alone may install the ros2 CLI from the shared folder beside the clone)."""
     hits = []
     for path in ROOT.rglob('*'):
         rel = path.relative_to(ROOT)
@@ -46,7 +50,7 @@ def test_nothing_points_outside_the_repository():
                 or '.pytest_cache' in rel.parts or '__pycache__' in rel.parts):
             continue
         text = path.read_text(encoding='utf-8', errors='replace')
-        for needle in ('NOTES.md', '../shared'):
-            if needle in text and path.name != 'test_docs.py':
+        for needle in NEEDLES:
+            if needle in text:
                 hits.append(f'{rel}: {needle}')
     assert not hits, hits

@@ -27,7 +27,8 @@ from collections import Counter
 
 import pytest
 
-from test_processes import FREE_TRIANGLE, Graph, last_t, wait_for
+from scenarios import FREE_TRIANGLE
+from test_processes import Graph, last_t, wait_for
 
 pytestmark = pytest.mark.timeout(180)
 

@@ -19,6 +19,7 @@ import time
 import numpy as np
 import pytest
 
+from scenarios import triangle_yaml
 from test_formation import read_csv
 from test_processes import Graph, csv_rows, last_t, wait_for
 
@@ -107,31 +108,9 @@ def test_every_agent_gone_the_simulator_steps_at_real_time_and_they_all_rejoin(f
           f'rejoined, in band from t = {s["settling_time"]:.2f} s')
 
 
-LOCKSTEP_TRIANGLE = """
-/**:
-  ros__parameters:
-    d1: 30.0
-    d2: 10.0
-/**/simulator:
-  ros__parameters:
-    mode: lockstep
-    dt: 0.01
-    lockstep_timeout: 2.0
-    initial_positions: [-20.0, 10.0, 0.0, 0.0, 5.0, 12.0]
-/**/agent2:
-  ros__parameters:
-    law: triangle
-    c: 5.0
-    theta_deg: 60.0
-/**/monitor:
-  ros__parameters:
-    scenario: lockstep_dead_agent
-    expect_e1: 0.0
-    expect_e2: 0.0
-    expect_angle_deg: 60.0
-    max_time: 100000.0
-    log_period: 0.0
-"""
+LOCKSTEP_TRIANGLE = triangle_yaml(
+    'lockstep_dead_agent', simulator={'mode': 'lockstep', 'dt': DT, 'lockstep_timeout': 2.0},
+    monitor={'max_time': 100000.0})
 
 
 @pytest.fixture

@@ -13,39 +13,12 @@ import time
 import numpy as np
 import pytest
 
+from scenarios import FREE_TRIANGLE
 from tools import launch
 from tools.paths import ROOT
 from triflex_sim.metrics import COLUMNS
 
 pytestmark = pytest.mark.timeout(180)
-
-FREE_TRIANGLE = """
-/**:
-  ros__parameters:
-    d1: 30.0
-    d2: 10.0
-/**/simulator:
-  ros__parameters:
-    mode: free
-    rate_hz: 400.0
-    dt: 0.01
-    command_timeout: 0.5
-    initial_positions: [-20.0, 10.0, 0.0, 0.0, 5.0, 12.0]
-/**/agent2:
-  ros__parameters:
-    law: triangle
-    c: 5.0
-    theta_deg: 60.0
-/**/monitor:
-  ros__parameters:
-    scenario: process_faults
-    expect_e1: 0.0
-    expect_e2: 0.0
-    expect_angle_deg: 60.0
-    tolerance_angle_deg: 0.2
-    max_time: 1000.0
-    log_period: 0.0
-"""
 
 
 def wait_for(predicate, timeout_sec, poll=0.05):
