@@ -133,7 +133,7 @@ class ParamSpec:
             for v in values:
                 if self.allow_nan and isinstance(v, float) and math.isnan(v):
                     continue
-                if not math.isfinite(v):
+                if isinstance(v, float) and not math.isfinite(v):     # an int always is
                     return f'{where} must be finite, got {v!r}'
                 if self.bounds is not None:
                     lo, hi = self.closed_bounds()
@@ -152,13 +152,17 @@ def _article(type_name: str) -> str:
 def coerce(spec: ParamSpec, value):
     """Return an integer (or list of integers) given for a floating-point parameter as floats.
 
-    Any other value comes back unchanged (``-p d1:=30`` means 30.0 m).
+    Any other value comes back unchanged (``-p d1:=30`` means 30.0 m), and so does an
+    integer too large for a float (the check then refuses it for its type).
     """
-    if spec.type_name == 'double' and type(value) is int:
-        return float(value)
-    if (spec.type_name == 'double_array' and isinstance(value, (list, tuple))
-            and value and all(type(v) is int for v in value)):
-        return [float(v) for v in value]
+    try:
+        if spec.type_name == 'double' and type(value) is int:
+            return float(value)
+        if (spec.type_name == 'double_array' and isinstance(value, (list, tuple))
+                and value and all(type(v) is int for v in value)):
+            return [float(v) for v in value]
+    except OverflowError:
+        pass
     return value
 
 

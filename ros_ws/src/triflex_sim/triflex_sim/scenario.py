@@ -2,9 +2,11 @@
 
 The nodes read scenarios through rcl (``--params-file``); tools that need the
 same values offline (the reference model, the reproduction script) use
-:func:`node_parameters`, which merges the sections that apply to a node the
-way rcl does for the patterns triflex uses: ``/**`` first, then
-``/**/<node>``, then ``<node>`` or ``/<node>``.
+:func:`node_parameters`, which reads the file as rcl does and merges the
+sections that apply to a node (``/**``, ``/**/<node>``, ``<node>``,
+``/<node>``) as rclpy does: in the order each section name first appears in
+the file, a later one winning (:mod:`triflex_sim.validate`, which also checks
+a file before a run).
 """
 
 from __future__ import annotations
@@ -12,11 +14,10 @@ from __future__ import annotations
 import math
 from typing import Any, Dict
 
-import yaml
-
 from triflex_agents.control import FormationGains
 from triflex_agents.specs import gains_from
 from triflex_sim.specs import NODE_SPECS
+from triflex_sim.validate import node_values, read
 
 __all__ = ['node_parameters', 'ScenarioValues', 'load']
 
@@ -24,14 +25,17 @@ _DEFAULTS = {node: {s.name: s.default for s in specs} for node, specs in NODE_SP
 
 
 def node_parameters(path: str, node: str) -> Dict[str, Any]:
-    """Parameters the file sets for ``node`` (a name such as ``agent2``)."""
-    with open(path, encoding='utf-8') as fh:
-        doc = yaml.safe_load(fh) or {}
-    out: Dict[str, Any] = {}
-    for key in ('/**', f'/**/{node}', node, f'/{node}'):
-        section = doc.get(key) or {}
-        out.update(section.get('ros__parameters') or {})
-    return out
+    """Parameters the file sets for ``node`` (a name such as ``agent2``), typed as rcl types them.
+
+    Raises
+    ------
+    ValueError
+        If the file cannot be read as a parameter file (the first problem says why).
+    """
+    pf = read(path)
+    if pf.unreadable is not None:
+        raise ValueError(f'{path}:{pf.unreadable.line}: {pf.unreadable.message}')
+    return {name: v.value for name, v in node_values(pf, node).items()}
 
 
 class ScenarioValues:
