@@ -191,14 +191,29 @@ def test_the_run_command_reports_an_early_death_and_a_timeout(tmp_path):
     env = dict(os.environ)
     env.pop('ROS_DOMAIN_ID', None)
     cmd = [sys.executable, str(paths.ROOT / 'tools' / 'launch.py'), 'run']
-    bad = flexible_with(tmp_path, agent3={'theta_deg': 200.0})
-    proc = subprocess.run(cmd + [str(bad), '--out', str(tmp_path / 'bad')], env=env,
-                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, timeout=110)
-    assert proc.returncode == 1, proc.stdout + proc.stderr
-    assert '[triflex] error: agent3 exited early (status 2); its log:' in proc.stderr
-    assert 'theta_deg' in proc.stderr and '180' in proc.stderr
-    # free-running at 0.05x real time: no convergence within 2 s of wall time
+    # free-running at 0.05x real time: agent3 killed once it is up, while the run goes on
+    # (a refused parameter no longer gets this far: tests/test_run_checks.py)
     slow = flexible_with(tmp_path, simulator={'mode': 'free', 'rate_hz': 5.0})
+    killed = tmp_path / 'killed'
+    with open(tmp_path / 'killed.out', 'w+') as out, open(tmp_path / 'killed.err', 'w+') as err:
+        proc = subprocess.Popen(cmd + [str(slow), '--out', str(killed)], env=env, stdout=out,
+                                stderr=err, text=True)
+        try:
+            assert wait_for(lambda: (killed / 'agent3.log').is_file()
+                            and 'agent 3 up' in (killed / 'agent3.log').read_text(), 60)
+            agent3 = [int(line.split()[0]) for line in (killed / 'pids').read_text().splitlines()
+                      if line.split()[1] == 'agent3']
+            os.kill(agent3[0], signal.SIGKILL)
+            proc.wait(timeout=60)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+        err.seek(0)
+        stderr = err.read()
+    assert proc.returncode == 1, stderr
+    assert f'[triflex] error: agent3 exited early (status {-signal.SIGKILL}); its log:' in stderr
+    # no convergence within 2 s of wall time
     t0 = time.monotonic()
     proc = subprocess.run(cmd + [str(slow), '--out', str(tmp_path / 'slow'), '--timeout', '2'],
                           env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,

@@ -13,6 +13,7 @@ import argparse
 import json
 import math
 import os
+import shutil
 import subprocess
 import sys
 import time
@@ -53,17 +54,16 @@ def deviation_from_reference(csv_path: str, scenario_path: str) -> float:
 def run_scenario(name: str) -> dict:
     """One scenario through ``scripts/run.sh`` into ``runs/reproduce/<name>``.
 
+    The folder is removed first, whole: a run folder holds one run, and
+    ``scripts/run.sh`` refuses one that holds a run already.
+
     Returns
     -------
     dict
         Its ``summary.json``, with ``wall_s`` (s) and ``run_dir`` added.
     """
     run_dir = str(RUNS / 'reproduce' / name)
-    if os.path.isdir(run_dir):
-        for f in os.listdir(run_dir):
-            p = os.path.join(run_dir, f)
-            if os.path.isfile(p):
-                os.remove(p)
+    shutil.rmtree(run_dir, ignore_errors=True)
     t0 = time.monotonic()
     proc = subprocess.run([str(ROOT / 'scripts' / 'run.sh'), name, '--out', run_dir],
                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)

@@ -53,9 +53,30 @@ from triflex_sim.metrics import (COLUMNS, METRIC_NAMES, ConvergenceTracker, form
                                  third_side)
 from triflex_sim.specs import MONITOR_SPECS
 
-__all__ = ['MonitorNode', 'main']
+__all__ = ['MonitorNode', 'run_csv_files', 'main']
 
 NAN = float('nan')
+
+
+def run_csv_files(folder: str, stem: str = 'metrics'):
+    """Return the run's CSVs in ``folder``, in the order they were made.
+
+    ``<stem>.csv``, then ``<stem>-1.csv``, ``<stem>-2.csv``...: a monitor restarted in
+    the same run folder writes the next one (a folder holds one run: ``scripts/run.sh``
+    refuses one that holds a run already).
+    """
+    found = []
+    try:
+        names = os.listdir(folder)
+    except OSError:         # the folder went away: the summary cannot be written either
+        names = []
+    for name in names:
+        if name == f'{stem}.csv':
+            found.append((0, name))
+        elif name.startswith(f'{stem}-') and name.endswith('.csv') and \
+                name[len(stem) + 1:-4].isascii() and name[len(stem) + 1:-4].isdigit():
+            found.append((int(name[len(stem) + 1:-4]), name))
+    return [os.path.join(folder, name) for _, name in sorted(found)]
 
 
 class MonitorNode(CheckedNode):
@@ -254,6 +275,8 @@ class MonitorNode(CheckedNode):
             'final_positions': self.last_positions,
             'expected': {k: x for k, x in self.expected.items() if math.isfinite(x)},
             'csv': self.csv_path,
+            'csv_files': (run_csv_files(os.path.dirname(self.csv_path)) or [self.csv_path]
+                          if self.csv_path else []),
             'output_error': self.output_error,
             'lockstep_timeouts': self.lockstep_timeouts(),
             'diagnostics': {name: dict(v) for name, v in sorted(self.diagnostics.items())},

@@ -1,0 +1,70 @@
+"""Check scenario files before running them: ``python tools/check_scenario.py FILE...``.
+
+Each file (a ROS 2 parameter file, or the name of a shipped scenario) is read
+as rcl reads it and checked against the parameter specs the nodes declare
+(:func:`triflex_sim.validate.validate`): one line per problem,
+``<file>:<line>: <node>: <message>``, on stderr; ``<file>: ok`` on stdout for
+a good one.  Exit status 0 when every file is good, 2 otherwise (the status
+``scripts/run.sh`` exits with when it refuses a scenario).
+
+``--by-hand`` leaves out the rules of a ``scripts/run.sh`` run (for nodes
+started by hand, say one per robot: see docs/hosts.md).  It needs no ROS:
+with only PyYAML and numpy installed it finds the packages in ``ros_ws/src``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Optional, Sequence
+
+if __name__ == '__main__' and not __package__:
+    sys.path[0] = str(Path(__file__).resolve().parents[1])
+
+from tools import paths  # noqa: E402
+
+try:
+    import triflex_sim.validate  # noqa: F401
+except ImportError:     # not built or not sourced: the pure modules from the source tree
+    for _pkg in ('triflex_agents', 'triflex_sim'):
+        sys.modules.pop(_pkg, None)
+        sys.path.insert(1, str(paths.WORKSPACE / 'src' / _pkg))
+
+from triflex_sim.validate import format_problem, validate  # noqa: E402
+
+__all__ = ['check', 'main']
+
+
+def check(path: str, shown: Optional[str] = None, by_hand: bool = False) -> int:
+    """Print the problems of one file (``shown`` as its name); the count."""
+    shown = shown or path
+    problems = validate(path, launcher=not by_hand)
+    for p in problems:
+        print(format_problem(shown, p), file=sys.stderr)
+    if not problems:
+        print(f'{shown}: ok')
+    return len(problems)
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Check each file given; the exit status (0: all good, 2: a problem)."""
+    parser = argparse.ArgumentParser(
+        prog='tools/check_scenario.py',
+        description='Check triflex scenario files against the nodes\' parameter specs.')
+    parser.add_argument('files', nargs='+', metavar='FILE',
+                        help='a ROS 2 parameter file, or the name of a shipped scenario')
+    parser.add_argument('--by-hand', action='store_true',
+                        help='nodes started by hand: leave out the rules of scripts/run.sh')
+    args = parser.parse_args(argv)
+    bad = 0
+    for f in args.files:
+        path = f
+        if not Path(f).exists() and (paths.SCENARIOS / f'{f}.yaml').is_file():
+            path = str(paths.SCENARIOS / f'{f}.yaml')
+        bad += check(path, f, args.by_hand)
+    return 2 if bad else 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
