@@ -8,13 +8,16 @@
 #   scripts/run.sh [SCENARIO] [--timeout SECONDS] [--out DIR]
 #
 # SCENARIO is a name from ros_ws/src/triflex_sim/scenarios (default
-# fig4_triangle) or the path of a ROS 2 parameter YAML file.  Set
+# fig4_triangle) or the path of a ROS 2 parameter YAML file; it is checked
+# first (tools/check_scenario.py), and nothing starts if it has a problem.
+# --out DIR must be a new or empty folder: one folder holds one run.  Set
 # ROS_DOMAIN_ID to choose the domain; ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET
 # to be seen from other hosts.  While it runs, `ros2 topic echo /metrics`
-# (or any topic in the README) in another shell on the same domain shows it.
+# (or any topic of docs/architecture.md) in another shell on the same domain
+# shows it.
 set -euo pipefail
 
-usage() { sed -n '2,14p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,17p' "$0" | sed 's/^# \{0,1\}//'; }
 
 for arg in "$@"; do
     case "$arg" in -h|--help) usage; exit 0 ;; esac
