@@ -1,0 +1,22 @@
+<?xml version="1.0" encoding="UTF-8"?>
+<!-- triflex's Fast DDS profile for a LAN with multicast (scripts/node.sh
+     --network lan, docs/hosts.md): UDPv4 only, on every interface, no shared
+     memory, so the nodes of a formation talk over the network even when two
+     of them share a machine.  Discovery by multicast (239.255.0.1) with
+     ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET, which scripts/lib/env.sh sets. -->
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <transport_descriptors>
+    <transport_descriptor>
+      <transport_id>triflex_udp</transport_id>
+      <type>UDPv4</type>
+    </transport_descriptor>
+  </transport_descriptors>
+  <participant profile_name="triflex_lan" is_default_profile="true">
+    <rtps>
+      <userTransports>
+        <transport_id>triflex_udp</transport_id>
+      </userTransports>
+      <useBuiltinTransports>false</useBuiltinTransports>
+    </rtps>
+  </participant>
+</profiles>

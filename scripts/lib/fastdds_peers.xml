@@ -1,0 +1,33 @@
+<?xml version="1.0" encoding="UTF-8"?>
+<!-- triflex's Fast DDS profile for unicast peers only (scripts/node.sh
+     --network peers, docs/hosts.md): UDPv4 only, on every interface, no shared
+     memory, and discovery by unicast alone.  The RMW sends discovery to the
+     hosts of ROS_STATIC_PEERS (with ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET,
+     which scripts/lib/env.sh sets); the one unicast metatraffic locator
+     below (any address, the well-known port) means no multicast locator is
+     made, so a participant neither listens on nor announces 239.255.0.1:
+     a host nobody lists, and that lists nobody, is not found even where
+     multicast works (measured: tests/test_hosts.py). -->
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <transport_descriptors>
+    <transport_descriptor>
+      <transport_id>triflex_udp</transport_id>
+      <type>UDPv4</type>
+    </transport_descriptor>
+  </transport_descriptors>
+  <participant profile_name="triflex_peers" is_default_profile="true">
+    <rtps>
+      <builtin>
+        <metatrafficUnicastLocatorList>
+          <locator>
+            <udpv4/>
+          </locator>
+        </metatrafficUnicastLocatorList>
+      </builtin>
+      <userTransports>
+        <transport_id>triflex_udp</transport_id>
+      </userTransports>
+      <useBuiltinTransports>false</useBuiltinTransports>
+    </rtps>
+  </participant>
+</profiles>

@@ -1,0 +1,55 @@
+#!/usr/bin/env bash
+# Run one triflex node in the foreground, for a formation spread over
+# several machines (one line on each; docs/hosts.md).
+#
+#   scripts/node.sh ROLE [SCENARIO] [--network local|lan|peers]
+#                   [--peers IP;IP;...] [--domain D] [--out DIR]
+#
+# ROLE is simulator, agent 1|2|3 (or agent1..agent3) or monitor.  SCENARIO is
+# a name from ros_ws/src/triflex_sim/scenarios (default fig4_triangle) or a
+# parameter file, checked first as scripts/run.sh checks it (exit 2, nothing
+# started).  --network: local (default: this machine only, as scripts/run.sh),
+# lan (multicast discovery on the subnet, UDPv4 only: no shared memory),
+# peers (unicast to the hosts of --peers or ROS_STATIC_PEERS only, for
+# networks without multicast).  --domain D sets ROS_DOMAIN_ID (default: the
+# environment's, else 0): the same on every machine.  --out DIR is the
+# monitor's run folder (default a new runs/<scenario>-<time>-<pid>).  Prints
+# what it joined; Ctrl-C stops the node (exit 130); a node that ends by
+# itself (the monitor at its end) gives its own exit status.
+set -euo pipefail
+
+usage() { sed -n '2,19p' "$0" | sed 's/^# \{0,1\}//'; }
+
+args=("$@")
+i=0
+while [ $i -lt ${#args[@]} ]; do
+    a="${args[$i]}"
+    next="${args[$((i + 1))]:-}"
+    case "$a" in
+        -h|--help) usage; exit 0 ;;
+        --network) TRIFLEX_NETWORK="$next"; i=$((i + 1)) ;;
+        --network=*) TRIFLEX_NETWORK="${a#*=}" ;;
+        --peers) ROS_STATIC_PEERS="$next"; i=$((i + 1)) ;;
+        --peers=*) ROS_STATIC_PEERS="${a#*=}" ;;
+        --domain) ROS_DOMAIN_ID="$next"; i=$((i + 1)) ;;
+        --domain=*) ROS_DOMAIN_ID="${a#*=}" ;;
+    esac
+    i=$((i + 1))
+done
+case "${TRIFLEX_NETWORK:-local}" in
+    local|lan|peers) ;;
+    *) printf '[triflex] error: --network takes local, lan or peers, got %s\n' \
+           "'${TRIFLEX_NETWORK}'" >&2; exit 2 ;;
+esac
+if [ "${TRIFLEX_NETWORK:-local}" = peers ] && [ -z "${ROS_STATIC_PEERS:-}" ]; then
+    printf '[triflex] error: --network peers needs --peers IP;IP;... (or ROS_STATIC_PEERS)\n' >&2
+    exit 2
+fi
+[ -n "${TRIFLEX_NETWORK:-}" ] && export TRIFLEX_NETWORK
+[ -n "${ROS_STATIC_PEERS:-}" ] && export ROS_STATIC_PEERS
+[ -n "${ROS_DOMAIN_ID:-}" ] && export ROS_DOMAIN_ID
+
+# shellcheck source=lib/env.sh
+. "$(dirname "${BASH_SOURCE[0]}")/lib/env.sh"
+
+exec "$TRIFLEX_PY" "$TRIFLEX_ROOT/tools/node.py" "$@"

@@ -1,0 +1,221 @@
+"""One triflex node in the foreground: ``scripts/node.sh ROLE [SCENARIO] [options]``.
+
+For a formation whose nodes run on several machines (one line on each,
+docs/hosts.md): ROLE is ``simulator``, ``agent 1|2|3`` (or ``agent1``..
+``agent3``) or ``monitor``.  Before anything starts, the inputs are checked as
+``scripts/run.sh`` checks them (:func:`tools.launch.check_inputs`: the ROS
+variables, the scenario file against the nodes' parameter specs, the
+monitor's run folder); each problem is one line on stderr, exit status 2.
+
+Then it prints what the node joins (ROS domain, discovery range, static peers,
+Fast DDS profile and its transports) and runs the node (the command line of
+:func:`tools.launch.node_command`) as its child, in a process group of its own,
+until the node ends by itself (its status is returned: the monitor ends at
+convergence or ``max_time``) or this process gets SIGINT (Ctrl-C) or SIGTERM:
+the signal is passed to the node once, SIGKILL follows after
+:data:`tools.launch.GRACE` seconds, and the exit status is 130.  The node is
+also sent SIGTERM if this process dies (``PR_SET_PDEATHSIG``).
+
+The network set-up (``--network``) is chosen by ``scripts/lib/env.sh`` before
+this runs (``TRIFLEX_NETWORK``); this module only reports it.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import List, Optional, Sequence
+
+if __name__ == '__main__' and not __package__:
+    sys.path[0] = str(Path(__file__).resolve().parents[1])
+
+from tools import launch, paths  # noqa: E402
+
+__all__ = ['NETWORKS', 'INTERRUPTED', 'role_name', 'transports', 'joined', 'run_node', 'main']
+
+#: The network set-ups of scripts/lib/env.sh (``--network``, ``TRIFLEX_NETWORK``).
+NETWORKS = ('local', 'lan', 'peers')
+#: Exit status after SIGINT or SIGTERM (128 + SIGINT, as ``scripts/run.sh``).
+INTERRUPTED = 130
+_PR_SET_PDEATHSIG = 1
+
+
+def role_name(role: str, index: Optional[str] = None) -> str:
+    """The node's role from ``ROLE [INDEX]``: ``agent 2`` and ``agent2`` are ``agent2``.
+
+    Raises
+    ------
+    ValueError
+        If it names no node of a formation (agents are 1, 2, 3).
+    """
+    if role == 'agent' and index is not None:
+        role = f'agent{index}'
+    elif index is not None:
+        raise ValueError(f'only an agent takes a number, got {role} {index}')
+    if role not in launch.ROLES:
+        raise ValueError(f"no role '{role}': roles are simulator, agent 1|2|3 (or agent1..agent3)"
+                         ', monitor')
+    return role
+
+
+def transports(profile: str) -> str:
+    """The transports a Fast DDS XML profile declares, as one phrase ('UDPv4,
+    no shared memory'); the RMW's defaults when no profile is given."""
+    if not profile:
+        return "Fast DDS's defaults (shared memory and UDPv4)"
+    try:
+        text = Path(profile).read_text(encoding='utf-8')
+    except OSError as exc:
+        return f'(profile unreadable: {exc.strerror})'
+    kinds = sorted(set(re.findall(r'<type>\s*(\w+)\s*</type>', text)))
+    builtin = not re.search(r'<useBuiltinTransports>\s*false', text)
+    where = re.findall(r'<interfaceWhiteList>(.*?)</interfaceWhiteList>', text, re.S)
+    addrs = sorted(set(a for w in where for a in re.findall(r'<address>\s*([^<\s]+)', w)))
+    phrase = ', '.join(kinds) or 'none of its own'
+    if builtin:
+        phrase += ' and the built-in ones'
+    if 'SHM' not in kinds and not builtin:
+        phrase += ', no shared memory'
+    if addrs:
+        phrase += ' (UDP bound to ' + ', '.join(addrs) + ')'
+    return phrase
+
+
+def joined(role: str, env=None) -> List[str]:
+    """The lines saying what the node ``role`` joins, from ``env`` (default: this
+    process's environment)."""
+    env = os.environ if env is None else env
+    profile = env.get('FASTRTPS_DEFAULT_PROFILES_FILE', '')
+    shown = profile
+    try:
+        shown = str(Path(profile).resolve().relative_to(paths.ROOT)) if profile else ''
+    except ValueError:
+        pass
+    return [
+        f"[triflex] {role}: network {env.get('TRIFLEX_NETWORK') or 'local'}, ROS_DOMAIN_ID="
+        f"{env.get('ROS_DOMAIN_ID', '')}, ROS_AUTOMATIC_DISCOVERY_RANGE="
+        f"{env.get('ROS_AUTOMATIC_DISCOVERY_RANGE', '') or '(unset)'}",
+        f"[triflex] {role}: ROS_STATIC_PEERS={env.get('ROS_STATIC_PEERS', '') or '(none)'}",
+        f"[triflex] {role}: transports {transports(profile)}; profile "
+        f"{shown or '(none)'}; RMW {env.get('RMW_IMPLEMENTATION', '') or '(default)'}",
+    ]
+
+
+def _die_with_parent() -> None:          # in the child, before exec
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+    except (OSError, AttributeError):
+        pass
+
+
+def run_node(role: str, scenario: str = 'fig4_triangle', out=None) -> int:
+    """Check the inputs, say what ``role`` joins and run it in the foreground;
+    the exit status (see the module's text: the node's own, 2 refused, 130
+    interrupted)."""
+    if out is not None and role != 'monitor':
+        launch._say(f'[triflex] error: --out is the monitor\'s folder; {role} writes no run',
+                    err=True)
+        return 2
+    checked = launch.check_inputs(scenario, 1.0, out)
+    if isinstance(checked, int):
+        return checked
+    name, yaml = checked
+    env = dict(os.environ)
+    env['ROS_DOMAIN_ID'] = env.get('ROS_DOMAIN_ID') or '0'     # ROS's own default
+    run_dir = None
+    if role == 'monitor':
+        stamp = time.strftime('%Y%m%d-%H%M%S')
+        run_dir = Path(os.path.abspath(out if out else
+                                       paths.RUNS / f'{name}-{stamp}-{os.getpid()}'))
+        try:
+            run_dir = launch._make_run_folder(run_dir, bool(out))
+            with open(yaml, 'rb') as src, open(run_dir / 'scenario.yaml', 'xb') as dst:
+                shutil.copyfileobj(src, dst)
+        except FileExistsError:
+            launch._say(f'[triflex] error: --out {run_dir} was taken by another run meanwhile',
+                        err=True)
+            return 2
+        except OSError as exc:
+            launch._say(f'[triflex] error: cannot make the run folder {run_dir}: {exc}',
+                        err=True)
+            return 2
+        env.setdefault('ROS_LOG_DIR', str(run_dir / 'ros_log'))
+        yaml = run_dir / 'scenario.yaml'
+    argv = launch.node_command(role, yaml, run_dir)
+    launch._say(f'[triflex] {role}: scenario {name} ({yaml})')
+    for line in joined(role, env):
+        launch._say(line)
+    if run_dir is not None:
+        launch._say(f'[triflex] {role}: run folder {run_dir}')
+
+    got: List[int] = []
+    handlers = {s: signal.signal(s, lambda signum, _frame: got.append(signum))
+                for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        try:
+            child = subprocess.Popen(argv, env=env, stdin=subprocess.DEVNULL,
+                                     process_group=0, preexec_fn=_die_with_parent)
+        except OSError as exc:
+            launch._say(f'[triflex] error: cannot start {role}: {exc} (is ros_ws built?)',
+                        err=True)
+            return 1
+        sent = False
+        deadline = None
+        while child.poll() is None:
+            if got and not sent:
+                child.send_signal(got[0])     # the node's group is its own: once, from here
+                sent, deadline = True, time.monotonic() + launch.GRACE
+            if deadline is not None and time.monotonic() >= deadline:
+                child.kill()
+            try:
+                child.wait(timeout=launch.POLL)
+            except subprocess.TimeoutExpired:
+                pass
+        status = child.returncode
+    finally:
+        for s, h in handlers.items():
+            signal.signal(s, h)
+    if got:
+        launch._say(f'[triflex] {role}: stopped ({signal.Signals(got[0]).name}; the node\'s '
+                    f'status {status})', err=True)
+        return INTERRUPTED
+    return status if status >= 0 else 128 - status
+
+
+class _Parser(launch._Parser):
+    def error(self, message):
+        self.exit(2, f'[triflex] error: {message} (scripts/node.sh --help lists the options)\n')
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """``python tools/node.py ROLE [INDEX] [SCENARIO] [--out DIR]`` (see the module)."""
+    parser = _Parser(prog='scripts/node.sh', description='Run one triflex node.')
+    parser.add_argument('role', help='simulator, agent, agent1..agent3 or monitor')
+    parser.add_argument('rest', nargs='*', metavar='[INDEX] [SCENARIO]',
+                        help='the agent number (after "agent"), then the scenario')
+    parser.add_argument('--out', help="the monitor's run folder (new or empty)")
+    parser.add_argument('--network', choices=NETWORKS,
+                        help='set by scripts/node.sh before the environment (shown here only)')
+    parser.add_argument('--peers', help='set by scripts/node.sh (ROS_STATIC_PEERS)')
+    parser.add_argument('--domain', help='set by scripts/node.sh (ROS_DOMAIN_ID)')
+    args = parser.parse_intermixed_args(argv)
+    rest = list(args.rest)
+    index = rest.pop(0) if args.role == 'agent' and rest else None
+    if len(rest) > 1:
+        parser.error(f'unexpected arguments: {" ".join(rest[1:])}')
+    try:
+        role = role_name(args.role, index)
+    except ValueError as exc:
+        parser.error(str(exc))
+    return run_node(role, rest[0] if rest else 'fig4_triangle', args.out)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
