@@ -23,6 +23,9 @@ def test_package_linters_pass_as_colcon_test_runs_them(package):
                           timeout=170)
     assert proc.returncode == 0, proc.stdout[-6000:]
     assert '2 passed' in proc.stdout, proc.stdout[-2000:]
+    # colcon test takes its pytest step (not unittest, which finds nothing) only for a
+    # package whose setup.py lists pytest in tests_require
+    assert "tests_require=['pytest']" in (where / 'setup.py').read_text(encoding='utf-8')
 
 
 def test_tools_and_tests_keep_the_same_code_style():

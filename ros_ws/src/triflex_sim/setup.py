@@ -14,6 +14,8 @@ setup(
         ('share/' + package_name + '/scenarios', sorted(glob('scenarios/*.yaml'))),
     ],
     install_requires=['setuptools'],
+    tests_require=['pytest'],
+    extras_require={'test': ['pytest']},
     zip_safe=True,
     maintainer='triflex developers',
     maintainer_email='triflex@example.com',
