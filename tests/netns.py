@@ -16,8 +16,8 @@ every exit path (``finally``; the veths go with their namespaces).
 multicast); with ``False`` the interfaces are ``multicast off`` and there is
 no such route, so a multicast datagram can be neither sent nor received.
 
-Run as a script, ``python tests/netns.py probe SECONDS [NAME]`` prints (JSON) the
-names of the ROS nodes it saw on its domain within that time: the tests run
+Run as a script, ``python tests/netns.py probe SECONDS [NAME [EXPECT,...]]`` prints (JSON)
+the names of the ROS nodes it saw on its domain within that time: the tests run
 it inside a namespace to see what reaches that host.
 """
 
@@ -171,10 +171,12 @@ class Hosts:
         return ';'.join(self.addresses)
 
 
-def probe(seconds: float, name: str = 'triflex_probe') -> List[str]:
+def probe(seconds: float, name: str = 'triflex_probe',
+          expect: Sequence[str] = ()) -> List[str]:
     """The names of the other ROS nodes seen on ``ROS_DOMAIN_ID`` within
     ``seconds`` wall seconds (from this process's environment), sorted; the
-    probe itself is the node ``name``."""
+    probe itself is the node ``name``.  It returns as soon as it has seen
+    every name of ``expect`` (if any)."""
     import rclpy
     from rclpy.context import Context
 
@@ -185,8 +187,8 @@ def probe(seconds: float, name: str = 'triflex_probe') -> List[str]:
         node = rclpy.create_node(name, context=context, enable_rosout=False,
                                  start_parameter_services=False)
         deadline = time.monotonic() + seconds
-        while time.monotonic() < deadline:
-            seen.update(name for name, _ in node.get_node_names_and_namespaces())
+        while time.monotonic() < deadline and not (expect and set(expect) <= seen):
+            seen.update(n for n, _ in node.get_node_names_and_namespaces())
             time.sleep(0.05)
         node.destroy_node()
     finally:
@@ -196,7 +198,9 @@ def probe(seconds: float, name: str = 'triflex_probe') -> List[str]:
 
 
 if __name__ == '__main__':
-    if len(sys.argv) in (3, 4) and sys.argv[1] == 'probe':
-        print(json.dumps(probe(float(sys.argv[2]), *sys.argv[3:])), flush=True)
+    if 3 <= len(sys.argv) <= 5 and sys.argv[1] == 'probe':
+        args = sys.argv[3:]
+        expect = args[1].split(',') if len(args) > 1 and args[1] else ()
+        print(json.dumps(probe(float(sys.argv[2]), *args[:1], expect=expect)), flush=True)
     else:
-        sys.exit('usage: python tests/netns.py probe SECONDS [NAME]')
+        sys.exit('usage: python tests/netns.py probe SECONDS [NAME [EXPECT,...]]')

@@ -104,15 +104,16 @@ unset _triflex_u
 export RMW_IMPLEMENTATION="${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}"
 # TRIFLEX_NETWORK (scripts/node.sh --network) picks a set-up across hosts
 # (docs/hosts.md): lan = multicast discovery on the subnet, peers = unicast to
-# ROS_STATIC_PEERS only; both UDPv4 without shared memory (a profile of
-# your own in FASTRTPS_DEFAULT_PROFILES_FILE wins).  Unset or local: below.
+# ROS_STATIC_PEERS only; both UDPv4 without shared memory.  A profile of your
+# own in FASTRTPS_DEFAULT_PROFILES_FILE wins (not one of triflex's, which an
+# earlier sourcing of this file may have exported).  Unset or local: below.
 case "${TRIFLEX_NETWORK:-local}" in
-    lan)
+    lan|peers)
         export ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET
-        export FASTRTPS_DEFAULT_PROFILES_FILE="${FASTRTPS_DEFAULT_PROFILES_FILE:-$TRIFLEX_ROOT/scripts/lib/fastdds_lan.xml}" ;;
-    peers)
-        export ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET
-        export FASTRTPS_DEFAULT_PROFILES_FILE="${FASTRTPS_DEFAULT_PROFILES_FILE:-$TRIFLEX_ROOT/scripts/lib/fastdds_peers.xml}" ;;
+        case "${FASTRTPS_DEFAULT_PROFILES_FILE:-}" in
+            ""|"$TRIFLEX_ROOT"/scripts/lib/fastdds_*.xml)
+                export FASTRTPS_DEFAULT_PROFILES_FILE="$TRIFLEX_ROOT/scripts/lib/fastdds_$TRIFLEX_NETWORK.xml" ;;
+        esac ;;
 esac
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
 # On this machine only, Fast DDS also binds its sockets to the loopback

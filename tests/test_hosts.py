@@ -1,0 +1,189 @@
+"""A formation across hosts: one node per host, each host a network namespace.
+
+The hosts are those of :mod:`netns` (root only; the tests skip with the reason
+elsewhere): ``10.231.<run>.<n>/24`` on a bridge of the test's own.  Each node is
+started as a user starts it on a robot, ``scripts/node.sh ROLE SCENARIO
+--network lan|peers`` (``ip netns exec <host>`` in front, through
+:meth:`tools.launch.Graph.spawn`), with Fast DDS on UDPv4 only: no shared memory,
+which would join processes of one machine whatever their namespaces.
+
+The scenario is the shipped Fig. 4 (``fig4_triangle``) with the monitor's
+``max_time`` cut to 10 s simulated (1001 samples, lockstep, dt = 0.01 s), and the
+one-machine run it is compared with is ``scripts/run.sh`` of the same file.
+"""
+
+import json
+import os
+import pathlib
+import subprocess
+import sys
+import time
+
+import pytest
+
+import netns
+from tools.launch import Graph, environment
+
+REASON = netns.available()
+pytestmark = [pytest.mark.timeout(90),
+              pytest.mark.skipif(REASON is not None, reason=str(REASON))]
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+NODE_SH = str(ROOT / 'scripts' / 'node.sh')
+RUN_SH = str(ROOT / 'scripts' / 'run.sh')
+PROBE = str(ROOT / 'tests' / 'netns.py')
+#: One node per host: host n runs ROLES[n - 1].
+ROLES = (('simulator',), ('agent', '1'), ('agent', '2'), ('agent', '3'), ('monitor',))
+NAMES = ('simulator', 'agent1', 'agent2', 'agent3', 'monitor')
+SAMPLES = 1001                      # t = 0 to 10 s simulated, dt = 0.01 s
+
+
+def base_env():
+    """This process's environment without its discovery set-up (node.sh makes its own)."""
+    env = dict(os.environ)
+    for name in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'FASTRTPS_DEFAULT_PROFILES_FILE',
+                 'ROS_STATIC_PEERS', 'TRIFLEX_NETWORK', 'ROS_DOMAIN_ID'):
+        env.pop(name, None)
+    return env
+
+
+@pytest.fixture(scope='module')
+def scenario(tmp_path_factory):
+    """The Fig. 4 scenario with ``max_time`` 10 s, as a file."""
+    text = (ROOT / 'ros_ws/src/triflex_sim/scenarios/fig4_triangle.yaml').read_text()
+    assert 'max_time: 300.0' in text
+    path = tmp_path_factory.mktemp('scenario') / 'fig4_short.yaml'
+    path.write_text(text.replace('max_time: 300.0', 'max_time: 10.0'))
+    return path
+
+
+@pytest.fixture(scope='module')
+def one_machine(scenario, tmp_path_factory):
+    """The CSV of the one-machine run (``scripts/run.sh``, the default set-up)."""
+    out = tmp_path_factory.mktemp('one_machine') / 'run'
+    env = dict(os.environ)
+    env.pop('ROS_DOMAIN_ID', None)
+    proc = subprocess.run([RUN_SH, str(scenario), '--out', str(out), '--timeout', '60'],
+                          env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                          text=True, timeout=80)
+    assert proc.returncode == 0, proc.stdout[-3000:]
+    return (out / 'metrics.csv').read_bytes()
+
+
+def start_formation(graph, hosts, scenario, network, out, peers=None):
+    """Start the five nodes, host n running ``ROLES[n - 1]``."""
+    for n, role in enumerate(ROLES, start=1):
+        argv = [NODE_SH, *role, str(scenario), '--network', network]
+        if peers:
+            argv += ['--peers', peers]
+        if role[0] == 'monitor':
+            argv += ['--out', str(out)]
+        graph.spawn(NAMES[n - 1], hosts.prefix_argv(n, argv))
+
+
+def probe_argv(hosts, host, seconds, expect=()):
+    """A probe node on ``host`` for ``seconds`` (sooner once it saw ``expect``)."""
+    return hosts.prefix_argv(host, [sys.executable, PROBE, 'probe', str(seconds),
+                                    f'probe{host}', ','.join(expect)])
+
+
+def probe_env(env, network, peers=None):
+    """``env`` with the discovery set-up of ``scripts/node.sh --network <network>``."""
+    env = dict(env, ROS_AUTOMATIC_DISCOVERY_RANGE='SUBNET',
+               FASTRTPS_DEFAULT_PROFILES_FILE=str(ROOT / 'scripts' / 'lib'
+                                                  / f'fastdds_{network}.xml'))
+    if peers:
+        env['ROS_STATIC_PEERS'] = peers
+    return env
+
+
+def probes(jobs, timeout=40):
+    """Run probes at once, ``[(argv, env), ...]``; the names each one saw."""
+    procs = [subprocess.Popen(argv, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True) for argv, env in jobs]
+    seen = []
+    try:
+        for p in procs:
+            out, err = p.communicate(timeout=timeout)
+            assert p.returncode == 0, err[-2000:]
+            seen.append(json.loads(out.strip().splitlines()[-1]))
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+    return seen
+
+
+def wait_monitor(graph, timeout):
+    try:
+        return graph.wait('monitor', timeout=timeout)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f'no end of the run after {timeout} s; simulator:\n{graph.tail("simulator")}'
+                    f'\nmonitor:\n{graph.tail("monitor")}')
+
+
+def test_lockstep_fig4_on_five_hosts_writes_the_one_machine_csv(scenario, one_machine, tmp_path):
+    out = tmp_path / 'run'
+    with netns.Hosts(5) as hosts, Graph(scenario, tmp_path / 'logs', env=base_env()) as graph:
+        t0 = time.monotonic()
+        start_formation(graph, hosts, scenario, 'lan', out)
+        assert wait_monitor(graph, 40) == 0, graph.tail('monitor')
+        wall = time.monotonic() - t0
+        log = graph.log('simulator')
+    assert 'network lan' in log and 'no shared memory' in log, log
+    csv = (out / 'metrics.csv').read_bytes()
+    assert csv.count(b'\n') == SAMPLES + 1
+    assert csv == one_machine, 'the five-host CSV differs from the one-machine one'
+    print(f'five hosts, lan: {SAMPLES} samples in {wall:.1f} s wall, CSV byte-identical')
+
+
+def test_a_host_whose_link_is_down_is_reached_by_nothing(scenario, tmp_path):
+    out = tmp_path / 'run'
+    with netns.Hosts(5) as hosts, Graph(scenario, tmp_path / 'logs', env=base_env()) as graph:
+        hosts.link(5, up=False)                  # the monitor's host: cable out before start
+        start_formation(graph, hosts, scenario, 'lan', out)
+        lan = probe_env(graph.env, 'lan')
+        there, here = probes([(probe_argv(hosts, 5, 4.0), lan),
+                              (probe_argv(hosts, 1, 20.0, NAMES[:4]), lan)])
+        assert graph.running() == list(NAMES), graph.tail('monitor')
+        assert not (set(there) & set(NAMES[:4])), there
+        assert set(here) >= set(NAMES[:4]) and 'monitor' not in here, here
+        # the simulator waits for the monitor: not one step, not one sample
+        assert 'stepping' not in graph.log('simulator')
+        csv = out / 'metrics.csv'
+        rows = csv.read_text().count('\n') if csv.exists() else 0
+        assert rows <= 1, rows
+    print(f'link down: host 5 saw {there}, host 1 saw {here}')
+
+
+def test_unicast_peers_without_multicast_run_the_formation(scenario, one_machine, tmp_path):
+    out = tmp_path / 'run'
+    with netns.Hosts(7, multicast=False) as hosts, \
+            Graph(scenario, tmp_path / 'logs', env=base_env()) as graph:
+        peers = ';'.join(hosts.addresses[:5])
+        t0 = time.monotonic()
+        start_formation(graph, hosts, scenario, 'peers', out, peers=peers)
+        # multicast unavailable: two hosts outside the peers, with multicast
+        # discovery (--network lan), find neither each other nor the formation
+        lan = probe_env(graph.env, 'lan')
+        alone = probes([(probe_argv(hosts, 6, 3.0), lan), (probe_argv(hosts, 7, 3.0), lan)])
+        assert alone == [[], []], alone
+        assert wait_monitor(graph, 40) == 0, graph.tail('monitor')
+        wall = time.monotonic() - t0
+        log = graph.log('agent2')
+    assert 'network peers' in log and f'ROS_STATIC_PEERS={peers}' in log, log
+    csv = (out / 'metrics.csv').read_bytes()
+    assert csv == one_machine, 'the unicast-peers CSV differs from the one-machine one'
+    print(f'peers, no multicast: {SAMPLES} samples in {wall:.1f} s wall, CSV byte-identical; '
+          f'multicast-only probes saw {alone}')
+
+
+def test_with_the_peers_profile_only_listed_hosts_are_found_even_with_multicast():
+    env = environment(base=base_env())
+    with netns.Hosts(3, multicast=True) as hosts:
+        pair = ';'.join(hosts.addresses[:2])
+        seen = probes([(probe_argv(hosts, host, 4.0), probe_env(env, 'peers', peers))
+                       for host, peers in ((1, pair), (2, pair), (3, hosts.addresses[2]))])
+    # hosts 1 and 2 list each other; host 3 lists only itself and nobody lists it
+    assert seen == [['probe2'], ['probe1'], []], seen
