@@ -10,7 +10,8 @@ machine's interfaces and routes are never touched.  The run id is this
 process's pid (parallel runs do not collide; an address reused by two runs
 lives in two separate bridges).  Every namespace of the run id, leftovers of
 an earlier process with the same pid included, is removed on entry and on
-every exit path (``finally``; the veths go with their namespaces).
+every exit path (``finally``; the veths go with their namespaces), and so are
+those of runs whose process no longer exists.
 
 ``multicast=True`` adds the route of 224.0.0.0/4 by ``eth0`` (a LAN with
 multicast); with ``False`` the interfaces are ``multicast off`` and there is
@@ -25,6 +26,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -102,13 +104,28 @@ class Hosts:
         return [m for m in names if m == self.bridge_ns
                 or (m.startswith(self.prefix + 'h') and m[len(self.prefix) + 1:].isdigit())]
 
+    @staticmethod
+    def orphans() -> List[str]:
+        """Namespaces of this module whose run's process is gone (a run killed
+        with SIGKILL cannot clean up after itself)."""
+        out = _ip('netns', 'list', check=False).stdout
+        found = []
+        for line in out.splitlines():
+            m = re.fullmatch(PREFIX + r'([0-9]+)(br|h[0-9]+)', line.split()[0] if line else '')
+            if m and not os.path.exists(f'/proc/{m.group(1)}'):
+                found.append(m.group(0))
+        return found
+
     def remove(self) -> None:
         """Delete every namespace of this run id (their veths and bridge go too)."""
         for name in self.leftovers():
             _ip('netns', 'del', name, check=False)
 
     def create(self) -> 'Hosts':
-        """Make the namespaces, the bridge and the links (removing leftovers first)."""
+        """Make the namespaces, the bridge and the links (removing leftovers of
+        this run id, and of runs whose process is gone, first)."""
+        for name in self.orphans():
+            _ip('netns', 'del', name, check=False)
         self.remove()
         try:
             _ip('netns', 'add', self.bridge_ns)

@@ -15,6 +15,7 @@ one-machine run it is compared with is ``scripts/run.sh`` of the same file.
 import json
 import os
 import pathlib
+import signal
 import subprocess
 import sys
 import time
@@ -25,8 +26,8 @@ import netns
 from tools.launch import Graph, environment
 
 REASON = netns.available()
-pytestmark = [pytest.mark.timeout(90),
-              pytest.mark.skipif(REASON is not None, reason=str(REASON))]
+pytestmark = pytest.mark.timeout(90)
+hosts_needed = pytest.mark.skipif(REASON is not None, reason=str(REASON))
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 NODE_SH = str(ROOT / 'scripts' / 'node.sh')
@@ -123,6 +124,7 @@ def wait_monitor(graph, timeout):
                     f'\nmonitor:\n{graph.tail("monitor")}')
 
 
+@hosts_needed
 def test_lockstep_fig4_on_five_hosts_writes_the_one_machine_csv(scenario, one_machine, tmp_path):
     out = tmp_path / 'run'
     with netns.Hosts(5) as hosts, Graph(scenario, tmp_path / 'logs', env=base_env()) as graph:
@@ -138,6 +140,7 @@ def test_lockstep_fig4_on_five_hosts_writes_the_one_machine_csv(scenario, one_ma
     print(f'five hosts, lan: {SAMPLES} samples in {wall:.1f} s wall, CSV byte-identical')
 
 
+@hosts_needed
 def test_a_host_whose_link_is_down_is_reached_by_nothing(scenario, tmp_path):
     out = tmp_path / 'run'
     with netns.Hosts(5) as hosts, Graph(scenario, tmp_path / 'logs', env=base_env()) as graph:
@@ -157,6 +160,7 @@ def test_a_host_whose_link_is_down_is_reached_by_nothing(scenario, tmp_path):
     print(f'link down: host 5 saw {there}, host 1 saw {here}')
 
 
+@hosts_needed
 def test_unicast_peers_without_multicast_run_the_formation(scenario, one_machine, tmp_path):
     out = tmp_path / 'run'
     with netns.Hosts(7, multicast=False) as hosts, \
@@ -179,6 +183,7 @@ def test_unicast_peers_without_multicast_run_the_formation(scenario, one_machine
           f'multicast-only probes saw {alone}')
 
 
+@hosts_needed
 def test_with_the_peers_profile_only_listed_hosts_are_found_even_with_multicast():
     env = environment(base=base_env())
     with netns.Hosts(3, multicast=True) as hosts:
@@ -187,3 +192,34 @@ def test_with_the_peers_profile_only_listed_hosts_are_found_even_with_multicast(
                        for host, peers in ((1, pair), (2, pair), (3, hosts.addresses[2]))])
     # hosts 1 and 2 list each other; host 3 lists only itself and nobody lists it
     assert seen == [['probe2'], ['probe1'], []], seen
+
+
+def test_node_sh_refuses_bad_input_and_stops_on_sigint(scenario):
+    env = dict(environment(base=base_env()))
+    for argv, says in ((['agent', '4'], "no role 'agent4'"),
+                       (['simulator', 'no_such_scenario'], "no scenario 'no_such_scenario'"),
+                       (['monitor', '--network', 'peers'], 'needs --peers'),
+                       (['agent', '2', '--out', 'x'], "--out is the monitor's folder")):
+        proc = subprocess.run([NODE_SH, *argv], env=env, stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True, timeout=60)
+        assert proc.returncode == 2 and says in proc.stderr, (argv, proc.stderr)
+    node = subprocess.Popen([NODE_SH, 'agent', '1', str(scenario)], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        lines = []
+        deadline = time.monotonic() + 30
+        while not any('agent 1 up' in line for line in lines) and time.monotonic() < deadline:
+            lines.append(node.stdout.readline())
+        assert any('agent 1 up' in line for line in lines), lines
+        node.send_signal(signal.SIGINT)
+        rest, _ = node.communicate(timeout=15)
+    finally:
+        if node.poll() is None:
+            node.kill()
+            node.wait()
+    text = ''.join(lines) + rest
+    assert node.returncode == 130, text
+    assert (f"network local, ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, "
+            'ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST') in text, text
+    assert 'profile scripts/lib/fastdds_localhost.xml' in text, text
+    assert 'agent1: stopped (SIGINT' in text, text
