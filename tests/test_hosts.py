@@ -161,6 +161,36 @@ def test_a_host_whose_link_is_down_is_reached_by_nothing(scenario, tmp_path):
 
 
 @hosts_needed
+def test_lockstep_waits_out_a_cut_of_agent2s_host_and_ends_with_the_same_csv(
+        scenario, one_machine, tmp_path):
+    out = tmp_path / 'run'
+    csv = out / 'metrics.csv'
+
+    def rows():
+        return csv.read_bytes().count(b'\n') if csv.exists() else 0
+
+    with netns.Hosts(5) as hosts, Graph(scenario, tmp_path / 'logs', env=base_env()) as graph:
+        start_formation(graph, hosts, scenario, 'lan', out)
+        deadline = time.monotonic() + 30
+        while rows() < 300 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert rows() >= 300, graph.tail('simulator')
+        hosts.link(3, up=False)             # agent 2's host (one step is at most in flight)
+        time.sleep(0.5)
+        cut = rows()
+        time.sleep(2.0)
+        stalled = rows()
+        hosts.link(3, up=True)
+        t_heal = time.monotonic()
+        assert wait_monitor(graph, 40) == 0, graph.tail('monitor')
+        resumed = time.monotonic() - t_heal
+    assert stalled == cut < SAMPLES + 1, (cut, stalled)
+    assert csv.read_bytes() == one_machine, 'after the cut the CSV differs from the one-machine one'
+    print(f'cut of agent 2 at row {cut}: {stalled} rows 2 s later; after the heal the run ended '
+          f'{resumed:.1f} s later with the one-machine CSV')
+
+
+@hosts_needed
 def test_unicast_peers_without_multicast_run_the_formation(scenario, one_machine, tmp_path):
     out = tmp_path / 'run'
     with netns.Hosts(7, multicast=False) as hosts, \
