@@ -185,7 +185,7 @@ def test_lockstep_waits_out_a_cut_of_agent2s_host_and_ends_with_the_same_csv(
         assert wait_monitor(graph, 40) == 0, graph.tail('monitor')
         resumed = time.monotonic() - t_heal
     assert stalled == cut < SAMPLES + 1, (cut, stalled)
-    assert csv.read_bytes() == one_machine, 'after the cut the CSV differs from the one-machine one'
+    assert csv.read_bytes() == one_machine, 'after the cut, not the one-machine CSV'
     print(f'cut of agent 2 at row {cut}: {stalled} rows 2 s later; after the heal the run ended '
           f'{resumed:.1f} s later with the one-machine CSV')
 
