@@ -59,6 +59,18 @@ def scenario(tmp_path_factory):
 
 
 @pytest.fixture(scope='module')
+def patient(scenario):
+    """The same with ``lockstep_timeout: 0`` (a step waits for ever): a cut longer
+    than the default 5 s cannot hold an agent still and change the run."""
+    text = scenario.read_text()
+    head = '/**/simulator:\n  ros__parameters:\n'
+    assert head in text
+    path = scenario.with_name('fig4_short_patient.yaml')
+    path.write_text(text.replace(head, head + '    lockstep_timeout: 0.0\n'))
+    return path
+
+
+@pytest.fixture(scope='module')
 def one_machine(scenario, tmp_path_factory):
     """The CSV of the one-machine run (``scripts/run.sh``, the default set-up)."""
     out = tmp_path_factory.mktemp('one_machine') / 'run'
@@ -162,15 +174,15 @@ def test_a_host_whose_link_is_down_is_reached_by_nothing(scenario, tmp_path):
 
 @hosts_needed
 def test_lockstep_waits_out_a_cut_of_agent2s_host_and_ends_with_the_same_csv(
-        scenario, one_machine, tmp_path):
+        patient, one_machine, tmp_path):
     out = tmp_path / 'run'
     csv = out / 'metrics.csv'
 
     def rows():
         return csv.read_bytes().count(b'\n') if csv.exists() else 0
 
-    with netns.Hosts(5) as hosts, Graph(scenario, tmp_path / 'logs', env=base_env()) as graph:
-        start_formation(graph, hosts, scenario, 'lan', out)
+    with netns.Hosts(5) as hosts, Graph(patient, tmp_path / 'logs', env=base_env()) as graph:
+        start_formation(graph, hosts, patient, 'lan', out)
         deadline = time.monotonic() + 30
         while rows() < 300 and time.monotonic() < deadline:
             time.sleep(0.01)
@@ -182,12 +194,15 @@ def test_lockstep_waits_out_a_cut_of_agent2s_host_and_ends_with_the_same_csv(
         stalled = rows()
         hosts.link(3, up=True)
         t_heal = time.monotonic()
-        assert wait_monitor(graph, 40) == 0, graph.tail('monitor')
+        while rows() == stalled and time.monotonic() - t_heal < 30:
+            time.sleep(0.01)
         resumed = time.monotonic() - t_heal
+        assert wait_monitor(graph, 40) == 0, graph.tail('monitor')
+        ended = time.monotonic() - t_heal
     assert stalled == cut < SAMPLES + 1, (cut, stalled)
     assert csv.read_bytes() == one_machine, 'after the cut, not the one-machine CSV'
-    print(f'cut of agent 2 at row {cut}: {stalled} rows 2 s later; after the heal the run ended '
-          f'{resumed:.1f} s later with the one-machine CSV')
+    print(f'cut of agent 2 at row {cut}: {stalled} rows 2 s later; after the heal, steps again '
+          f'in {resumed:.2f} s, the end in {ended:.1f} s, with the one-machine CSV')
 
 
 @hosts_needed
