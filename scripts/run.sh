@@ -26,6 +26,6 @@ done
 # shellcheck source=lib/env.sh
 . "$(dirname "${BASH_SOURCE[0]}")/lib/env.sh"
 
-# The launcher (tools/launch.py) starts, watches and stops the nodes; the
+# tools/run.py checks the inputs, then starts, watches and stops the nodes; the
 # working directory stays the caller's, so a relative SCENARIO path works.
-exec "$TRIFLEX_PY" "$TRIFLEX_ROOT/tools/launch.py" run "$@"
+exec "$TRIFLEX_PY" "$TRIFLEX_ROOT/tools/run.py" "$@"

@@ -170,12 +170,12 @@ def test_stop_sends_term_then_kill_after_the_grace_period(tmp_path):
 
 
 def test_the_run_command_from_another_folder_with_a_relative_scenario(tmp_path):
-    """``python tools/launch.py run`` imports tools from the repository root
+    """``python tools/run.py`` imports tools from the repository root
     and reads a scenario path relative to the working directory."""
     scenario = flexible_with(tmp_path)
     env = dict(os.environ)
     env.pop('ROS_DOMAIN_ID', None)
-    proc = subprocess.run([sys.executable, str(paths.ROOT / 'tools' / 'launch.py'), 'run',
+    proc = subprocess.run([sys.executable, str(paths.ROOT / 'tools' / 'run.py'),
                            scenario.name, '--out', 'here', '--timeout', '90'],
                           cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                           text=True, timeout=110)
@@ -190,7 +190,7 @@ def test_the_run_command_from_another_folder_with_a_relative_scenario(tmp_path):
 def test_the_run_command_reports_an_early_death_and_a_timeout(tmp_path):
     env = dict(os.environ)
     env.pop('ROS_DOMAIN_ID', None)
-    cmd = [sys.executable, str(paths.ROOT / 'tools' / 'launch.py'), 'run']
+    cmd = [sys.executable, str(paths.ROOT / 'tools' / 'run.py')]
     # free-running at 0.05x real time: agent3 killed once it is up, while the run goes on
     # (a refused parameter no longer gets this far: tests/test_run_checks.py)
     slow = flexible_with(tmp_path, simulator={'mode': 'free', 'rate_hz': 5.0})

@@ -17,7 +17,7 @@ import uuid
 
 import pytest
 
-from tools import launch, paths
+from tools import paths, run
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.timeout(180)
@@ -177,17 +177,17 @@ def test_a_folder_holding_a_run_is_refused_and_left_as_it_was(tmp_path):
 @pytest.mark.parametrize('marker', ['summary.json', 'metrics.csv', 'metrics-3.csv', 'pids',
                                     'scenario.yaml', 'formation.png', 'agent2.log', 'ros_log'])
 def test_any_file_of_a_run_marks_a_folder_as_taken(tmp_path, marker):
-    assert launch.run_folder_problem(tmp_path) is None            # empty: fine
+    assert run.run_folder_problem(tmp_path) is None            # empty: fine
     (tmp_path / 'notes.txt').write_text('mine')
-    assert launch.run_folder_problem(tmp_path) is None            # unrelated files: fine
+    assert run.run_folder_problem(tmp_path) is None            # unrelated files: fine
     (tmp_path / marker).mkdir() if marker == 'ros_log' else (tmp_path / marker).write_text('')
-    assert f'holds a run already ({marker})' in launch.run_folder_problem(tmp_path)
-    assert launch.run_folder_problem(tmp_path / 'new' / 'deeper') is None
+    assert f'holds a run already ({marker})' in run.run_folder_problem(tmp_path)
+    assert run.run_folder_problem(tmp_path / 'new' / 'deeper') is None
 
 
 def test_the_default_folder_is_always_a_new_one(tmp_path):
-    first = launch._make_run_folder(tmp_path / 'flexible-1', given=False)
-    second = launch._make_run_folder(tmp_path / 'flexible-1', given=False)
+    first = run._make_run_folder(tmp_path / 'flexible-1', given=False)
+    second = run._make_run_folder(tmp_path / 'flexible-1', given=False)
     assert first == tmp_path / 'flexible-1' and second == tmp_path / 'flexible-1-2'
 
 
@@ -196,7 +196,7 @@ def test_the_default_folder_is_always_a_new_one(tmp_path):
     ('232', True, True), ('233', False, False), ('007', False, False), (' 5', False, False),
     ('²', False, False), ('+5', False, False)])
 def test_domain_ids_from_0_to_232_and_a_note_above_101(domain, ok, note):
-    errors, notes = launch.environment_problems({'ROS_DOMAIN_ID': domain})
+    errors, notes = run.environment_problems({'ROS_DOMAIN_ID': domain})
     assert (errors == []) == ok and bool(notes) == note, (errors, notes)
     if note:
         port = 7400 + 250 * int(domain)
@@ -205,12 +205,12 @@ def test_domain_ids_from_0_to_232_and_a_note_above_101(domain, ok, note):
 
 
 def test_the_rmw_implementations_of_this_environment():
-    have = launch.available_rmw()
+    have = run.available_rmw()
     assert have is not None and 'rmw_fastrtps_cpp' in have, have
-    assert launch.environment_problems({**os.environ, 'RMW_IMPLEMENTATION': 'rmw_fastrtps_cpp'}
-                                       )[0] == []
-    assert launch.available_rmw({}) is None         # nothing to look in: not refused
-    assert launch.environment_problems({'RMW_IMPLEMENTATION': 'rmw_x'}) == ([], [])
+    ours = {**os.environ, 'RMW_IMPLEMENTATION': 'rmw_fastrtps_cpp'}
+    assert run.environment_problems(ours)[0] == []
+    assert run.available_rmw({}) is None         # nothing to look in: not refused
+    assert run.environment_problems({'RMW_IMPLEMENTATION': 'rmw_x'}) == ([], [])
 
 
 def test_the_summary_names_every_csv_of_its_run(ros_context, tmp_path):

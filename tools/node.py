@@ -3,7 +3,7 @@
 For a formation whose nodes run on several machines (one line on each,
 docs/hosts.md): ROLE is ``simulator``, ``agent 1|2|3`` (or ``agent1``..
 ``agent3``) or ``monitor``.  Before anything starts, the inputs are checked as
-``scripts/run.sh`` checks them (:func:`tools.launch.check_inputs`: the ROS
+``scripts/run.sh`` checks them (:func:`tools.run.check_inputs`: the ROS
 variables, the scenario file against the nodes' parameter specs, the
 monitor's run folder); each problem is one line on stderr, exit status 2.
 
@@ -36,7 +36,7 @@ from typing import List, Optional, Sequence
 if __name__ == '__main__' and not __package__:
     sys.path[0] = str(Path(__file__).resolve().parents[1])
 
-from tools import launch, paths  # noqa: E402
+from tools import launch, paths, run  # noqa: E402
 
 __all__ = ['NETWORKS', 'INTERRUPTED', 'role_name', 'transports', 'joined', 'run_node', 'main']
 
@@ -120,10 +120,10 @@ def run_node(role: str, scenario: str = 'fig4_triangle', out=None) -> int:
     the exit status (see the module's text: the node's own, 2 refused, 130
     interrupted)."""
     if out is not None and role != 'monitor':
-        launch._say(f'[triflex] error: --out is the monitor\'s folder; {role} writes no run',
-                    err=True)
+        run._say(f'[triflex] error: --out is the monitor\'s folder; {role} writes no run',
+                 err=True)
         return 2
-    checked = launch.check_inputs(scenario, 1.0, out)
+    checked = run.check_inputs(scenario, 1.0, out)
     if isinstance(checked, int):
         return checked
     name, yaml = checked
@@ -135,25 +135,25 @@ def run_node(role: str, scenario: str = 'fig4_triangle', out=None) -> int:
         run_dir = Path(os.path.abspath(out if out else
                                        paths.RUNS / f'{name}-{stamp}-{os.getpid()}'))
         try:
-            run_dir = launch._make_run_folder(run_dir, bool(out))
+            run_dir = run._make_run_folder(run_dir, bool(out))
             with open(yaml, 'rb') as src, open(run_dir / 'scenario.yaml', 'xb') as dst:
                 shutil.copyfileobj(src, dst)
         except FileExistsError:
-            launch._say(f'[triflex] error: --out {run_dir} was taken by another run meanwhile',
-                        err=True)
+            run._say(f'[triflex] error: --out {run_dir} was taken by another run meanwhile',
+                     err=True)
             return 2
         except OSError as exc:
-            launch._say(f'[triflex] error: cannot make the run folder {run_dir}: {exc}',
-                        err=True)
+            run._say(f'[triflex] error: cannot make the run folder {run_dir}: {exc}',
+                     err=True)
             return 2
         env.setdefault('ROS_LOG_DIR', str(run_dir / 'ros_log'))
         yaml = run_dir / 'scenario.yaml'
     argv = launch.node_command(role, yaml, run_dir)
-    launch._say(f'[triflex] {role}: scenario {name} ({yaml})')
+    run._say(f'[triflex] {role}: scenario {name} ({yaml})')
     for line in joined(role, env):
-        launch._say(line)
+        run._say(line)
     if run_dir is not None:
-        launch._say(f'[triflex] {role}: run folder {run_dir}')
+        run._say(f'[triflex] {role}: run folder {run_dir}')
 
     got: List[int] = []
     handlers = {s: signal.signal(s, lambda signum, _frame: got.append(signum))
@@ -163,8 +163,8 @@ def run_node(role: str, scenario: str = 'fig4_triangle', out=None) -> int:
             child = subprocess.Popen(argv, env=env, stdin=subprocess.DEVNULL,
                                      process_group=0, preexec_fn=_die_with_parent)
         except OSError as exc:
-            launch._say(f'[triflex] error: cannot start {role}: {exc} (is ros_ws built?)',
-                        err=True)
+            run._say(f'[triflex] error: cannot start {role}: {exc} (is ros_ws built?)',
+                     err=True)
             return 1
         sent = False
         deadline = None
@@ -183,13 +183,13 @@ def run_node(role: str, scenario: str = 'fig4_triangle', out=None) -> int:
         for s, h in handlers.items():
             signal.signal(s, h)
     if got:
-        launch._say(f'[triflex] {role}: stopped ({signal.Signals(got[0]).name}; the node\'s '
-                    f'status {status})', err=True)
+        run._say(f'[triflex] {role}: stopped ({signal.Signals(got[0]).name}; the node\'s '
+                 f'status {status})', err=True)
         return INTERRUPTED
     return status if status >= 0 else 128 - status
 
 
-class _Parser(launch._Parser):
+class _Parser(run._Parser):
     def error(self, message):
         self.exit(2, f'[triflex] error: {message} (scripts/node.sh --help lists the options)\n')
 

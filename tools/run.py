@@ -1,0 +1,443 @@
+"""The user's run: a scenario to its end, every input checked first.
+
+``scripts/run.sh`` execs ``python tools/run.py [SCENARIO] [--timeout S] [--out DIR]``:
+:func:`check_inputs` checks the scenario file (:mod:`triflex_sim.validate`), the environment
+and the options before anything starts (one line per problem, exit 2); :func:`run` starts
+the five nodes with :class:`tools.launch.Graph` in a fresh run folder, streams the monitor's
+log until it ends, stops every node, prints the summary and draws ``formation.png``.
+``tools/node.py`` (one node per machine) uses the same checks.
+
+Run as a script it imports ``tools`` from the repository root, whatever the working
+directory; a relative scenario path is taken from the working directory.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import re
+import shutil
+import signal
+import sys
+import time
+from pathlib import Path
+from typing import List, Mapping, Optional, Sequence, Tuple
+
+if __name__ == '__main__' and not __package__:
+    # python tools/run.py: import ``tools`` from the repository root rather than this
+    # folder (whose modules would shadow top-level names).
+    sys.path[0] = str(Path(__file__).resolve().parents[1])
+
+from tools import paths  # noqa: E402
+from tools.launch import POLL, ROLES, Graph, LaunchError  # noqa: E402
+
+__all__ = ['find_scenario', 'scenario_names', 'DOMAIN_IDS', 'DISCOVERY_RANGES',
+           'available_rmw', 'environment_problems', 'run_folder_problem', 'check_inputs',
+           'run', 'main']
+
+
+def scenario_names() -> List[str]:
+    """The scenarios shipped in :data:`tools.paths.SCENARIOS`, sorted."""
+    return sorted(p.stem for p in paths.SCENARIOS.glob('*.yaml'))
+
+
+def find_scenario(scenario: str) -> Optional[Tuple[str, Path]]:
+    """``(name, absolute path)`` of a scenario given by name or as the path of
+    a parameter file (relative to the working directory), or None."""
+    given = Path(scenario)
+    if given.is_file():
+        name = given.name[:-5] if given.name.endswith('.yaml') else given.name
+        return name, Path(os.path.abspath(given))
+    shipped = paths.SCENARIOS / f'{scenario}.yaml'
+    if shipped.is_file():
+        return scenario, shipped
+    return None
+
+
+class _Follow:
+    """Copy what is appended to a file to a binary stream (``tail -F``)."""
+
+    def __init__(self, path: Path, sink):
+        self.path, self.sink, self.fh = path, sink, None
+
+    def pump(self) -> None:
+        if self.fh is None:
+            try:
+                self.fh = open(self.path, 'rb')
+            except FileNotFoundError:
+                return
+        data = self.fh.read()
+        if data:
+            self.sink.write(data)
+            self.sink.flush()
+
+    def close(self) -> None:
+        if self.fh is not None:
+            self.fh.close()
+
+
+def _say(text: str, err: bool = False) -> None:
+    print(text, file=sys.stderr if err else sys.stdout, flush=True)
+
+
+def _print_summary(s: dict, wall: float) -> None:
+    f = s['final']
+    if s['converged']:
+        verdict = f"converged, within tolerance from t = {s['settling_time']:.2f} s"
+    else:
+        verdict = f"NOT converged by t = {s['t_end']:.2f} s" + (
+            ' (interrupted)' if s.get('interrupted') else '')
+    _say(f"[triflex] summary of {s['scenario'] or 'run'}: {verdict}")
+    _say(f"  final e1 = {f['e1']:+.6f} m, e2 = {f['e2']:+.6f} m, third side = {f['d3']:.6f} m")
+    _say(f"  final inter-angle = {f['angle_deg']:+.4f} deg, speed = {f['speed']:.6f} m/s")
+    _say(f"  {s['samples']} samples over {s['t_end']:.2f} s simulated, {wall:.1f} s wall")
+    _say(f"  CSV: {s['csv']}")
+
+
+#: ROS_DOMAIN_ID values accepted: Fast DDS puts domain d on the UDP ports 7400 + 250 d
+#: (discovery multicast) to 7400 + 250 d + 11 + 2 p (participant p's unicast), which must
+#: stay below 65536: d = 232 leaves room for 62 participants, d = 233 for none.
+DOMAIN_IDS = range(0, 233)
+#: The domain ids ROS recommends on Linux: above 101 the ports reach the ephemeral range
+#: (32768 and up), where any program's outgoing socket may hold them.
+RECOMMENDED_DOMAIN_IDS = range(0, 102)
+#: Values of ROS_AUTOMATIC_DISCOVERY_RANGE in ROS 2 Jazzy (rcl; empty means the default).
+DISCOVERY_RANGES = ('SUBNET', 'LOCALHOST', 'OFF', 'SYSTEM_DEFAULT')
+#: Files that mark a folder as holding a run already (besides ``metrics*.csv``).
+RUN_FILES = ('summary.json', 'pids', 'scenario.yaml', 'formation.png', 'ros_log') + tuple(
+    f'{role}.log' for role in ROLES)
+
+
+def available_rmw(env: Optional[Mapping[str, str]] = None) -> Optional[List[str]]:
+    """The RMW implementations this environment has, sorted; None if it cannot tell.
+
+    An implementation is one listed in an ament index (``share/ament_index/
+    resource_index/rmw_typesupport`` under a prefix of ``AMENT_PREFIX_PATH``) whose
+    library ``lib<name>.so`` is in that prefix's ``lib`` or on ``LD_LIBRARY_PATH``.
+    """
+    env = os.environ if env is None else env
+    prefixes = [p for p in env.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p]
+    libdirs = [Path(p) / 'lib' for p in prefixes] + [
+        Path(p) for p in env.get('LD_LIBRARY_PATH', '').split(os.pathsep) if p]
+    listed = set()
+    for prefix in prefixes:
+        index = Path(prefix) / 'share' / 'ament_index' / 'resource_index' / 'rmw_typesupport'
+        try:
+            listed.update(f.name for f in index.iterdir() if f.name != 'rmw_implementation')
+        except OSError:
+            continue
+    if not listed:
+        return None
+    return sorted(n for n in listed if any((d / f'lib{n}.so').exists() for d in libdirs))
+
+
+def environment_problems(env: Optional[Mapping[str, str]] = None) -> Tuple[List[str], List[str]]:
+    """Check the ROS variables of a run; ``(errors, notes)``, one line each.
+
+    ``ROS_DOMAIN_ID`` (empty: a free one is chosen) must be a whole number in
+    :data:`DOMAIN_IDS` (a note above 101), ``ROS_AUTOMATIC_DISCOVERY_RANGE`` one of
+    :data:`DISCOVERY_RANGES` but OFF (with OFF the five nodes cannot find each other,
+    static peers or not), ``RMW_IMPLEMENTATION`` one :func:`available_rmw` finds.
+    """
+    env = os.environ if env is None else env
+    errors, notes = [], []
+    domain = env.get('ROS_DOMAIN_ID', '')
+    if domain:
+        if not re.fullmatch('0|[1-9][0-9]*', domain) or int(domain) not in DOMAIN_IDS:
+            errors.append(
+                f'ROS_DOMAIN_ID must be a whole number from 0 to {DOMAIN_IDS[-1]}, got '
+                f"'{domain}': Fast DDS puts domain d on UDP ports 7400 + 250 d and up, which "
+                'must stay below 65536 (unset, a free domain is chosen)')
+        elif int(domain) not in RECOMMENDED_DOMAIN_IDS:
+            notes.append(f'ROS_DOMAIN_ID={int(domain)} is above {RECOMMENDED_DOMAIN_IDS[-1]}, '
+                         "what ROS recommends on Linux: its ports (from "
+                         f'{7400 + 250 * int(domain)}) are in the ephemeral range, where '
+                         "another program's socket may take them")
+    reach = env.get('ROS_AUTOMATIC_DISCOVERY_RANGE', '')
+    if reach and reach not in DISCOVERY_RANGES:
+        errors.append(f"ROS_AUTOMATIC_DISCOVERY_RANGE must be one of {', '.join(DISCOVERY_RANGES)}"
+                      f" (or unset), got '{reach}'")
+    elif reach == 'OFF':
+        errors.append('ROS_AUTOMATIC_DISCOVERY_RANGE=OFF turns discovery off: the nodes of a '
+                      'run could not find each other (LOCALHOST keeps it on this machine)')
+    rmw = env.get('RMW_IMPLEMENTATION', '')
+    have = available_rmw(env) if rmw else None
+    if rmw and have is not None and rmw not in have:
+        errors.append(f"RMW_IMPLEMENTATION '{rmw}' is not installed here; available: "
+                      + (', '.join(have) or 'none'))
+    return errors, notes
+
+
+def run_folder_problem(folder) -> Optional[str]:
+    """Why ``folder`` cannot be a new run's folder (``--out``), or None.
+
+    It may not exist yet (then the nearest existing folder above must be
+    writable) or be an empty or unrelated folder; one holding a run already
+    (:data:`RUN_FILES`, ``metrics*.csv``) is refused: a run folder holds one run.
+    """
+    folder = Path(folder)
+    if folder.exists():
+        if not folder.is_dir():
+            return f'--out {folder} is a file, not a folder'
+        try:
+            names = os.listdir(folder)
+        except OSError as exc:
+            return f'--out {folder} cannot be read: {exc.strerror}'
+        order = ('summary.json', 'metrics', 'scenario.yaml', 'pids')    # the telling ones first
+        held = sorted((n for n in names if n in RUN_FILES
+                       or re.fullmatch(r'metrics(-[0-9]+)?\.csv', n)),
+                      key=lambda n: (next((i for i, o in enumerate(order) if n.startswith(o)),
+                                          len(order)), n))
+        if held:
+            return (f'--out {folder} holds a run already ({", ".join(held[:4])}'
+                    + (', ...' if len(held) > 4 else '') + '): a run folder holds one run; '
+                    'give a new folder, or no --out for a fresh runs/<scenario>-<time>-<pid>')
+        if not os.access(folder, os.W_OK | os.X_OK):
+            return f'--out {folder} is not writable'
+        return None
+    above = folder.parent
+    while not above.exists() and above != above.parent:
+        above = above.parent
+    if not above.is_dir():
+        return f'--out {folder} cannot be made: {above} is a file'
+    if not os.access(above, os.W_OK | os.X_OK):
+        return f'--out {folder} cannot be made: {above} is not writable'
+    return None
+
+
+def _make_run_folder(run_dir: Path, given: bool) -> Path:
+    """Create the run folder (a fresh one for the default) and claim it with the
+    scenario copy's name; OSError if it cannot."""
+    if given:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        return run_dir
+    for n in range(1, 1000):
+        candidate = run_dir if n == 1 else run_dir.with_name(f'{run_dir.name}-{n}')
+        try:
+            candidate.mkdir(parents=True)
+            return candidate
+        except FileExistsError:
+            continue
+    raise FileExistsError(f'{run_dir} and the next 998 names exist')
+
+
+def check_inputs(scenario: str, timeout: float, out=None):
+    """Check everything :func:`run` is given before it starts anything.
+
+    Prints each problem on one line (stderr): the timeout, the ROS variables
+    (:func:`environment_problems`, whose notes go to stdout), the scenario (found,
+    and valid: ``<file>:<line>: <node>: <message>`` per problem) and the run folder
+    (:func:`run_folder_problem`).
+
+    Returns
+    -------
+    tuple or int
+        ``(name, path)`` of the scenario when all is well, else 2.
+    """
+    errors, notes = environment_problems()
+    if not (isinstance(timeout, (int, float)) and math.isfinite(timeout) and timeout > 0):
+        errors.insert(0, f'--timeout takes a positive number of seconds, got {timeout!r}')
+    for note in notes:
+        _say(f'[triflex] note: {note}')
+    found = find_scenario(scenario)
+    if found is None:
+        errors.append(f"no scenario '{scenario}' (neither a file nor one of: "
+                      + ', '.join(scenario_names()) + ')')
+    if out:
+        problem = run_folder_problem(Path(os.path.abspath(out)))
+        if problem:
+            errors.append(problem)
+    for e in errors:
+        _say(f'[triflex] error: {e}', err=True)
+    if found is None:
+        return 2
+    from triflex_sim.validate import format_problem, validate
+    shown = scenario if Path(scenario).is_file() else str(found[1])
+    problems = validate(str(found[1]))
+    for p in problems:
+        _say(format_problem(shown, p), err=True)
+    if problems:
+        _say(f'[triflex] error: {len(problems)} problem{"s" if len(problems) > 1 else ""} in '
+             f'the scenario {shown}; nothing was started (python tools/check_scenario.py '
+             'FILE checks a file)', err=True)
+    return 2 if errors or problems else found
+
+
+def run(scenario: str = 'fig4_triangle', timeout: float = 900.0, out=None) -> int:
+    """Run a scenario as ``scripts/run.sh`` does; the exit status.
+
+    Before anything starts, every input is checked (:func:`check_inputs`): the
+    options, the ROS variables of the environment, the scenario file (against
+    the nodes' parameter specs, :func:`triflex_sim.validate.validate`) and the
+    run folder; each problem is one line on stderr, and nothing is created.
+    Then it starts the five nodes on ``ROS_DOMAIN_ID`` (this environment's,
+    else a free one) in the run folder ``out`` (default, always a new one:
+    ``runs/<name>-<time>-<pid>``; a given one must not hold a run already),
+    streams the monitor's log until it ends, stops every node, prints the
+    summary and draws ``formation.png``.
+
+    Returns
+    -------
+    int
+        0 when the monitor ended normally (else its status), 1 when a node
+        exited early, no summary came within ``timeout`` wall seconds or none
+        was written, 2 when an input is refused (nothing started), 130 when
+        interrupted (SIGINT or SIGTERM).
+    """
+    checked = check_inputs(scenario, timeout, out)
+    if isinstance(checked, int):
+        return checked
+    name, yaml = checked
+    domain = os.environ.get('ROS_DOMAIN_ID') or None
+    stamp = time.strftime('%Y%m%d-%H%M%S')
+    run_dir = Path(os.path.abspath(out if out else paths.RUNS / f'{name}-{stamp}-{os.getpid()}'))
+    try:
+        run_dir = _make_run_folder(run_dir, bool(out))
+        with open(yaml, 'rb') as src, open(run_dir / 'scenario.yaml', 'xb') as dst:
+            shutil.copyfileobj(src, dst)        # 'x': the folder is this run's alone
+    except FileExistsError:
+        _say(f'[triflex] error: --out {run_dir} was taken by another run meanwhile', err=True)
+        return 2
+    except OSError as exc:
+        _say(f'[triflex] error: cannot make the run folder {run_dir}: {exc}', err=True)
+        return 2
+
+    graph = Graph(run_dir / 'scenario.yaml', run_dir, out=run_dir, domain_id=domain,
+                  ros_log_dir=run_dir / 'ros_log', pids_file=run_dir / 'pids')
+    follow = _Follow(graph.log_path('monitor', 1), sys.stdout.buffer)
+    # Ctrl-C reaches the whole process group: the nodes stop by themselves,
+    # and this process notes it, stops what is left and says so.
+    interrupted: List[int] = []
+    handlers = {s: signal.signal(s, lambda signum, _frame: interrupted.append(signum))
+                for s in (signal.SIGINT, signal.SIGTERM)}
+    status = 0
+    try:
+        _say(f'[triflex] scenario {name} ({yaml})')
+        _say(f'[triflex] ROS_DOMAIN_ID={graph.domain_id} ROS_AUTOMATIC_DISCOVERY_RANGE='
+             + graph.env.get('ROS_AUTOMATIC_DISCOVERY_RANGE', ''))
+        _say(f'[triflex] run folder {run_dir}')
+        t0 = time.monotonic()
+        try:
+            for role in ROLES:
+                if not interrupted:
+                    graph.start(role)
+        except LaunchError as exc:
+            _say(f'[triflex] error: {exc}', err=True)
+            return 1
+        monitor = graph.procs.get('monitor')
+        while not interrupted:
+            follow.pump()
+            if monitor.poll() is not None:
+                status = monitor.returncode
+                break
+            died = [r for r in graph.dead() if r != 'monitor']
+            if died:
+                role = died[0]
+                _say(f'[triflex] error: {role} exited early (status '
+                     f'{graph.procs[role].returncode}); its log:\n{graph.tail(role)}', err=True)
+                status = 1
+                break
+            if time.monotonic() - t0 >= timeout:
+                _say(f'[triflex] error: no summary after {timeout:g} s of wall time', err=True)
+                status = 1
+                break
+            time.sleep(POLL)
+        if interrupted:
+            _say('[triflex] interrupted: stopping every node', err=True)
+        wall = time.monotonic() - t0
+        own = monitor.poll()            # the monitor's own exit status, before the stop
+        graph.stop()
+        follow.pump()
+        summary = graph.summary()
+        failure = None if interrupted else _monitor_failure(graph, own, summary)
+        if summary is not None:
+            _print_summary(summary, wall)
+            if not interrupted and failure is None:
+                png = run_dir / 'formation.png'
+                try:
+                    from triflex_sim.plotting import plot_run
+                    csv_path = summary.get('csv') or str(run_dir / 'metrics.csv')
+                    _say(f'  picture: {plot_run(csv_path, str(png))}')
+                except (OSError, ValueError) as exc:
+                    _say(f'[triflex] warning: no picture ({exc})', err=True)
+        if failure is not None:
+            _say(f'[triflex] error: {failure}', err=True)
+        elif summary is None and not interrupted:
+            _say('[triflex] error: the monitor wrote no summary '
+                 f'(log: {graph.log_path("monitor")})', err=True)
+            status = status or 1
+    finally:
+        graph.stop()                  # also when something above raised
+        follow.close()
+        for s, h in handlers.items():
+            signal.signal(s, h)
+    return 130 if interrupted else status
+
+
+def _monitor_failure(graph: Graph, status: Optional[int], summary: Optional[dict]
+                     ) -> Optional[str]:
+    """Why the monitor ended with ``status`` (None: it did not end by itself), on one
+    line, or None if it ended normally.
+
+    Its output could not be written (status 3,
+    :data:`triflex_sim.csvlog.OUTPUT_FAILED`): the summary's ``output_error``, else
+    the monitor's log line saying so (the summary may not have fitted), else the
+    status alone.  It refused to start (status 2): its log line saying why.
+    """
+    from triflex_sim.csvlog import OUTPUT_FAILED
+    if not status:
+        return None
+    error = (summary or {}).get('output_error')
+    if error:
+        return f"the monitor {error['message']}"
+    try:
+        lines = graph.log('monitor').splitlines()
+    except OSError:
+        lines = []
+    marks = ('could not write ', 'cannot start: ')
+    for line in reversed(lines):
+        message = line.split(']: ', 1)[-1]
+        if message.startswith(marks):
+            return f'the monitor {message}'
+    if status == OUTPUT_FAILED:
+        return (f'the monitor could not write its output in {graph.out} (status {status}; '
+                'the folder is full, too large or read-only, and its log says no more)')
+    if status == 2:
+        return f'the monitor refused to start (status 2; log: {graph.log_path("monitor")})'
+    return f'the monitor exited with status {status} (log: {graph.log_path("monitor")})'
+
+
+def _seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = -1.0
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f'takes a positive number of seconds, got {text!r}')
+    return value
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose refusal is one line on stderr, exit status 2."""
+
+    def error(self, message):
+        self.exit(2, f'[triflex] error: {message} (scripts/run.sh --help lists the options)\n')
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """``python tools/run.py [SCENARIO] [--timeout S] [--out DIR]``."""
+    r = _Parser(prog='scripts/run.sh',
+                description='Run a triflex scenario, each node in its own process.')
+    r.add_argument('scenario', nargs='?', default='fig4_triangle',
+                   help='a name from ros_ws/src/triflex_sim/scenarios or a parameter file')
+    r.add_argument('--timeout', type=_seconds, default=900.0,
+                   help='wall seconds to wait for the summary (default 900)')
+    r.add_argument('--out', help='a new run folder, not one holding a run '
+                   '(default: a fresh runs/<scenario>-<time>-<pid>)')
+    args = r.parse_args(argv)
+    return run(args.scenario, args.timeout, args.out)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
