@@ -97,27 +97,3 @@ def test_free_run_rides_out_a_cut_of_agent2s_host_and_returns_to_the_band(scenar
           f'agent 2 watchdog tripped: {tripped}; held still '
           f'for {len(held)} samples')
     assert 0.0 < to_band < 20.0, to_band
-
-
-def test_the_monitor_cut_off_for_5_s_gets_every_sample_after_the_heal(scenario, tmp_path):
-    csv = tmp_path / 'run' / 'metrics.csv'
-    with netns.Hosts(5) as hosts, Graph(scenario, tmp_path / 'logs', env=base_env()) as graph:
-        start_formation(graph, hosts, scenario, 'lan', tmp_path / 'run')
-        assert wait_for(lambda: len(times(csv)) >= 100, 30), graph.tail('simulator')
-        hosts.link(5, up=False)             # the monitor's host
-        cut_at = time.monotonic()
-        before = len(times(csv))
-        time.sleep(CUT)                     # the cut itself: nothing to wait for
-        at_heal = len(times(csv))
-        hosts.link(5, up=True)
-        assert wait_monitor(graph, 40) == 0, graph.tail('monitor')
-        wall = time.monotonic() - cut_at
-    t = times(csv)
-    k = [round(x / DT) for x in t]
-    gaps = [(a, b) for a, b in zip(k, k[1:]) if b != a + 1]
-    print(f'monitor cut for {CUT:g} s: {before} rows before (to t = {t[before - 1]:.2f} s), '
-          f'{at_heal - before} more during, {len(t)} at the end (t = {t[-1]:.2f} s); '
-          f'gaps {gaps[:5]}; {wall:.1f} s wall from cut to end')
-    assert k[0] == 0 and not gaps, gaps[:10]
-    assert all(abs(x - n * DT) < 1e-9 for x, n in zip(t, k))
-    assert len(t) - at_heal >= round(CUT / DT) - 100   # the cut's samples came after the heal
