@@ -31,6 +31,7 @@ if __name__ == '__main__' and not __package__:
 
 from tools import paths  # noqa: E402
 from tools.launch import POLL, ROLES, Graph, LaunchError  # noqa: E402
+from triflex_sim.csvlog import OUTPUT_FAILED, numbered_index  # noqa: E402
 
 __all__ = ['find_scenario', 'scenario_names', 'DOMAIN_IDS', 'DISCOVERY_RANGES',
            'available_rmw', 'environment_problems', 'run_folder_problem', 'check_inputs',
@@ -186,7 +187,7 @@ def run_folder_problem(folder) -> Optional[str]:
             return f'--out {folder} cannot be read: {exc.strerror}'
         order = ('summary.json', 'metrics', 'scenario.yaml', 'pids')    # the telling ones first
         held = sorted((n for n in names if n in RUN_FILES
-                       or re.fullmatch(r'metrics(-[0-9]+)?\.csv', n)),
+                       or numbered_index(n, 'metrics') is not None),
                       key=lambda n: (next((i for i, o in enumerate(order) if n.startswith(o)),
                                           len(order)), n))
         if held:
@@ -385,7 +386,6 @@ def _monitor_failure(graph: Graph, status: Optional[int], summary: Optional[dict
     the monitor's log line saying so (the summary may not have fitted), else the
     status alone.  It refused to start (status 2): its log line saying why.
     """
-    from triflex_sim.csvlog import OUTPUT_FAILED
     if not status:
         return None
     error = (summary or {}).get('output_error')

@@ -21,14 +21,44 @@ from __future__ import annotations
 
 import errno
 import os
-from typing import Optional
+from typing import List, Optional
 
-__all__ = ['OUTPUT_FAILED', 'RESERVE_BYTES', 'LineFile', 'Reserve', 'write_whole']
+__all__ = ['OUTPUT_FAILED', 'RESERVE_BYTES', 'LineFile', 'Reserve', 'write_whole',
+           'numbered_name', 'numbered_index', 'numbered_files']
 
 #: Exit status of a process that stopped because it could not write its output.
 OUTPUT_FAILED = 3
 #: Bytes the monitor keeps allocated for its summary and last log lines (16 KiB).
 RESERVE_BYTES = 16 * 1024
+
+
+def numbered_name(stem: str, n: int, suffix: str = '.csv') -> str:
+    """Return the name of the ``n``-th file: ``<stem><suffix>``, then ``<stem>-<n><suffix>``."""
+    return f'{stem}{suffix}' if n == 0 else f'{stem}-{n}{suffix}'
+
+
+def numbered_index(name: str, stem: str, suffix: str = '.csv') -> Optional[int]:
+    """Return ``n`` if ``name`` is ``<stem><suffix>`` (0) or ``<stem>-<n><suffix>``, else None."""
+    if name == numbered_name(stem, 0, suffix):
+        return 0
+    digits = name[len(stem) + 1:-len(suffix)] if name.endswith(suffix) else ''
+    if name.startswith(f'{stem}-') and digits.isascii() and digits.isdigit():
+        return int(digits)
+    return None
+
+
+def numbered_files(folder: str, stem: str, suffix: str = '.csv') -> List[str]:
+    """Return the numbered files of ``folder`` (:func:`numbered_name`), in the order made.
+
+    A folder that cannot be listed has none.
+    """
+    try:
+        names = os.listdir(folder)
+    except OSError:
+        return []
+    found = sorted((numbered_index(name, stem, suffix), name) for name in names
+                   if numbered_index(name, stem, suffix) is not None)
+    return [os.path.join(folder, name) for _, name in found]
 
 
 class LineFile:
@@ -110,9 +140,8 @@ class LineFile:
         os.makedirs(folder, exist_ok=True)
         n = 0
         while True:
-            name = f'{stem}{suffix}' if n == 0 else f'{stem}-{n}{suffix}'
             try:
-                return cls(os.path.join(folder, name), header)
+                return cls(os.path.join(folder, numbered_name(stem, n, suffix)), header)
             except FileExistsError:
                 n += 1
 

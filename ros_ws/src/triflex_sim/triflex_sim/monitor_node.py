@@ -48,35 +48,15 @@ from triflex_agents.interface import (DIAGNOSTICS, DIAGNOSTICS_QOS, GROUND_TRUTH
 from triflex_agents.messages import fill_named, stamp_to_ns
 from triflex_agents.params import CheckedNode, StartupError, declare
 from triflex_agents.runner import run_node
-from triflex_sim.csvlog import OUTPUT_FAILED, RESERVE_BYTES, LineFile, Reserve, write_whole
+from triflex_sim.csvlog import (OUTPUT_FAILED, RESERVE_BYTES, LineFile, Reserve, numbered_files,
+                                write_whole)
 from triflex_sim.metrics import (COLUMNS, METRIC_NAMES, ConvergenceTracker, formation_metrics,
                                  third_side)
 from triflex_sim.specs import MONITOR_SPECS
 
-__all__ = ['MonitorNode', 'run_csv_files', 'main']
+__all__ = ['MonitorNode', 'main']
 
 NAN = float('nan')
-
-
-def run_csv_files(folder: str, stem: str = 'metrics'):
-    """Return the run's CSVs in ``folder``, in the order they were made.
-
-    ``<stem>.csv``, then ``<stem>-1.csv``, ``<stem>-2.csv``...: a monitor restarted in
-    the same run folder writes the next one (a folder holds one run: ``scripts/run.sh``
-    refuses one that holds a run already).
-    """
-    found = []
-    try:
-        names = os.listdir(folder)
-    except OSError:         # the folder went away: the summary cannot be written either
-        names = []
-    for name in names:
-        if name == f'{stem}.csv':
-            found.append((0, name))
-        elif name.startswith(f'{stem}-') and name.endswith('.csv') and \
-                name[len(stem) + 1:-4].isascii() and name[len(stem) + 1:-4].isdigit():
-            found.append((int(name[len(stem) + 1:-4]), name))
-    return [os.path.join(folder, name) for _, name in sorted(found)]
 
 
 class MonitorNode(CheckedNode):
@@ -275,8 +255,8 @@ class MonitorNode(CheckedNode):
             'final_positions': self.last_positions,
             'expected': {k: x for k, x in self.expected.items() if math.isfinite(x)},
             'csv': self.csv_path,
-            'csv_files': (run_csv_files(os.path.dirname(self.csv_path)) or [self.csv_path]
-                          if self.csv_path else []),
+            'csv_files': ((numbered_files(os.path.dirname(self.csv_path), 'metrics')
+                           or [self.csv_path]) if self.csv_path else []),
             'output_error': self.output_error,
             'lockstep_timeouts': self.lockstep_timeouts(),
             'diagnostics': {name: dict(v) for name, v in sorted(self.diagnostics.items())},
