@@ -31,6 +31,7 @@ except ImportError:     # not built or not sourced: the pure modules from the so
         sys.modules.pop(_pkg, None)
         sys.path.insert(1, str(paths.WORKSPACE / 'src' / _pkg))
 
+from tools.run import find_scenario  # noqa: E402
 from triflex_sim.validate import format_problem, validate  # noqa: E402
 
 __all__ = ['check', 'main']
@@ -59,10 +60,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     args = parser.parse_args(argv)
     bad = 0
     for f in args.files:
-        path = f
-        if not Path(f).exists() and (paths.SCENARIOS / f'{f}.yaml').is_file():
-            path = str(paths.SCENARIOS / f'{f}.yaml')
-        bad += check(path, f, args.by_hand)
+        found = find_scenario(f)           # a file, or the name of a shipped scenario
+        bad += check(str(found[1]) if found else f, f, args.by_hand)
     return 2 if bad else 0
 
 
