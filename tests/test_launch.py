@@ -12,6 +12,7 @@ import time
 import pytest
 import yaml
 
+from test_processes import wait_for
 from tools import launch, paths
 
 pytestmark = pytest.mark.timeout(120)
@@ -29,15 +30,6 @@ STUBBORN = ('import signal, time\n'
             'signal.signal(signal.SIGTERM, signal.SIG_IGN)\n'
             'print("ignoring SIGTERM", flush=True)\n'
             'time.sleep(60)\n')
-
-
-def wait_for(predicate, timeout_sec, poll=0.05):
-    deadline = time.monotonic() + timeout_sec
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(poll)        # watching other processes: nothing to spin here
-    return predicate()
 
 
 def running(pid):

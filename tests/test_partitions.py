@@ -10,7 +10,6 @@ down`` in one host's namespace for 5 s, then up again.
 """
 
 import json
-import pathlib
 import time
 
 import pytest
@@ -18,6 +17,7 @@ import pytest
 import netns
 from scenarios import triangle_yaml
 from test_hosts import base_env, start_formation, wait_monitor
+from test_processes import csv_rows, wait_for
 from tools.launch import Graph
 
 REASON = netns.available()
@@ -33,11 +33,7 @@ FREE_100HZ = triangle_yaml(
 
 def rows(csv):
     """The complete lines of a CSV being written, as lists of floats."""
-    try:
-        lines = pathlib.Path(csv).read_text().split('\n')
-    except FileNotFoundError:
-        return []
-    return [[float(v) for v in line.split(',')] for line in lines[1:-1]]
+    return [[float(v) for v in r] for r in csv_rows(csv)]
 
 
 def times(csv):
@@ -53,13 +49,6 @@ def stamp_of(log, text):
     return None
 
 
-def wait_for(predicate, timeout):
-    deadline = time.monotonic() + timeout
-    while not predicate() and time.monotonic() < deadline:
-        time.sleep(0.01)        # polling other processes' files: nothing to spin
-    return predicate()
-
-
 @pytest.fixture
 def scenario(tmp_path):
     path = tmp_path / 'free_100hz.yaml'
@@ -71,11 +60,11 @@ def test_free_run_rides_out_a_cut_of_agent2s_host_and_returns_to_the_band(scenar
     csv = tmp_path / 'run' / 'metrics.csv'
     with netns.Hosts(5) as hosts, Graph(scenario, tmp_path / 'logs', env=base_env()) as graph:
         start_formation(graph, hosts, scenario, 'lan', tmp_path / 'run')
-        assert wait_for(lambda: len(times(csv)) >= 100, 30), graph.tail('simulator')
+        assert wait_for(lambda: len(times(csv)) >= 100, 30, poll=0.01), graph.tail('simulator')
         hosts.link(3, up=False)             # agent 2's host
         t_cut = times(csv)[-1]
         cut_at = time.monotonic()
-        silent = wait_for(lambda: 'treated as stopped' in graph.log('simulator'), CUT)
+        silent = wait_for(lambda: 'treated as stopped' in graph.log('simulator'), CUT, poll=0.01)
         time.sleep(max(0.0, cut_at + CUT - time.monotonic()))   # the cut lasts CUT s
         hosts.link(3, up=True)
         heal_wall = time.time()
