@@ -204,7 +204,20 @@ class _EulerKernel:
         return self.state.T.reshape(-1, 3, 2).copy()
 
     def step(self) -> None:
-        st, z, h, w, mid, tmp = self.state, self.z, self.h, self.w, self.mid, self.tmp
+        st = self.state
+        self.law_steps(st)
+        np.subtract(st[0:2], self.w[0], out=st[0:2])     # agent 1: -zh1 e1
+        np.add(st[4:6], self.w[1], out=st[4:6])          # agent 3: zh2 e2
+        np.add(st[2:4], self.mid, out=st[2:4])
+
+    def law_steps(self, st: np.ndarray) -> None:
+        """``dt u_i`` of the law at the points ``st`` (6, N), into the buffers.
+
+        Agent 1's is ``-w[0]``, agent 2's ``mid``, agent 3's ``w[1]`` (the
+        saturated and unicycle kernels of :mod:`triflex_sim.limits` use them
+        on other points than the state).
+        """
+        z, h, w, mid, tmp = self.z, self.h, self.w, self.mid, self.tmp
         np.subtract(st[0:4], st[2:6], out=z.reshape(4, -1))   # z1 = p1 - p2, z2 = p2 - p3
         np.einsum('kxn,kxn->kn', z, z, out=self.norm)          # |z_k|^2
         np.sqrt(self.norm, out=self.norm)
@@ -233,6 +246,3 @@ class _EulerKernel:
             np.multiply(tmp, b, out=tmp)
             np.subtract(mid[0], tmp[1], out=mid[0])
             np.add(mid[1], tmp[0], out=mid[1])
-        np.subtract(st[0:2], w[0], out=st[0:2])     # agent 1: -zh1 e1
-        np.add(st[4:6], w[1], out=st[4:6])          # agent 3: zh2 e2
-        np.add(st[2:4], mid, out=st[2:4])
