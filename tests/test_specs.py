@@ -12,7 +12,7 @@ import sys
 import pytest
 
 from triflex_agents.control import FormationGains, ParameterError
-from triflex_agents.specs import AGENT_SPECS, GAIN_NAMES, by_name, gains_from
+from triflex_agents.specs import AGENT_SPECS, GAIN_NAMES, LIMIT_NAMES, by_name, gains_from
 from triflex_sim.specs import MONITOR_SPECS, NODE_SPECS, SIM_SPECS
 
 AGENT = by_name(AGENT_SPECS)
@@ -93,9 +93,9 @@ def test_an_integer_is_that_number_for_a_floating_point_parameter():
 
 
 def test_read_only_marks_what_is_fixed_at_run_time():
-    """The agents' gains change live; their id and timeouts, and every simulator and
-    monitor parameter, are fixed once the node runs."""
-    assert {s.name for s in AGENT_SPECS if not s.read_only} == set(GAIN_NAMES)
+    """The agents' gains and speed limits change live; their id, kinematics, look-ahead
+    and timeouts, and every simulator and monitor parameter, are fixed once the node runs."""
+    assert {s.name for s in AGENT_SPECS if not s.read_only} == set(GAIN_NAMES + LIMIT_NAMES)
     assert all(s.read_only for s in SIM_SPECS + MONITOR_SPECS)
 
 

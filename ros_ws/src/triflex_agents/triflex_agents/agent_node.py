@@ -4,8 +4,15 @@ Subscribes to ``agent<id>/range_bearing`` (sensor_msgs/JointState: the range
 and bearing of each neighbour in this agent's frame) and answers every
 message with ``agent<id>/cmd_vel`` (geometry_msgs/TwistStamped in the same
 frame, stamped with the measurement's stamp so a lockstep simulator can match
-it).  The node never sees ground truth or another agent's frame: the control
-law (triflex_agents.control) is evaluated on the message alone.
+it).  A ``holonomic`` agent (the default) publishes the law's velocity as
+``twist.linear.x, y``; a ``unicycle`` agent (a differential-drive robot whose
+measurements are in its body frame) controls the point ``lookahead`` ahead of
+its axle and publishes ``v = u_x`` as ``twist.linear.x`` and
+``omega = u_y / lookahead`` as ``twist.angular.z`` (triflex_agents.kinematics,
+docs/robots.md).  ``max_speed`` and ``max_turn_rate`` limit the command before
+it goes out, keeping its direction (holonomic) or its curvature (unicycle).
+The node never sees ground truth or another agent's frame: the control law
+(triflex_agents.control) is evaluated on the message alone.
 
 Bad input never stops the node: a message with a non-finite value, a
 negative range, a missing or unexpected neighbour, or a stamp too far in the
@@ -23,6 +30,7 @@ agent_id:=2 ...``.
 
 from __future__ import annotations
 
+import math
 from collections import Counter
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -34,10 +42,12 @@ from sensor_msgs.msg import JointState
 from triflex_agents.control import NEIGHBOURS, MeasurementError, ParameterError, agent_command
 from triflex_agents.interface import (DIAGNOSTICS, DIAGNOSTICS_QOS, LINK_QOS, cmd_vel_topic,
                                       frame_name, range_bearing_topic)
+from triflex_agents.kinematics import (UNICYCLE, saturate_twist_scalar,
+                                       saturate_velocity_scalar, unicycle_command_scalar)
 from triflex_agents.messages import decode_range_bearing, stamp_to_ns
 from triflex_agents.params import CheckedNode, StartupError, declare
 from triflex_agents.runner import run_node
-from triflex_agents.specs import AGENT_SPECS, GAIN_NAMES, gains_from
+from triflex_agents.specs import AGENT_SPECS, GAIN_NAMES, LIMIT_NAMES, gains_from
 
 __all__ = ['AgentNode', 'main']
 
@@ -74,6 +84,10 @@ class AgentNode(CheckedNode):
         except ParameterError as exc:
             raise StartupError(str(exc)) from None
         self._values = {k: values[k] for k in GAIN_NAMES}
+        self.kinematics = values['kinematics']
+        self._unicycle = self.kinematics == UNICYCLE
+        self._lookahead = values['lookahead']
+        self._limits = tuple(values[k] for k in LIMIT_NAMES)    # m/s, rad/s; 0: none
         self.add_on_set_parameters_callback(self._check_gains)
         self.add_post_set_parameters_callback(self._apply_gains)
 
@@ -105,7 +119,12 @@ class AgentNode(CheckedNode):
             f'agent {self.agent_id} up: '
             f'law={self.gains.law if self.agent_id == 2 else "flexible"} '
             f'd1={self.gains.d1:g} m d2={self.gains.d2:g} m c={self.gains.c:g} '
-            f'mu=({self.gains.mu1:g}, {self.gains.mu2:g}) theta={values["theta_deg"]:g} deg')
+            f'mu=({self.gains.mu1:g}, {self.gains.mu2:g}) theta={values["theta_deg"]:g} deg '
+            f'kinematics={self.kinematics}'
+            + (f' lookahead={self._lookahead:g} m' if self._unicycle else '')
+            + (f' max_speed={self._limits[0]:g} m/s' if self._limits[0] else '')
+            + (f' max_turn_rate={self._limits[1]:g} rad/s'
+               if self._limits[1] and self._unicycle else ''))
 
     # -- parameters ---------------------------------------------------------
     def _candidate(self, params):
@@ -121,6 +140,12 @@ class AgentNode(CheckedNode):
         return SetParametersResult(successful=True)
 
     def _apply_gains(self, params):
+        limits = dict(zip(LIMIT_NAMES, self._limits))
+        limits.update({p.name: p.value for p in params if p.name in limits})
+        if tuple(limits.values()) != self._limits:
+            self._limits = tuple(limits.values())
+            self.get_logger().info('limits changed: ' + ', '.join(
+                f'{k}={v:g}' for k, v in limits.items()))
         values = self._candidate(params)
         if values != self._values:
             self._values = values
@@ -155,6 +180,7 @@ class AgentNode(CheckedNode):
                 self._check_stamp(stamp_to_ns(msg.header.stamp), now_ns)
                 measurements = decode_range_bearing(msg, self._neighbours)
                 u = agent_command(self.agent_id, measurements, self.gains)
+                command = self._command(u[0], u[1])
             except MeasurementError as exc:
                 self._drop(exc.kind, str(exc))
                 return
@@ -167,16 +193,35 @@ class AgentNode(CheckedNode):
             if self.stopped_by_watchdog:
                 self.stopped_by_watchdog = False
                 self.get_logger().info('fresh measurements again: resuming')
-            self._send(msg.header.stamp, u[0], u[1])
+            self._send(msg.header.stamp, *command)
             self.used += 1
         except Exception as exc:  # a node never raises out of a callback
             self._drop('error', repr(exc))
 
-    def _send(self, stamp, vx: float, vy: float) -> None:
+    def _command(self, ux: float, uy: float):
+        """The law's velocity ``u`` (this frame, m/s) as the robot's command, within limits.
+
+        Holonomic: ``u`` scaled to ``max_speed`` if longer; unicycle: ``(v, omega)`` (m/s,
+        rad/s) scaled by one factor to ``max_speed`` and ``max_turn_rate``.
+        """
+        vmax, wmax = self._limits
+        if self._unicycle:
+            v, omega = unicycle_command_scalar(ux, uy, self._lookahead)
+            if not math.isfinite(omega):
+                raise MeasurementError(f'the turn rate overflows: u_y {uy!r} m/s over '
+                                       f'lookahead {self._lookahead!r} m', 'non-finite')
+            return saturate_twist_scalar(v, omega, vmax, wmax)
+        return saturate_velocity_scalar(ux, uy, vmax)
+
+    def _send(self, stamp, a: float, b: float) -> None:
+        """Publish ``(vx, vy)`` (holonomic) or ``(v, omega)`` (unicycle)."""
         cmd = self._cmd
         cmd.header.stamp = stamp
-        cmd.twist.linear.x = float(vx)
-        cmd.twist.linear.y = float(vy)
+        cmd.twist.linear.x = float(a)
+        if self._unicycle:
+            cmd.twist.angular.z = float(b)
+        else:
+            cmd.twist.linear.y = float(b)
         self._pub.publish(cmd)
         self.commands_sent += 1
 

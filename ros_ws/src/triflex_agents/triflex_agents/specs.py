@@ -17,8 +17,15 @@ from dataclasses import dataclass
 from typing import Any, Dict, Mapping, Optional, Tuple
 
 from triflex_agents.control import LAWS, MAX_DISTANCE, MAX_GAIN, FormationGains
+from triflex_agents.kinematics import HOLONOMIC, KINEMATICS
 
-__all__ = ['ParamSpec', 'AGENT_SPECS', 'GAIN_NAMES', 'gains_from', 'by_name', 'coerce']
+__all__ = ['ParamSpec', 'AGENT_SPECS', 'GAIN_NAMES', 'LIMIT_NAMES', 'MAX_LOOKAHEAD',
+           'MAX_LIMIT', 'gains_from', 'by_name', 'coerce']
+
+#: Largest look-ahead distance accepted, m.
+MAX_LOOKAHEAD = 100.0
+#: Largest speed (m/s) or turn rate (rad/s) limit accepted.
+MAX_LIMIT = 1.0e4
 
 #: Type names of parameter values (those of rcl_interfaces/msg/ParameterType).
 _TYPES = {bool: 'bool', int: 'integer', float: 'double', str: 'string'}
@@ -44,7 +51,7 @@ class ParamSpec:
     open_low, open_high : bool
         Whether ``low`` (``high``) itself is excluded: ``d1`` is in ``(0, 1e4]`` m.
     choices : tuple of str, optional
-        Allowed values of a string.
+        Allowed values of a string, or of every element of a string array.
     length : int, optional
         Required length of an array.
     read_only : bool
@@ -127,7 +134,7 @@ class ParamSpec:
                         f'allowed: {self.range_text()}')
         if self.length is not None and len(values) != self.length:
             return f'{where} needs {self.length} values, got {len(values)}'
-        if self.choices is not None and value not in self.choices:
+        if self.choices is not None and any(v not in self.choices for v in values):
             return f'{where} must be one of {", ".join(self.choices)}, got {value!r}'
         if self.is_number:
             for v in values:
@@ -189,6 +196,18 @@ AGENT_SPECS = (
               bounds=(-MAX_GAIN, MAX_GAIN)),
     ParamSpec('theta_deg', 60.0, 'deg', 'Desired signed angle from z1 to z2 (triangle law)',
               bounds=(-180.0, 180.0), open_low=True, open_high=True),
+    ParamSpec('kinematics', HOLONOMIC, '', 'The robot: holonomic (a point, p\' = u; publishes '
+              'twist.linear.x, y) or unicycle (a differential-drive base: controls the point '
+              'lookahead ahead of its axle and publishes v = u_x as twist.linear.x, '
+              'omega = u_y / lookahead as twist.angular.z); docs/robots.md',
+              choices=KINEMATICS, read_only=True),
+    ParamSpec('lookahead', 0.2, 'm', 'Unicycle: distance l of the controlled point ahead of '
+              'the axle centre', bounds=(0.0, MAX_LOOKAHEAD), open_low=True, read_only=True),
+    ParamSpec('max_speed', 0.0, 'm/s', 'Speed limit applied before publishing: holonomic, '
+              '|u| (direction kept); unicycle, |v| (curvature kept); 0 for none',
+              bounds=(0.0, MAX_LIMIT)),
+    ParamSpec('max_turn_rate', 0.0, 'rad/s', 'Unicycle: turn-rate limit |omega| applied before '
+              'publishing (curvature kept); 0 for none', bounds=(0.0, MAX_LIMIT)),
     ParamSpec('watchdog_timeout', 1.0, 's', 'Command zero velocity when the newest usable '
               'measurement is older than this (node clock); 0 disables', bounds=(0.0, 3600.0),
               read_only=True),
@@ -201,6 +220,8 @@ AGENT_SPECS = (
 #: The agent parameters that make up :class:`~triflex_agents.control.FormationGains`
 #: (they may change while the formation runs).
 GAIN_NAMES = ('d1', 'd2', 'law', 'c', 'mu1', 'mu2', 'theta_deg')
+#: The agent's speed limits (they may change while the formation runs).
+LIMIT_NAMES = ('max_speed', 'max_turn_rate')
 
 
 def gains_from(values: Mapping[str, Any]) -> FormationGains:
