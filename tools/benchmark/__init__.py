@@ -15,6 +15,9 @@
   ``solve_ivp`` (:mod:`~tools.benchmark.numeric`);
 * the cost per step with 1, 4 and 16 formations in one graph;
 * resident memory of each node process over a long lockstep run;
+* across hosts (:mod:`~tools.benchmark.hosts`, root only): the round trip between two network
+  namespace hosts and the lockstep step with one node on each of five, against that round trip
+  and the same-machine one;
 * optionally the core figures of an older git revision (:mod:`~tools.benchmark.before_after`).
 
 Every timing is printed with its baseline and ratio and written to ``<out>/benchmark.json`` and

@@ -4,8 +4,12 @@
 
 Runs the sections asked for (:mod:`tools.benchmark` lists them), prints every timing with its
 baseline and ratio, and writes ``<out>/benchmark.json`` and ``<out>/benchmark.md``.  The same
-entry point runs the helper processes: ``python -m tools.benchmark pong`` and
-``python -m tools.benchmark skeleton agent<i>|monitor``.
+entry point runs the helper processes: ``python -m tools.benchmark pong``, ``python -m
+tools.benchmark ping N`` and ``python -m tools.benchmark skeleton agent<i>|monitor``.
+
+``--merge`` keeps the report already in ``<out>`` and replaces only the sections this run
+measured (the ping-pong baselines and the date stay those of the report; each merge is noted in
+it): a section can be measured again without the whole benchmark.
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ from typing import Dict
 
 import tools.benchmark as package
 from tools.benchmark.before_after import before_and_after
+from tools.benchmark.hosts import cross_host, serve_ping
 from tools.benchmark.numeric import reference_and_batch
 from tools.benchmark.pattern import serve_skeleton, skeleton, skeleton_one_process
 from tools.benchmark.report import machine, markdown
@@ -137,6 +142,9 @@ def run_all(args) -> Dict:
             log(f'[bench] {k:24s}: before ({args.before}) {r["before"][k]:10.3f}, '
                 f'after {r["after"][k]:10.3f}')
 
+    if on('hosts'):
+        res['hosts'] = cross_host(args.steps, args.round_trips, args.repeats, log)
+
     if args.memory_steps and on('memory'):
         r = memory(args.memory_steps)
         res['memory'] = r
@@ -168,8 +176,35 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument('--out', default=str(ROOT / 'docs'))
     p.add_argument('--only', default='',
                    help='comma-separated sections: lockstep, processes, free, numpy, scale, '
-                        'memory (the ping-pong baselines always run)')
+                        'memory, hosts (the ping-pong baselines always run)')
+    p.add_argument('--merge', action='store_true',
+                   help='keep the report in --out and replace only the sections measured now')
     return p
+
+
+#: Keys of the report that are not sections: kept from the old report by ``--merge``.
+_KEPT = ('date', 'machine', 'rmw', 'pingpong', 'baseline_us', 'merged')
+#: Sections that are tables of entries (``{'one_process/events': ...}``): merged entry by entry.
+_TABLES = ('lockstep', 'skeleton', 'free', 'scale')
+
+
+def merge(old: Dict, new: Dict, only: str) -> Dict:
+    """``old`` with the sections ``new`` measured (non-empty) put in; the merge noted.
+
+    A section that is a table of entries (``lockstep``, ``free``...) keeps the entries this
+    run did not measure.
+    """
+    out = dict(old)
+    for key, value in new.items():
+        if key in _KEPT or not value:
+            continue
+        if key in _TABLES and isinstance(old.get(key), dict):
+            out[key] = {**old[key], **value}
+        else:
+            out[key] = value
+    out['merged'] = list(old.get('merged', [])) + [
+        {'date': new['date'], 'only': only, 'machine': new['machine']}]
+    return out
 
 
 def main(argv=None) -> int:
@@ -177,11 +212,18 @@ def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv[:1] == ['pong']:
         return serve_pong()
+    if argv[:1] == ['ping'] and len(argv) == 2:
+        return serve_ping(int(argv[1]))
     if argv[:1] == ['skeleton'] and len(argv) == 2:
         return serve_skeleton(argv[1])
     args = parser().parse_args(argv)
     res = run_all(args)
     os.makedirs(args.out, exist_ok=True)
+    old_path = os.path.join(args.out, 'benchmark.json')
+    if args.merge and os.path.exists(old_path):
+        with open(old_path, encoding='utf-8') as fh:
+            res = merge(json.load(fh), res, args.only or 'all')
+        log(f'[bench] merged into the report of {res["date"]} (its baselines kept)')
     with open(os.path.join(args.out, 'benchmark.json'), 'w', encoding='utf-8') as fh:
         json.dump(res, fh, indent=2)
     with open(os.path.join(args.out, 'benchmark.md'), 'w', encoding='utf-8') as fh:

@@ -41,7 +41,12 @@ def markdown(res: Dict) -> str:
     """The report of one run (``res`` as in ``benchmark.json``) as a markdown page."""
     one, two = res['baseline_us']['one_process'], res['baseline_us']['two_processes']
     lines = [f'Benchmark of {res["date"]} on {res["machine"]} ({res["rmw"]}); '
-             '`scripts/benchmark.sh` regenerates it.', '',
+             '`scripts/benchmark.sh` regenerates it.', '']
+    for m in res.get('merged', []):
+        lines[-1:-1] = ['', f'Measured again on {m["date"]} and merged in '
+                        f'(`scripts/benchmark.sh --only {m["only"]} --merge`): the sections '
+                        f'{m["only"]}, each with the baselines of its own run.']
+    lines += [
              '| measurement | figure | baseline | ratio |', '|---|---|---|---|']
     for key, r in res['pingpong'].items():
         base = one if key.startswith('one') else two
@@ -89,6 +94,7 @@ def markdown(res: Dict) -> str:
             lines.append(f'| memory of {name}, {m["steps"]} lockstep steps | RSS {_mib(a)} MiB '
                          f'at step {first["rows"]} -> {_mib(b)} MiB at step {last["rows"]} | — | '
                          f'{b / a:.3f} |')
+    lines += _hosts(res.get('hosts'))
     if 'before_after' in res:
         b = res['before_after']
         lines += ['', 'Before and after (one process, EventsExecutor; before = git revision '
@@ -108,6 +114,32 @@ def markdown(res: Dict) -> str:
         met = '—' if ok is None else 'yes' if ok else 'no'
         lines.append(f'| {text} | {value} | {met} |')
     return '\n'.join(lines) + '\n'
+
+
+def _hosts(h: Optional[Dict]) -> List[str]:
+    """The cross-host table (:mod:`tools.benchmark.hosts`), or the reason it was not measured."""
+    if not h:
+        return []
+    head = ['', 'Across hosts (one Linux network namespace per host on a bridge, '
+            '`scripts/node.sh --network lan`: UDPv4, no shared memory; '
+            '`tools/benchmark/hosts.py`):', '']
+    if 'skipped' in h:
+        return head + [f'Not measured: {h["skipped"]}.']
+    same, lat, step = h['same_machine_us'], h['host_rt']['latency_us'], h['lockstep']
+    rt, sr = h['rt_ratios'], h['step_ratios']
+    spread = f'(median of {len(sr)}: {min(sr):.2f} to {max(sr):.2f})'
+    return head + [
+        '| measurement | figure | baseline | ratio |', '|---|---|---|---|',
+        f'| round trip on one machine, two processes (events) | mean {same:.0f} us | — | — |',
+        f'| round trip between two namespace hosts (events) | '
+        f'{h["host_rt"]["rt_per_s"]:.0f} round trips/s, p50 {lat["p50"]:.0f} us, p99 '
+        f'{lat["p99"]:.0f} us | {same:.0f} us same-machine round trip | {lat["mean"] / same:.2f}'
+        f' (rounds: {min(rt):.2f} to {max(rt):.2f}) |',
+        f'| lockstep step across {h["hosts"]} namespace hosts | {step["steps_per_s"]:.0f} '
+        f'steps/s = {step["us_per_step"]:.0f} us | {lat["mean"]:.0f} us host round trip | '
+        f'{h["step_ratio"]:.2f} round trips {spread} |',
+        f'| the same step against the same-machine round trip | | {same:.0f} us | '
+        f'{h["step_ratio_same"]:.2f} round trips |']
 
 
 def targets(res: Dict) -> List[Tuple[str, str, Optional[bool]]]:

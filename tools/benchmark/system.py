@@ -51,7 +51,7 @@ def bench_scenario(tmp: str, steps: int, mode: str = 'lockstep', rate: float = 1
     mode : str
         The simulator's ``mode``, ``lockstep`` or ``free``.
     rate : float
-        The simulator's ``rate_hz`` in free-running mode, Hz.
+        The simulator's ``rate_hz`` in free-running mode, Hz (not set in lockstep).
     stats : bool
         Have the simulator write its step timing to ``<tmp>/stats_<mode>_<rate>.json``.
 
@@ -63,7 +63,9 @@ def bench_scenario(tmp: str, steps: int, mode: str = 'lockstep', rate: float = 1
     with open(FIG4, encoding='utf-8') as fh:
         doc = yaml.safe_load(fh)
     sim = _section(doc, 'simulator')
-    sim.update(mode=mode, rate_hz=float(rate))
+    sim['mode'] = mode
+    if mode == 'free':              # read only in free mode: the scenario check refuses it else
+        sim['rate_hz'] = float(rate)
     if stats:
         sim['stats_file'] = os.path.join(tmp, f'stats_{mode}_{rate:g}.json')
     _section(doc, 'monitor').update(max_time=_run_length(doc, steps), hold_time=1.0e6,
