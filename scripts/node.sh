@@ -2,8 +2,9 @@
 # Run one triflex node in the foreground, for a formation spread over
 # several machines (one line on each; docs/hosts.md).
 #
-#   scripts/node.sh ROLE [SCENARIO] [--network local|lan|peers]
+#   scripts/node.sh ROLE [SCENARIO] [--network local|lan|peers|secure]
 #                   [--peers IP;IP;...] [--domain D] [--out DIR]
+#                   [--certs HOSTDIR] [--hub IP[:PORT]] [--listen PORT]
 #
 # ROLE is simulator, agent 1|2|3 (or agent1..agent3) or monitor.  SCENARIO is
 # a name from ros_ws/src/triflex_sim/scenarios (default fig4_triangle) or a
@@ -11,14 +12,17 @@
 # started).  --network: local (default: this machine only, as scripts/run.sh),
 # lan (multicast discovery on the subnet, UDPv4 only: no shared memory),
 # peers (unicast to the hosts of --peers or ROS_STATIC_PEERS only, for
-# networks without multicast).  --domain D sets ROS_DOMAIN_ID (default: the
-# environment's, else 0): the same on every machine.  --out DIR is the
-# monitor's run folder (default a new runs/<scenario>-<time>-<pid>).  Prints
-# what it joined; Ctrl-C stops the node (exit 130); a node that ends by
-# itself (the monitor at its end) gives its own exit status.
+# networks without multicast), secure (TCPv4 with mutual TLS only: --certs
+# HOSTDIR from scripts/certs.sh; the simulator is the hub and listens, the
+# other nodes connect to --hub IP[:PORT]; docs/security.md).  --domain D
+# sets ROS_DOMAIN_ID (default: the environment's, else 0): the same on
+# every machine.  --out DIR is the monitor's run folder (default a new
+# runs/<scenario>-<time>-<pid>).  Prints what it joined; Ctrl-C stops the
+# node (exit 130); a node that ends by itself (the monitor at its end)
+# gives its own exit status.
 set -euo pipefail
 
-usage() { sed -n '2,19p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,22p' "$0" | sed 's/^# \{0,1\}//'; }
 
 args=("$@")
 i=0
@@ -33,12 +37,18 @@ while [ $i -lt ${#args[@]} ]; do
         --peers=*) ROS_STATIC_PEERS="${a#*=}" ;;
         --domain) ROS_DOMAIN_ID="$next"; i=$((i + 1)) ;;
         --domain=*) ROS_DOMAIN_ID="${a#*=}" ;;
+        --certs) TRIFLEX_CERTS="$next"; i=$((i + 1)) ;;
+        --certs=*) TRIFLEX_CERTS="${a#*=}" ;;
+        --hub) TRIFLEX_HUB="$next"; i=$((i + 1)) ;;
+        --hub=*) TRIFLEX_HUB="${a#*=}" ;;
+        --listen) TRIFLEX_LISTEN="$next"; i=$((i + 1)) ;;
+        --listen=*) TRIFLEX_LISTEN="${a#*=}" ;;
     esac
     i=$((i + 1))
 done
 case "${TRIFLEX_NETWORK:-local}" in
-    local|lan|peers) ;;
-    *) printf '[triflex] error: --network takes local, lan or peers, got %s\n' \
+    local|lan|peers|secure) ;;
+    *) printf '[triflex] error: --network takes local, lan, peers or secure, got %s\n' \
            "'${TRIFLEX_NETWORK}'" >&2; exit 2 ;;
 esac
 if [ "${TRIFLEX_NETWORK:-local}" = peers ] && [ -z "${ROS_STATIC_PEERS:-}" ]; then
@@ -48,6 +58,9 @@ fi
 [ -n "${TRIFLEX_NETWORK:-}" ] && export TRIFLEX_NETWORK
 [ -n "${ROS_STATIC_PEERS:-}" ] && export ROS_STATIC_PEERS
 [ -n "${ROS_DOMAIN_ID:-}" ] && export ROS_DOMAIN_ID
+[ -n "${TRIFLEX_CERTS:-}" ] && export TRIFLEX_CERTS
+[ -n "${TRIFLEX_HUB:-}" ] && export TRIFLEX_HUB
+[ -n "${TRIFLEX_LISTEN:-}" ] && export TRIFLEX_LISTEN
 
 # shellcheck source=lib/env.sh
 . "$(dirname "${BASH_SOURCE[0]}")/lib/env.sh"

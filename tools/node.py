@@ -22,6 +22,7 @@ this runs (``TRIFLEX_NETWORK``); this module only reports it.
 
 from __future__ import annotations
 
+import atexit
 import ctypes
 import os
 import re
@@ -29,6 +30,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import List, Optional, Sequence
@@ -36,12 +38,12 @@ from typing import List, Optional, Sequence
 if __name__ == '__main__' and not __package__:
     sys.path[0] = str(Path(__file__).resolve().parents[1])
 
-from tools import launch, paths, run  # noqa: E402
+from tools import certs, launch, paths, run  # noqa: E402
 
 __all__ = ['NETWORKS', 'INTERRUPTED', 'role_name', 'transports', 'joined', 'run_node', 'main']
 
 #: The network set-ups of scripts/lib/env.sh (``--network``, ``TRIFLEX_NETWORK``).
-NETWORKS = ('local', 'lan', 'peers')
+NETWORKS = ('local', 'lan', 'peers', 'secure')
 #: Exit status after SIGINT or SIGTERM (128 + SIGINT, as ``scripts/run.sh``).
 INTERRUPTED = 130
 _PR_SET_PDEATHSIG = 1
@@ -129,6 +131,18 @@ def run_node(role: str, scenario: str = 'fig4_triangle', out=None) -> int:
     name, yaml = checked
     env = dict(os.environ)
     env['ROS_DOMAIN_ID'] = env.get('ROS_DOMAIN_ID') or '0'     # ROS's own default
+    secure: List[str] = []
+    if env.get('TRIFLEX_NETWORK') == 'secure':     # mutual TLS only (docs/security.md)
+        changes, secure, problems = certs.secure_env(role, env)
+        for line in problems:
+            run._say(f'[triflex] error: {line}', err=True)
+        if problems:
+            return 2
+        folder = tempfile.mkdtemp(prefix='triflex-secure-')
+        atexit.register(shutil.rmtree, folder, True)
+        profile = Path(folder) / f'fastdds_secure_{role}.xml'
+        profile.write_text(changes.pop('profile_xml'), encoding='utf-8')
+        env.update(changes, FASTRTPS_DEFAULT_PROFILES_FILE=str(profile))
     run_dir = None
     if role == 'monitor':
         stamp = time.strftime('%Y%m%d-%H%M%S')
@@ -150,7 +164,7 @@ def run_node(role: str, scenario: str = 'fig4_triangle', out=None) -> int:
         yaml = run_dir / 'scenario.yaml'
     argv = launch.node_command(role, yaml, run_dir)
     run._say(f'[triflex] {role}: scenario {name} ({yaml})')
-    for line in joined(role, env):
+    for line in joined(role, env) + secure:
         run._say(line)
     if run_dir is not None:
         run._say(f'[triflex] {role}: run folder {run_dir}')
@@ -205,6 +219,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                         help='set by scripts/node.sh before the environment (shown here only)')
     parser.add_argument('--peers', help='set by scripts/node.sh (ROS_STATIC_PEERS)')
     parser.add_argument('--domain', help='set by scripts/node.sh (ROS_DOMAIN_ID)')
+    parser.add_argument('--certs', help='set by scripts/node.sh (TRIFLEX_CERTS)')
+    parser.add_argument('--hub', help='set by scripts/node.sh (TRIFLEX_HUB)')
+    parser.add_argument('--listen', help='set by scripts/node.sh (TRIFLEX_LISTEN)')
     args = parser.parse_intermixed_args(argv)
     rest = list(args.rest)
     index = rest.pop(0) if args.role == 'agent' and rest else None

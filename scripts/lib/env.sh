@@ -114,6 +114,13 @@ case "${TRIFLEX_NETWORK:-local}" in
             ""|"$TRIFLEX_ROOT"/scripts/lib/fastdds_*.xml)
                 export FASTRTPS_DEFAULT_PROFILES_FILE="$TRIFLEX_ROOT/scripts/lib/fastdds_$TRIFLEX_NETWORK.xml" ;;
         esac ;;
+    secure)
+        # TCPv4 with mutual TLS only (docs/security.md): tools/node.py writes the
+        # profile for the node's role.  LOCALHOST would make the RMW add shared
+        # memory and UDP, which bypass TLS; OPENSSL_CONF makes the listening
+        # side require a client certificate.
+        export ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET
+        export OPENSSL_CONF="$TRIFLEX_ROOT/scripts/lib/openssl_mutual.cnf" ;;
 esac
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
 # On this machine only, Fast DDS also binds its sockets to the loopback
