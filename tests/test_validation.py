@@ -472,6 +472,17 @@ def _repair(doc):
     if 0 < get('duration') < mon.get('max_time', 300.0):
         sim['duration'] = 0.0
     mon.pop('exit_on_done', None)
+    models, looks = get('robot_models'), get('robot_lookahead')
+    for k, section in enumerate(('/**/agent1', '/**/agent2', '/**/agent3')):
+        agent = doc.setdefault(section, {})
+        agent['kinematics'] = models[k]
+        if models[k] == 'unicycle':
+            agent['lookahead'] = looks[k]
+    if 'unicycle' in models:
+        mon['headings'] = True
+    else:
+        for name in ('initial_headings_deg', 'heading_seed', 'sensed_point'):
+            sim.pop(name, None)
     return doc
 
 

@@ -25,7 +25,8 @@ import numpy as np
 from triflex_agents.control import wrap_angle
 
 __all__ = [
-    'COLUMNS', 'METRIC_NAMES', 'third_side', 'inter_angle_deg', 'formation_metrics',
+    'COLUMNS', 'HEADING_COLUMNS', 'METRIC_NAMES', 'heading_deg', 'third_side',
+    'inter_angle_deg', 'formation_metrics',
     'batch_metrics', 'wrap_deg', 'angle_difference_deg', 'ConvergenceTracker',
 ]
 
@@ -33,6 +34,13 @@ __all__ = [
 METRIC_NAMES = ('e1', 'e2', 'd3', 'e3', 'angle_deg', 'speed')
 #: Columns of the monitor's CSV file.
 COLUMNS = ('t', 'x1', 'y1', 'x2', 'y2', 'x3', 'y3') + METRIC_NAMES
+#: Columns the monitor adds with ``headings``: each robot's heading, deg in (-180, 180].
+HEADING_COLUMNS = ('psi1_deg', 'psi2_deg', 'psi3_deg')
+
+
+def heading_deg(qz: float, qw: float) -> float:
+    """Heading (deg, (-180, 180]) of a pose whose orientation is a rotation about z."""
+    return wrap_angle(math.degrees(2.0 * math.atan2(qz, qw)), 180.0)
 
 
 def third_side(d1: float, d2: float, theta_deg: float) -> float:

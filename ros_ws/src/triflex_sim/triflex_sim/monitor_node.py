@@ -50,8 +50,8 @@ from triflex_agents.params import CheckedNode, StartupError, declare
 from triflex_agents.runner import run_node
 from triflex_sim.csvlog import (OUTPUT_FAILED, RESERVE_BYTES, LineFile, Reserve, numbered_files,
                                 write_whole)
-from triflex_sim.metrics import (COLUMNS, METRIC_NAMES, ConvergenceTracker, formation_metrics,
-                                 third_side)
+from triflex_sim.metrics import (COLUMNS, HEADING_COLUMNS, METRIC_NAMES, ConvergenceTracker,
+                                 formation_metrics, heading_deg, third_side)
 from triflex_sim.specs import MONITOR_SPECS
 
 __all__ = ['MonitorNode', 'main']
@@ -99,6 +99,8 @@ class MonitorNode(CheckedNode):
         self.out_of_order = 0
         self.last = {}
         self.last_positions = None
+        self.headings = v['headings']
+        self.last_headings = None
         self.summary: Optional[dict] = None
         self.done = Future()
         # The process ends with the run unless asked to keep publishing, and
@@ -128,7 +130,8 @@ class MonitorNode(CheckedNode):
     def _open_output(self, folder: str) -> None:
         """Create the CSV (with its header) and the reserve, or refuse the folder."""
         try:
-            self._csv = LineFile.create_numbered(folder, 'metrics', header=','.join(COLUMNS))
+            columns = COLUMNS + (HEADING_COLUMNS if self.headings else ())
+            self._csv = LineFile.create_numbered(folder, 'metrics', header=','.join(columns))
             self.csv_path = self._csv.path
             name = os.path.basename(self.csv_path)
             self._reserve = Reserve(os.path.join(folder, f'.{name}.reserve'), RESERVE_BYTES)
@@ -201,11 +204,13 @@ class MonitorNode(CheckedNode):
         self._prev = (t_ns, cx, cy)
         m = formation_metrics(xy, self.d1, self.d2, self.d3_target, speed)
         values = [m[k] for k in METRIC_NAMES]
+        psi = ([heading_deg(p.orientation.z, p.orientation.w) for p in msg.poses]
+               if self.headings else [])
         # The sample is recorded (CSV row, count, latest values) before it is
         # published: a publish that fails while the process shuts down must
         # not leave a sample counted in the summary but missing from the CSV.
         if self._csv is not None:
-            row = (t, *xy[0], *xy[1], *xy[2], *values)
+            row = (t, *xy[0], *xy[1], *xy[2], *values, *psi)
             # One write per row, straight to the file: a row is on disk (and whole)
             # before the next sample is handled; a row that does not fit is undone.
             try:
@@ -224,6 +229,8 @@ class MonitorNode(CheckedNode):
             self._wall_first = self._wall_last
         self.last = dict(m, t=t)
         self.last_positions = xy
+        if self.headings:
+            self.last_headings = psi
 
         if self._pub.get_subscription_count() > 0:     # nobody listening: skip the serialisation
             self._msg.header.stamp = msg.header.stamp
@@ -253,6 +260,7 @@ class MonitorNode(CheckedNode):
             'out_of_order': self.out_of_order,
             'final': {k: self.last.get(k, NAN) for k in METRIC_NAMES},
             'final_positions': self.last_positions,
+            **({'final_headings_deg': self.last_headings} if self.headings else {}),
             'expected': {k: x for k, x in self.expected.items() if math.isfinite(x)},
             'csv': self.csv_path,
             'csv_files': ((numbered_files(os.path.dirname(self.csv_path), 'metrics')

@@ -4,7 +4,9 @@
 CSV: the three agents' trajectories in the world frame (agents 1, 2, 3 in
 red, green, blue; open circle at the start, filled at the end; the final
 shape in black, its third side dashed; a black arrow for a travelling
-formation) beside the inter-angle and the distance errors against time.
+formation) beside the inter-angle and the distance errors against time.  A CSV with
+headings (``psi1_deg``..., unicycles) also gets each robot's heading as small arrows
+along its path, at the start and at the end.
 Uses matplotlib's Agg backend: no display needed.
 """
 
@@ -75,6 +77,14 @@ def plot_run(csv_path: str, png_path: str, title: Optional[str] = None,
         ax.plot(path[:, 0], path[:, 1], color=colour, lw=1.6, label=f'agent {i}')
         ax.plot(*path[0], 'o', ms=8, mfc='white', mec=colour, mew=2)
         ax.plot(*path[-1], 'o', ms=8, color=colour)
+    if 'psi1_deg' in d:
+        span = max(float(np.ptp(np.concatenate(xy), axis=0).max()), 1e-9)
+        marks = np.unique(np.r_[np.linspace(0, t.size - 1, 12).astype(int), t.size - 1])
+        for i, (path, colour) in enumerate(zip(xy, AGENT_COLOURS), start=1):
+            psi = np.radians(d[f'psi{i}_deg'][marks])
+            ax.quiver(path[marks, 0], path[marks, 1], np.cos(psi), np.sin(psi), color=colour,
+                      angles='xy', scale_units='xy', scale=25.0 / span, width=0.004,
+                      zorder=3)
     start = np.array([p[0] for p in xy])
     end = np.array([p[-1] for p in xy])
     ax.plot(start[[0, 1, 2, 0], 0], start[[0, 1, 2, 0], 1], color='0.6', lw=0.8, ls=':')

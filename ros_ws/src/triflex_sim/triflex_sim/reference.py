@@ -22,10 +22,11 @@ from typing import Optional, Sequence
 
 import numpy as np
 
+from triflex_agents import kinematics as kin
 from triflex_agents.control import FormationGains, formation_velocity
 from triflex_sim.metrics import batch_metrics, wrap_deg
 
-__all__ = ['simulate', 'BatchResult', 'integrate_batch']
+__all__ = ['simulate', 'simulate_robots', 'BatchResult', 'integrate_batch']
 
 
 def simulate(initial_positions, gains: FormationGains, dt: float, steps: int,
@@ -64,6 +65,68 @@ def simulate(initial_positions, gains: FormationGains, dt: float, steps: int,
             p = p + dt * formation_velocity(out[k - delay_steps], gains, range_bias)
         out[k + 1] = p
     return out
+
+
+def simulate_robots(initial_positions, gains: FormationGains, dt: float, steps: int,
+                    robots, headings, sense: str = 'controlled'):
+    """Controlled points and headings of one formation of robots at every step.
+
+    The simulator's robots (:class:`triflex_sim.world.RobotModel`) in world coordinates:
+    each agent's law is :func:`~triflex_agents.control.formation_velocity` on the sensed
+    points (the controlled points, or the axle centres with ``sense='axle'``), which by
+    the Lemma of eq. 3flexW is the world form of the law each robot evaluates in its own
+    frame.  A holonomic robot moves with that velocity within its ``max_speed``; a
+    unicycle turns it into its body frame, ``u_b = R(-psi) u``, commands
+    ``(v, omega) = (u_b,x, u_b,y / l)`` (:func:`~triflex_agents.kinematics.unicycle_command`),
+    limited by :func:`~triflex_agents.kinematics.saturate_twist`, and takes the unicycle's
+    Euler step (:func:`~triflex_agents.kinematics.unicycle_step`).
+
+    Parameters
+    ----------
+    initial_positions : array_like, shape (3, 2) or (6,)
+        Controlled points at t = 0 (a holonomic robot's position), m.
+    gains : FormationGains
+        Controller parameters.
+    dt : float
+        Euler step, s.
+    steps : int
+        Number of steps.
+    robots : sequence of 3 RobotModel
+        Each agent's robot.
+    headings : sequence of 3 float
+        Initial headings, rad (used for unicycles).
+    sense : str
+        ``controlled`` or ``axle``.
+
+    Returns
+    -------
+    positions : ndarray, shape (steps + 1, 3, 2)
+        Controlled points at t = k dt, m.
+    headings : ndarray, shape (steps + 1, 3)
+        Headings, rad (0 for holonomic robots).
+    """
+    uni = np.array([r.unicycle for r in robots])
+    ell = np.array([r.lookahead for r in robots])
+    vmax = np.array([r.max_speed for r in robots])
+    wmax = np.array([r.max_turn_rate for r in robots])
+    q = np.array(initial_positions, dtype=float).reshape(3, 2)
+    psi = np.where(uni, np.asarray(headings, dtype=float), 0.0)
+    axle = np.where(uni[:, None], kin.axle_centre(q, psi, ell), q)
+    out, out_psi = np.empty((steps + 1, 3, 2)), np.empty((steps + 1, 3))
+    out[0], out_psi[0] = q, psi
+    for k in range(steps):
+        u = formation_velocity(axle if sense == 'axle' else q, gains)      # world frame
+        q_next = q + dt * kin.saturate_velocity(u, vmax)
+        c, s = np.cos(psi), np.sin(psi)
+        v, omega = kin.unicycle_command(np.stack([c * u[:, 0] + s * u[:, 1],
+                                                  -s * u[:, 0] + c * u[:, 1]], -1), ell)
+        v, omega = kin.saturate_twist(v, omega, vmax, wmax)
+        axle_next, psi_next = kin.unicycle_step(axle, psi, v, omega, dt)
+        psi = np.where(uni, psi_next, 0.0)
+        axle = np.where(uni[:, None], axle_next, q_next)
+        q = np.where(uni[:, None], kin.controlled_point(axle, psi, ell), q_next)
+        out[k + 1], out_psi[k + 1] = q, psi
+    return out, out_psi
 
 
 @dataclass

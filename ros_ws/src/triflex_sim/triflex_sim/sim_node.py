@@ -41,6 +41,14 @@ Topics (relative names): publishes ``agent<i>/range_bearing``
 held agents, rejoins, resends, rejected commands, lost and sent messages; once a
 second and at once when an agent is held or released) and ``/clock``;
 subscribes to ``agent<i>/cmd_vel`` (geometry_msgs/TwistStamped).
+
+Robots (``robot_models``): a holonomic agent's command is ``twist.linear.x, y``
+in its frame; a unicycle's is ``v = twist.linear.x`` and ``omega =
+twist.angular.z`` (its linear.y is not read), its frame is its body frame and
+its ground-truth pose is its controlled point oriented along its heading
+(``orientation`` a rotation about z by the heading; a holonomic robot's is the
+identity).  ``robot_max_speed`` and ``robot_max_turn_rate`` are physics: a
+command above them moves the robot only as fast as they allow.
 """
 
 from __future__ import annotations
@@ -68,12 +76,24 @@ from triflex_agents.runner import run_node
 from triflex_sim.specs import SIM_SPECS
 from triflex_sim.stepping import Stepper
 from triflex_sim.timing import Ring, percentiles
-from triflex_sim.world import LocalFrame, SensorModel, World, WorldError, random_frames
+from triflex_sim.world import (LocalFrame, RobotModel, SensorModel, World, WorldError,
+                               random_frames, random_headings)
 
 __all__ = ['SimulatorNode', 'main']
 
 #: Events after which the diagnostics go out at once (an agent held or released).
 _REPORT_AT_ONCE = frozenset({'timeout', 'rejoin', 'silent', 'speaks'})
+
+
+def _robots(values):
+    """The robots and initial headings (rad) of the parameters."""
+    robots = tuple(RobotModel(kind, ell, vmax, wmax) for kind, ell, vmax, wmax in zip(
+        values['robot_models'], values['robot_lookahead'], values['robot_max_speed'],
+        values['robot_max_turn_rate']))
+    drawn = random_headings(values['heading_seed'])
+    headings = tuple(d if math.isnan(g) else math.radians(g)
+                     for g, d in zip(values['initial_headings_deg'], drawn))
+    return robots, headings
 
 
 def _frames(values):
@@ -108,11 +128,13 @@ class SimulatorNode(CheckedNode):
         super().__init__(node_name, **kwargs)
         values = declare(self, SIM_SPECS)      # every one read-only: the world exists from t = 0
         try:
+            robots, headings = _robots(values)
             self.world = World(
                 values['initial_positions'], _frames(values), values['dt'],
                 SensorModel(values['range_noise_std'],
                             math.radians(values['bearing_noise_std_deg']),
-                            values['range_bias'], values['noise_seed']))
+                            values['range_bias'], values['noise_seed']),
+                robots=robots, headings=headings, sense=values['sensed_point'])
         except WorldError as exc:
             raise StartupError(str(exc)) from None
         self.mode = values['mode']
@@ -145,6 +167,7 @@ class SimulatorNode(CheckedNode):
         self._truth = PoseArray()
         self._truth.header.frame_id = WORLD_FRAME
         self._truth.poses = [Pose() for _ in AGENTS]
+        self._unicycle = [r.unicycle for r in self.world.robots]
         self._clock_msg = ClockMsg()
 
         self._meas_pubs = [self.create_publisher(JointState, range_bearing_topic(i), LINK_QOS)
@@ -176,9 +199,15 @@ class SimulatorNode(CheckedNode):
             self._idle_timer = self.create_timer(values['dt'], self._idle_step, clock=steady,
                                                  autostart=False)
         self._diag_timer = self.create_timer(1.0, self._publish_diagnostics, clock=steady)
-        frames = ', '.join(f'agent{i}: {math.degrees(f.angle):.1f} deg, '
-                           f'tau=({f.translation[0]:.2f}, {f.translation[1]:.2f}) m'
-                           for i, f in zip(AGENTS, self.world.frames))
+        frames = ', '.join(
+            f'agent{i}: unicycle, l={r.lookahead:g} m, body frame at heading '
+            f'{math.degrees(psi):.1f} deg' if r.unicycle else
+            f'agent{i}: {math.degrees(f.angle):.1f} deg, '
+            f'tau=({f.translation[0]:.2f}, {f.translation[1]:.2f}) m'
+            for i, f, r, psi in zip(AGENTS, self.world.frames, self.world.robots,
+                                    self.world.headings))
+        if any(self._unicycle):
+            frames += f'; sensing {values["sensed_point"]} points'
         drop_p, delay = values['drop_probability'], values['delay_steps']
         links = f'; links: drop {drop_p:g}, delay {delay} steps' if (drop_p or delay) else ''
         self.get_logger().info(
@@ -242,6 +271,11 @@ class SimulatorNode(CheckedNode):
         ns_to_stamp(self.stamp_ns, truth.header.stamp)
         for pose, (x, y) in zip(truth.poses, self.world.positions):
             pose.position.x, pose.position.y = float(x), float(y)
+        for k, uni in enumerate(self._unicycle):
+            if uni:             # a rotation about z by the heading
+                half = 0.5 * float(self.world.headings[k])
+                truth.poses[k].orientation.z = math.sin(half)
+                truth.poses[k].orientation.w = math.cos(half)
         self._truth_pub.publish(truth)
 
     def _send(self, agent: int, stamp_ns: int, measurements) -> None:
@@ -351,7 +385,8 @@ class SimulatorNode(CheckedNode):
 
     def _on_command(self, agent: int, msg: TwistStamped) -> None:
         try:
-            u = (msg.twist.linear.x, msg.twist.linear.y)
+            u = (msg.twist.linear.x,
+                 msg.twist.angular.z if self._unicycle[agent - 1] else msg.twist.linear.y)
             if not all(math.isfinite(v) for v in u):
                 self.stepper.rejected['non-finite'] += 1
                 self.get_logger().warning(f'agent{agent}: non-finite command dropped',

@@ -12,7 +12,8 @@ from __future__ import annotations
 import math
 
 from triflex_agents.control import MAX_DISTANCE
-from triflex_agents.specs import AGENT_SPECS, ParamSpec
+from triflex_agents.kinematics import HOLONOMIC, KINEMATICS
+from triflex_agents.specs import AGENT_SPECS, MAX_LIMIT, MAX_LOOKAHEAD, ParamSpec
 
 __all__ = ['SIM_SPECS', 'MONITOR_SPECS', 'NODE_SPECS', 'fixed']
 
@@ -46,6 +47,28 @@ SIM_SPECS = (
     fixed('frame_translation', [0.0, 0.0, 0.0, 0.0, 0.0, 0.0], 'm',
           'Translation tau_i of each agent frame, x1 y1 x2 y2 x3 y3 (frame_mode given)',
           bounds=(-1e6, 1e6), length=6),
+    fixed('robot_models', [HOLONOMIC] * 3, '', 'Robot of agents 1, 2, 3: holonomic (a point, '
+          "p' = u) or unicycle (axle centre and heading; its position is the point "
+          "robot_lookahead ahead of the axle, its frame its body frame; docs/robots.md); "
+          "each must be that agent's kinematics", choices=KINEMATICS, length=3),
+    fixed('robot_lookahead', [0.2] * 3, 'm', 'Unicycles: distance l of the controlled point '
+          "ahead of the axle centre (each must be that agent's lookahead)",
+          bounds=(0.0, MAX_LOOKAHEAD), open_low=True, length=3),
+    fixed('initial_headings_deg', [NAN] * 3, 'deg', 'Unicycles: headings at t = 0 '
+          '(counter-clockwise from the world x axis); nan: drawn uniform in [-180, 180) deg '
+          'from heading_seed', bounds=(-360.0, 360.0), allow_nan=True, length=3),
+    fixed('heading_seed', 1, '', 'Seed of the headings initial_headings_deg leaves nan',
+          bounds=SEED),
+    fixed('sensed_point', 'controlled', '', "What a unicycle's sensor sees of a unicycle "
+          'neighbour: controlled (its controlled point: the law is exact) or axle (its axle '
+          "centre, from the robot's own axle centre: the formation ends within 2 l of the "
+          'target, docs/robots.md)', choices=('controlled', 'axle')),
+    fixed('robot_max_speed', [0.0] * 3, 'm/s', 'Physics: each robot moves at most this fast '
+          '(holonomic |u|, unicycle |v|; a faster command is scaled down, its direction or '
+          'curvature kept); 0 for no limit', bounds=(0.0, MAX_LIMIT), length=3),
+    fixed('robot_max_turn_rate', [0.0] * 3, 'rad/s', 'Physics: each unicycle turns at most '
+          'this fast (|omega|, curvature kept); 0 for no limit', bounds=(0.0, MAX_LIMIT),
+          length=3),
     fixed('range_noise_std', 0.0, 'm', 'Std. dev. of Gaussian range noise', bounds=(0.0, 1e3)),
     fixed('bearing_noise_std_deg', 0.0, 'deg', 'Std. dev. of Gaussian bearing noise',
           bounds=(0.0, 180.0)),
@@ -101,6 +124,9 @@ MONITOR_SPECS = (
           bounds=(1e-12, 180.0)),
     fixed('tolerance_speed', 0.01, 'm/s', 'Convergence band of the speed',
           bounds=(1e-12, 1e4)),
+    fixed('headings', False, '', "Write each robot's heading (from the ground truth's "
+          'orientations) to the CSV as psi1_deg, psi2_deg, psi3_deg and draw it; set it when '
+          'a unicycle is in the run'),
     fixed('hold_time', 2.0, 's', 'How long the errors must stay in band to call it converged',
           bounds=(0.0, 1e6)),
     fixed('max_time', 300.0, 's', 'Simulated time after which the run ends unconverged',

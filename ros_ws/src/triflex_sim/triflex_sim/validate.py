@@ -569,6 +569,11 @@ def cross_problems(pf: ParamFile, launcher: bool = True) -> List[Problem]:
       interval (-180, 180) the law allows and, for ``c > 0`` without range biases
       (Theorem 1: the angle ends at ``theta_deg``), within ``tolerance_angle_deg`` of
       ``theta_deg``;
+    * each agent's ``kinematics`` is the simulator's ``robot_models`` entry for it, and a
+      unicycle agent's ``lookahead`` its ``robot_lookahead`` (docs/robots.md); with a
+      unicycle in the run the monitor's ``headings`` is on; without one, the parameters
+      only unicycles read (``initial_headings_deg``, ``heading_seed``, ``sensed_point``)
+      are not given;
     * with ``launcher`` (a run of ``scripts/run.sh``, the only simulator on its graph):
       ``publish_clock`` true unless no agent checks ``max_future``, ``exit_on_done``
       true, and ``duration`` 0 or at least the monitor's ``max_time``.
@@ -658,6 +663,40 @@ def cross_problems(pf: ParamFile, launcher: bool = True) -> List[Problem]:
                           f'{theta:g} deg{m.where("agent2", "theta_deg")} within '
                           f'tolerance_angle_deg {tol:g} deg: the triangle law (c > 0) ends at '
                           'theta_deg, so the run could never converge', mon))
+
+    if m.ok(sim, 'robot_models', 'robot_lookahead'):
+        models, looks = m.get(sim, 'robot_models'), m.get(sim, 'robot_lookahead')
+        for k, a in enumerate(agents):
+            if not m.ok(a, 'kinematics', 'lookahead'):
+                continue
+            kin, ell = m.get(a, 'kinematics'), float(m.get(a, 'lookahead'))
+            if kin != models[k]:
+                out.append(Problem(
+                    _first_line(m.line(a, 'kinematics'), m.line(sim, 'robot_models')),
+                    f'{a} has kinematics {kin}{m.where(a, "kinematics")} but the simulator\'s '
+                    f'robot_models makes it {models[k]}{m.where(sim, "robot_models")}: the '
+                    'agent would command a robot it is not', a))
+            elif kin == 'unicycle' and ell != float(looks[k]):
+                out.append(Problem(
+                    _first_line(m.line(a, 'lookahead'), m.line(sim, 'robot_lookahead')),
+                    f'{a} has lookahead {ell:g} m{m.where(a, "lookahead")} but the '
+                    f'simulator\'s robot_lookahead for it is {float(looks[k]):g} m'
+                    f'{m.where(sim, "robot_lookahead")}: its turn rate would be for another '
+                    'point', a))
+        if 'unicycle' in models and m.ok(mon, 'headings') and not m.get(mon, 'headings'):
+            out.append(Problem(
+                _first_line(m.line(mon, 'headings'), m.line(sim, 'robot_models')),
+                'a unicycle is in the run (robot_models) but the monitor\'s headings is off'
+                f'{m.where(mon, "headings")}: set headings: true so the CSV and the picture '
+                'show the headings', mon))
+        if 'unicycle' not in models:
+            for name in ('initial_headings_deg', 'heading_seed', 'sensed_point'):
+                v = m.values[sim].get(name)
+                if v is not None:
+                    out.append(Problem(v.line, f'{name} is read only for unicycles, and '
+                                               'robot_models has none'
+                                               f'{m.where(sim, "robot_models")}: make a robot '
+                                               f'a unicycle or delete {name}', sim))
 
     if launcher:
         if m.ok(mon, 'exit_on_done') and not m.get(mon, 'exit_on_done'):

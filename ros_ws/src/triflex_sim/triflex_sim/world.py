@@ -8,6 +8,16 @@ the local x axis.  A velocity command ``u_i`` given in the local frame moves
 the agent at ``R_i^T u_i`` in the world (eq. pdyn1, ``p_i' = u_i`` in world
 terms).  Integration is explicit Euler with a fixed step.
 
+Robots (:class:`RobotModel`, issue "robots, not points"): an agent is a holonomic point (the
+paper's) or a unicycle with a heading; a unicycle's position here is the point it controls,
+``lookahead`` ahead of its axle centre (:mod:`triflex_agents.kinematics`), its frame is its
+body frame (x forward along the heading, y left: ``R_i = R(-psi_i)``, turning with it), its
+command is ``(v, omega)`` and it moves by the unicycle's Euler step.  Each robot's speed
+limits are enforced as physics (a command above them is scaled down, direction or
+curvature kept).  The sensors see the neighbours' controlled points (``sense='controlled'``,
+exact for the law) or their axle centres (``sense='axle'``, what a range/bearing sensor
+on the robot sees: from its own axle centre).
+
 Units: metres, radians, seconds.
 """
 
@@ -20,10 +30,16 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from triflex_agents.control import NEIGHBOURS, rotation, wrap_angle
+from triflex_agents.kinematics import (HOLONOMIC, KINEMATICS, UNICYCLE, saturate_twist_scalar,
+                                       saturate_velocity_scalar)
 
 __all__ = [
     'WorldError', 'LocalFrame', 'SensorModel', 'World', 'LINKS', 'random_frames',
+    'RobotModel', 'SENSED_POINTS', 'random_headings',
 ]
+
+#: What the sensors see of a neighbour: its controlled point (exact) or its axle centre.
+SENSED_POINTS = ('controlled', 'axle')
 
 #: The measured (agent, neighbour) pairs, in the order of ``SensorModel.range_bias``:
 #: agent 1 of 2, agent 2 of 1, agent 2 of 3, agent 3 of 2.
@@ -87,6 +103,58 @@ def random_frames(seed: int, max_translation: float = 50.0) -> Tuple[LocalFrame,
                             tuple(float(x)
                                   for x in rng.uniform(-max_translation, max_translation, 2)))
                  for _ in range(3))
+
+
+@dataclass(frozen=True)
+class RobotModel:
+    """One robot's kinematics and the limits physics puts on it.
+
+    Parameters
+    ----------
+    kind : str
+        ``holonomic`` (``p' = u``) or ``unicycle``.
+    lookahead : float
+        Unicycle: ``l``, m, ``> 0``.
+    max_speed : float
+        ``|u|`` (holonomic) or ``|v|`` (unicycle) at most this, m/s; 0 for no limit.
+    max_turn_rate : float
+        Unicycle: ``|omega|`` at most this, rad/s; 0 for no limit.
+    """
+
+    kind: str = HOLONOMIC
+    lookahead: float = 0.2
+    max_speed: float = 0.0
+    max_turn_rate: float = 0.0
+
+    def __post_init__(self):
+        if self.kind not in KINEMATICS:
+            raise WorldError(f'a robot is one of {", ".join(KINEMATICS)}, got {self.kind!r}')
+        for name in ('lookahead', 'max_speed', 'max_turn_rate'):
+            value = float(getattr(self, name))
+            if not math.isfinite(value) or value < 0.0 or (name == 'lookahead' and value == 0.0):
+                raise WorldError(f'{name} must be finite and '
+                                 f'{"> 0" if name == "lookahead" else ">= 0"}, got {value!r}')
+            object.__setattr__(self, name, value)
+
+    @property
+    def unicycle(self) -> bool:
+        return self.kind == UNICYCLE
+
+    @property
+    def limited(self) -> bool:
+        return self.max_speed > 0.0 or (self.unicycle and self.max_turn_rate > 0.0)
+
+    def limit(self, a: float, b: float) -> Tuple[float, float]:
+        """Return a command ``(ux, uy)`` or ``(v, omega)`` within this robot's limits."""
+        if self.unicycle:
+            return saturate_twist_scalar(a, b, self.max_speed, self.max_turn_rate)
+        return saturate_velocity_scalar(a, b, self.max_speed)
+
+
+def random_headings(seed: int) -> Tuple[float, float, float]:
+    """Three headings uniform in ``[-pi, pi)`` rad from NumPy's generator seeded ``seed``."""
+    rng = np.random.default_rng(seed)
+    return tuple(float(x) for x in rng.uniform(-math.pi, math.pi, 3))
 
 
 @dataclass
@@ -158,10 +226,30 @@ class World:
         Integration step, s, ``> 0``.
     sensors : SensorModel, optional
         Sensor errors; none by default.
+    robots : sequence of 3 RobotModel, optional
+        Each agent's robot; holonomic without limits by default.  A unicycle's
+        ``positions`` are its controlled points, its frame is its body frame (its entry in
+        ``frames`` is not used) and its commands are ``(v, omega)``.
+    headings : sequence of 3 float, optional
+        Initial headings, rad (read for unicycles; 0 by default).
+    sense : str
+        ``controlled`` (the sensors see the neighbours' controlled points) or ``axle``
+        (their axle centres, from the measuring robot's own axle centre).
+
+    Attributes
+    ----------
+    positions : ndarray, shape (3, 2)
+        The controlled points (a holonomic robot's position), m.
+    headings : ndarray, shape (3,)
+        Headings, rad, not wrapped (0 for a holonomic robot).
+    axles : ndarray, shape (3, 2)
+        Axle centres, m (a holonomic robot's position).
     """
 
     def __init__(self, positions, frames: Sequence[LocalFrame], dt: float,
-                 sensors: Optional[SensorModel] = None):
+                 sensors: Optional[SensorModel] = None,
+                 robots: Optional[Sequence[RobotModel]] = None,
+                 headings: Optional[Sequence[float]] = None, sense: str = 'controlled'):
         p = np.array(positions, dtype=float).reshape(-1)
         if p.shape != (6,) or not np.all(np.isfinite(p)):
             raise WorldError('positions must be 6 finite numbers (x1 y1 x2 y2 x3 y3), '
@@ -177,6 +265,35 @@ class World:
         self.step_count = 0
         self._rotations = np.stack([f.matrix for f in self.frames])
         self._cs = [(math.cos(f.angle), math.sin(f.angle)) for f in self.frames]
+        self.robots = tuple(robots) if robots is not None else (RobotModel(),) * 3
+        if len(self.robots) != 3:
+            raise WorldError(f'need 3 robots, got {len(self.robots)}')
+        if sense not in SENSED_POINTS:
+            raise WorldError(f'sense must be one of {", ".join(SENSED_POINTS)}, got {sense!r}')
+        self.sense = sense
+        h = np.zeros(3) if headings is None else np.array(headings, dtype=float).reshape(-1)
+        if h.shape != (3,) or not np.all(np.isfinite(h)):
+            raise WorldError(f'headings must be 3 finite numbers (rad), got {headings!r}')
+        self.headings = np.where([r.unicycle for r in self.robots], h, 0.0)
+        self._unicycles = [k for k, r in enumerate(self.robots) if r.unicycle]
+        #: Plain points without limits: the paper's model, stepped as before.
+        self._plain = not self._unicycles and not any(r.limited for r in self.robots)
+        self.axles = self.positions.copy()
+        for k in self._unicycles:
+            self.axles[k] = self._axle(k)
+
+    def _axle(self, k: int) -> np.ndarray:
+        """The axle centre of unicycle ``k`` (index 0..2) from its controlled point."""
+        ell, psi = self.robots[k].lookahead, float(self.headings[k])
+        q = self.positions[k]
+        return np.array([q[0] - ell * math.cos(psi), q[1] - ell * math.sin(psi)])
+
+    def frame_cs(self, k: int) -> Tuple[float, float]:
+        """``(cos, sin)`` of the rotation from the world to agent ``k``'s (0..2) frame now."""
+        if self.robots[k].unicycle:        # the body frame: R(-psi)
+            psi = float(self.headings[k])
+            return math.cos(psi), -math.sin(psi)
+        return self._cs[k]
 
     def measure(self) -> Dict[int, List[Tuple[int, float, float]]]:
         """Every agent's measurements of its neighbours in its own frame.
@@ -188,10 +305,11 @@ class World:
             neighbours in the order of :data:`NEIGHBOURS`.
         """
         out: Dict[int, List[Tuple[int, float, float]]] = {i: [] for i in NEIGHBOURS}
-        p = self.positions.tolist()
+        p = (self.axles if self.sense == 'axle' else self.positions).tolist()
+        cs = self._cs if self._plain else [self.frame_cs(k) for k in range(3)]
         for link, (i, j) in enumerate(LINKS):
             # R_i (p_j - p_i), in scalars: this runs every step
-            c, s = self._cs[i - 1]
+            c, s = cs[i - 1]
             dx, dy = p[j - 1][0] - p[i - 1][0], p[j - 1][1] - p[i - 1][1]
             x, y = c * dx - s * dy, s * dx + c * dy
             out[i].append((j,) + self.sensors.corrupt(link, math.hypot(x, y), math.atan2(y, x)))
@@ -202,11 +320,43 @@ class World:
         u = np.asarray(local_commands, dtype=float).reshape(3, 2)
         return np.einsum('kji,kj->ki', self._rotations, u)
 
-    def step(self, local_commands) -> np.ndarray:
-        """Advance one Euler step with each agent's local command, m/s.
+    def limited(self, commands) -> List[Tuple[float, float]]:
+        """Each robot's command within its limits (what physics lets it do)."""
+        return [r.limit(float(a), float(b)) for r, (a, b) in zip(
+            self.robots, np.asarray(commands, dtype=float).reshape(3, 2).tolist())]
 
-        Returns the new positions, shape (3, 2).
+    def step(self, local_commands) -> np.ndarray:
+        """Advance one Euler step with each agent's command.
+
+        A holonomic robot's command is its velocity in its frame, m/s; a unicycle's is
+        ``(v, omega)``, m/s and rad/s.  Commands above a robot's limits are scaled down
+        (:meth:`RobotModel.limit`).  Returns the new positions, shape (3, 2).
         """
-        self.positions = self.positions + self.dt * self.world_velocities(local_commands)
+        if self._plain:
+            self.positions = self.positions + self.dt * self.world_velocities(local_commands)
+            self.axles = self.positions
+            self.step_count += 1
+            return self.positions
+        commands = self.limited(local_commands)
+        points = [k for k in range(3) if k not in self._unicycles]
+        new = self.positions.copy()
+        if points:
+            u = np.zeros((3, 2))
+            u[points] = np.array(commands)[points]
+            new[points] = (self.positions + self.dt * self.world_velocities(u))[points]
+        axles = new.copy()
+        for k in self._unicycles:
+            # triflex_agents.kinematics.unicycle_step, in scalars
+            v, omega = commands[k]
+            psi = float(self.headings[k])
+            ax = self.axles[k][0] + (self.dt * v) * math.cos(psi)
+            ay = self.axles[k][1] + (self.dt * v) * math.sin(psi)
+            psi = psi + self.dt * omega
+            self.headings[k] = psi
+            ell = self.robots[k].lookahead
+            axles[k] = (ax, ay)
+            new[k] = (ax + ell * math.cos(psi), ay + ell * math.sin(psi))
+        self.positions = new
+        self.axles = axles
         self.step_count += 1
         return self.positions
