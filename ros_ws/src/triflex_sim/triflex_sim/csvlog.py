@@ -21,10 +21,10 @@ from __future__ import annotations
 
 import errno
 import os
-from typing import List, Optional
+from typing import Dict, List, Optional
 
 __all__ = ['OUTPUT_FAILED', 'RESERVE_BYTES', 'LineFile', 'Reserve', 'write_whole',
-           'numbered_name', 'numbered_index', 'numbered_files']
+           'numbered_name', 'numbered_index', 'numbered_files', 'read_rows']
 
 #: Exit status of a process that stopped because it could not write its output.
 OUTPUT_FAILED = 3
@@ -59,6 +59,17 @@ def numbered_files(folder: str, stem: str, suffix: str = '.csv') -> List[str]:
     found = sorted((numbered_index(name, stem, suffix), name) for name in names
                    if numbered_index(name, stem, suffix) is not None)
     return [os.path.join(folder, name) for _, name in found]
+
+
+def read_rows(path: str) -> List[Dict[str, float]]:
+    """Return the whole rows of a CSV written by :class:`LineFile` with a header, each as
+    ``{column: value}`` (floats), by the header's names: readers do not depend on column
+    positions.  A last line without all its fields (a cut write) is left out."""
+    import csv
+    with open(path, newline='', encoding='utf-8') as fh:
+        reader = csv.reader(fh)
+        header = next(reader, None) or []
+        return [dict(zip(header, map(float, row))) for row in reader if len(row) == len(header)]
 
 
 class LineFile:
