@@ -44,8 +44,9 @@ def markdown(res: Dict) -> str:
              '`scripts/benchmark.sh` regenerates it.', '']
     for m in res.get('merged', []):
         lines[-1:-1] = ['', f'Measured again on {m["date"]} and merged in '
-                        f'(`scripts/benchmark.sh --only {m["only"]} --merge`): the sections '
-                        f'{m["only"]}, each with the baselines of its own run.']
+                        f'(`scripts/benchmark.sh --only {m["only"]} --merge`): `{m["only"]}`, '
+                        'each ratio against the baselines of its own rounds; the rest is the '
+                        'run above.']
     lines += [
              '| measurement | figure | baseline | ratio |', '|---|---|---|---|']
     for key, r in res['pingpong'].items():
