@@ -116,7 +116,7 @@ def test_a_full_tmpfs_ends_the_run_with_whole_rows_and_the_reason(tmp_path):
     # The mount lives as long as the namespace: what run.sh left is copied out (and the
     # device's use noted) before the shell ends.
     script = (f'mount -t tmpfs -o size={TMPFS_BYTES // 1024}k tmpfs {dev} || exit 99\n'
-              f'{RUN_SH} {scenario} --out {dev}/run --timeout 120\n'
+              f'{RUN_SH} {scenario} --out {dev}/run --timeout 120 --no-bag\n'
               'status=$?\n'
               f'df -B1 --output=size,used {dev} | tail -1 > {tmp_path}/df\n'
               f'cp -a {dev}/run {copy}\n'
@@ -165,7 +165,7 @@ def test_a_file_size_limit_ends_the_run_with_whole_rows(tmp_path):
     limit = 64 * 1024
     t0 = time.monotonic()
     proc = subprocess.run(
-        ['bash', '-c', f'ulimit -f {limit // 1024} && exec {RUN_SH} {scenario} '
+        ['bash', '-c', f'ulimit -f {limit // 1024} && exec {RUN_SH} {scenario} --no-bag '
          f'--out {out_dir} --timeout 120'],
         env=script_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
         timeout=170)

@@ -43,8 +43,11 @@ def test_run_script_runs_a_short_scenario_and_stops_everything(tmp_path):
 
     pids = [int(line.split()[0]) for line in (out / 'pids').read_text().splitlines()]
     names = [line.split()[1] for line in (out / 'pids').read_text().splitlines()]
-    assert names == ['simulator', 'agent1', 'agent2', 'agent3', 'monitor']
+    assert names == ['recorder', 'simulator', 'agent1', 'agent2', 'agent3', 'monitor']
     assert not [p for p in pids if alive(p)], 'processes left running'
+    # The default run records its bag beside the CSV (tests/test_bag.py reads one in depth).
+    assert f'bag: {out / "bag"} (' in proc.stdout, proc.stdout
+    assert (out / 'bag' / 'metadata.yaml').is_file() and (out / 'bag' / 'bag.mcap').is_file()
 
     with open(out / 'metrics.csv', newline='') as fh:
         rows = list(csv.reader(fh))

@@ -27,11 +27,15 @@ from typing import Dict, Iterable, List, Mapping, Optional, Sequence, Tuple
 
 from tools import paths
 
-__all__ = ['ROLES', 'GRACE', 'POLL', 'LaunchError', 'node_command', 'write_overrides',
-           'environment', 'stop_processes', 'Graph']
+__all__ = ['ROLES', 'SIM_TIME_KINDS', 'OUTPUT_KINDS', 'GRACE', 'POLL', 'LaunchError',
+           'node_command', 'write_overrides', 'environment', 'stop_processes', 'Graph']
 
 #: The roles of one formation, in start order (node names too).
 ROLES: Tuple[str, ...] = ('simulator', 'agent1', 'agent2', 'agent3', 'monitor')
+#: Kinds of node (:func:`tools.paths.kind`) started on simulated time (``use_sim_time``).
+SIM_TIME_KINDS = {'agent', 'monitor'}
+#: Kinds of node given the run folder as their ``output_dir`` parameter.
+OUTPUT_KINDS = {'monitor', 'recorder'}
 #: Wall seconds a process has between SIGTERM and SIGKILL.
 GRACE = 5.0
 #: Wall seconds between two looks at the processes while a run goes on.
@@ -47,8 +51,9 @@ def node_command(role: str, params_files, output_dir=None) -> List[str]:
     ``params_files`` (one path or a sequence: a later file wins).
 
     The node is named after its role (``-r __node:=<role>``); an agent gets
-    ``agent_id`` from its role and runs on simulated time, the monitor too,
-    writing into ``output_dir`` if given.
+    ``agent_id`` from its role; the kinds in :data:`SIM_TIME_KINDS` (agents, monitor)
+    run on simulated time, those in :data:`OUTPUT_KINDS` (monitor, recorder) write into
+    ``output_dir`` if given.
     """
     kind = paths.kind(role)
     files = [params_files] if isinstance(params_files, (str, os.PathLike)) else params_files
@@ -59,10 +64,10 @@ def node_command(role: str, params_files, output_dir=None) -> List[str]:
         if not role[5:].isdigit():
             raise ValueError(f'an agent role is agent<i>, got {role!r}')
         argv += ['-p', f'agent_id:={int(role[5:])}', '-p', 'use_sim_time:=true']
-    elif kind == 'monitor':
+    elif kind in SIM_TIME_KINDS:
         argv += ['-p', 'use_sim_time:=true']
-        if output_dir is not None:
-            argv += ['-p', f'output_dir:={output_dir}']
+    if kind in OUTPUT_KINDS and output_dir is not None:
+        argv += ['-p', f'output_dir:={output_dir}']
     return argv
 
 
@@ -381,13 +386,17 @@ class Graph:
 
     # -- stopping ----------------------------------------------------------------
 
-    def stop(self, grace: Optional[float] = None) -> Dict[str, Optional[int]]:
-        """Stop every process the graph started (SIGTERM, SIGKILL after
-        ``grace`` wall seconds, default :attr:`grace`) and reap them all; the
-        exit status of each name's latest process."""
-        self._stopped.update(p.pid for p in self._all)
-        stop_processes(self._all, self.grace if grace is None else grace)
-        return {name: p.returncode for name, p in self.procs.items()}
+    def stop(self, grace: Optional[float] = None,
+             names: Optional[Iterable[str]] = None) -> Dict[str, Optional[int]]:
+        """Stop every process the graph started (or only the latest of each of
+        ``names``): SIGTERM, SIGKILL after ``grace`` wall seconds (default
+        :attr:`grace`), and reap them; the exit status of each name's latest
+        process (None: still running)."""
+        procs = self._all if names is None else [self.procs[n] for n in names
+                                                 if n in self.procs]
+        self._stopped.update(p.pid for p in procs)
+        stop_processes(procs, self.grace if grace is None else grace)
+        return {name: p.poll() for name, p in self.procs.items()}
 
     close = stop
 

@@ -30,6 +30,7 @@ EXECUTABLES: Dict[str, Tuple[str, str]] = {
     'simulator': ('triflex_sim', 'simulator'),
     'agent': ('triflex_agents', 'agent'),
     'monitor': ('triflex_sim', 'monitor'),
+    'recorder': ('triflex_sim', 'recorder'),
 }
 
 
@@ -43,7 +44,8 @@ def kind(role: str) -> str:
     """
     k = 'agent' if role.startswith('agent') and role[5:].isdigit() else role
     if k not in EXECUTABLES:
-        raise ValueError(f'no triflex node {role!r}; roles are simulator, agent<i>, monitor')
+        raise ValueError(f'no triflex node {role!r}; roles are agent<i>, '
+                         + ', '.join(k for k in EXECUTABLES if k != 'agent'))
     return k
 
 

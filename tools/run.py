@@ -21,8 +21,9 @@ import shutil
 import signal
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
-from typing import List, Mapping, Optional, Sequence, Tuple
+from typing import Iterable, List, Mapping, Optional, Sequence, Tuple
 
 if __name__ == '__main__' and not __package__:
     # python tools/run.py: import ``tools`` from the repository root rather than this
@@ -33,9 +34,51 @@ from tools import paths  # noqa: E402
 from tools.launch import POLL, ROLES, Graph, LaunchError  # noqa: E402
 from triflex_sim.csvlog import OUTPUT_FAILED, numbered_index  # noqa: E402
 
-__all__ = ['find_scenario', 'scenario_names', 'DOMAIN_IDS', 'DISCOVERY_RANGES',
-           'available_rmw', 'environment_problems', 'run_folder_problem', 'check_inputs',
-           'run', 'main']
+__all__ = ['find_scenario', 'scenario_names', 'DOMAIN_IDS', 'DISCOVERY_RANGES', 'RunRole',
+           'EXTRA_ROLES', 'default_extras', 'available_rmw', 'environment_problems',
+           'run_folder_problem', 'check_inputs', 'run', 'main']
+
+
+@dataclass(frozen=True)
+class RunRole:
+    """A node a run starts besides the five of :data:`tools.launch.ROLES`.
+
+    Attributes
+    ----------
+    name : str
+        The role (a kind of :data:`tools.paths.EXECUTABLES`; the node's name).
+    option : str
+        The command-line switch: ``--no-<option>`` turns a default role off, ``--<option>``
+        turns another on.
+    default : bool
+        Whether a run starts it unless told not to.
+    help : str
+        What the switch does, for ``--help``.
+    first : bool
+        Started (and seen on the graph) before the formation, and stopped after it: a
+        node that must not miss a message (the recorder).
+    """
+
+    name: str
+    option: str
+    default: bool
+    help: str
+    first: bool = False
+
+
+#: The optional nodes of a run, in start order.  Adding one: its executable in
+#: ``tools/paths.EXECUTABLES`` (and ``tools/launch.OUTPUT_KINDS`` / ``SIM_TIME_KINDS`` if it
+#: writes into the run folder or runs on simulated time), then a :class:`RunRole` here;
+#: the switch, its start, early-death check and stop follow.
+EXTRA_ROLES: Tuple[RunRole, ...] = (
+    RunRole('recorder', 'bag', True, 'do not record the run into <run>/bag (rosbag2, MCAP)',
+            first=True),
+)
+
+
+def default_extras() -> List[str]:
+    """The :data:`EXTRA_ROLES` a run starts when not told otherwise."""
+    return [r.name for r in EXTRA_ROLES if r.default]
 
 
 def scenario_names() -> List[str]:
@@ -106,8 +149,8 @@ RECOMMENDED_DOMAIN_IDS = range(0, 102)
 #: Values of ROS_AUTOMATIC_DISCOVERY_RANGE in ROS 2 Jazzy (rcl; empty means the default).
 DISCOVERY_RANGES = ('SUBNET', 'LOCALHOST', 'OFF', 'SYSTEM_DEFAULT')
 #: Files that mark a folder as holding a run already (besides ``metrics*.csv``).
-RUN_FILES = ('summary.json', 'pids', 'scenario.yaml', 'formation.png', 'ros_log') + tuple(
-    f'{role}.log' for role in ROLES)
+RUN_FILES = ('summary.json', 'pids', 'scenario.yaml', 'formation.png', 'ros_log', 'bag') + tuple(
+    f'{role}.log' for role in ROLES + tuple(r.name for r in EXTRA_ROLES))
 
 
 def available_rmw(env: Optional[Mapping[str, str]] = None) -> Optional[List[str]]:
@@ -265,7 +308,8 @@ def check_inputs(scenario: str, timeout: float, out=None):
     return 2 if errors or problems else found
 
 
-def run(scenario: str = 'fig4_triangle', timeout: float = 900.0, out=None) -> int:
+def run(scenario: str = 'fig4_triangle', timeout: float = 900.0, out=None,
+        extras: Optional[Iterable[str]] = None) -> int:
     """Run a scenario as ``scripts/run.sh`` does; the exit status.
 
     Before anything starts, every input is checked (:func:`check_inputs`): the
@@ -276,7 +320,10 @@ def run(scenario: str = 'fig4_triangle', timeout: float = 900.0, out=None) -> in
     else a free one) in the run folder ``out`` (default, always a new one:
     ``runs/<name>-<time>-<pid>``; a given one must not hold a run already),
     streams the monitor's log until it ends, stops every node, prints the
-    summary and draws ``formation.png``.
+    summary and draws ``formation.png``.  ``extras`` are the :data:`EXTRA_ROLES` to
+    start as well (default :func:`default_extras`: the recorder, whose bag is
+    ``<run>/bag``); a ``first`` one is started and seen on the graph before the five
+    nodes, and stopped after them.
 
     Returns
     -------
@@ -304,6 +351,8 @@ def run(scenario: str = 'fig4_triangle', timeout: float = 900.0, out=None) -> in
         _say(f'[triflex] error: cannot make the run folder {run_dir}: {exc}', err=True)
         return 2
 
+    extras = [r for r in EXTRA_ROLES if r.name in set(
+        default_extras() if extras is None else extras)]
     graph = Graph(run_dir / 'scenario.yaml', run_dir, out=run_dir, domain_id=domain,
                   ros_log_dir=run_dir / 'ros_log', pids_file=run_dir / 'pids')
     follow = _Follow(graph.log_path('monitor', 1), sys.stdout.buffer)
@@ -320,10 +369,15 @@ def run(scenario: str = 'fig4_triangle', timeout: float = 900.0, out=None) -> in
         _say(f'[triflex] run folder {run_dir}')
         t0 = time.monotonic()
         try:
-            for role in ROLES:
+            first = [r.name for r in extras if r.first]
+            for role in first:
+                graph.start(role)
+            if first:
+                graph.wait_for_discovery(60.0, roles=first)
+            for role in ROLES + tuple(r.name for r in extras if not r.first):
                 if not interrupted:
                     graph.start(role)
-        except LaunchError as exc:
+        except (LaunchError, TimeoutError) as exc:
             _say(f'[triflex] error: {exc}', err=True)
             return 1
         monitor = graph.procs.get('monitor')
@@ -348,12 +402,16 @@ def run(scenario: str = 'fig4_triangle', timeout: float = 900.0, out=None) -> in
             _say('[triflex] interrupted: stopping every node', err=True)
         wall = time.monotonic() - t0
         own = monitor.poll()            # the monitor's own exit status, before the stop
-        graph.stop()
+        last = {r.name for r in extras if r.first}
+        graph.stop(names=[n for n in graph.procs if n not in last])
+        graph.stop()                    # the recorder last: it has all the others sent
         follow.pump()
         summary = graph.summary()
         failure = None if interrupted else _monitor_failure(graph, own, summary)
         if summary is not None:
             _print_summary(summary, wall)
+        if 'recorder' in graph.procs:
+            _print_bag(run_dir, graph)
             if not interrupted and failure is None:
                 png = run_dir / 'formation.png'
                 try:
@@ -374,6 +432,24 @@ def run(scenario: str = 'fig4_triangle', timeout: float = 900.0, out=None) -> in
         for s, h in handlers.items():
             signal.signal(s, h)
     return 130 if interrupted else status
+
+
+def _print_bag(run_dir: Path, graph: Graph) -> None:
+    """The bag's line of the summary: where, how many messages on how many topics, size."""
+    from triflex_sim.bag import bag_info, is_bag
+    path = run_dir / 'bag'
+    if not is_bag(path):
+        _say(f'[triflex] warning: no bag was written (log: {graph.log_path("recorder")})',
+             err=True)
+        return
+    try:
+        info = bag_info(path)
+    except (OSError, KeyError, ValueError) as exc:
+        _say(f'[triflex] warning: the bag {path} cannot be read ({exc})', err=True)
+        return
+    _say(f"  bag: {path} ({info['messages']} messages on {len(info['topics'])} topics, "
+         f"{info['bytes'] / 2**20:.1f} MiB, rosbag2 v{info['version']} {info['storage']}; "
+         f'scripts/replay.sh {path} plays it)')
 
 
 def _monitor_failure(graph: Graph, status: Optional[int], summary: Optional[dict]
@@ -435,8 +511,13 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                    help='wall seconds to wait for the summary (default 900)')
     r.add_argument('--out', help='a new run folder, not one holding a run '
                    '(default: a fresh runs/<scenario>-<time>-<pid>)')
+    for role in EXTRA_ROLES:
+        r.add_argument(f'--no-{role.option}' if role.default else f'--{role.option}',
+                       dest=role.name, action='store_false' if role.default else 'store_true',
+                       default=role.default, help=role.help)
     args = r.parse_args(argv)
-    return run(args.scenario, args.timeout, args.out)
+    return run(args.scenario, args.timeout, args.out,
+               [role.name for role in EXTRA_ROLES if getattr(args, role.name)])
 
 
 if __name__ == '__main__':

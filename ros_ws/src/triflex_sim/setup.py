@@ -25,6 +25,7 @@ setup(
         'console_scripts': [
             'simulator = triflex_sim.sim_node:main',
             'monitor = triflex_sim.monitor_node:main',
+            'recorder = triflex_sim.recorder_node:main',
         ],
     },
 )

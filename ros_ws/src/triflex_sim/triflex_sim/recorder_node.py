@@ -1,0 +1,211 @@
+"""The recorder: every topic of the formation, unchanged, into a rosbag2 bag (MCAP storage).
+
+At start it subscribes to the formation's topics (:data:`triflex_agents.interface.
+TOPIC_TYPES`, in this node's namespace, and ``/clock``), so that a recorder started before
+the simulator has the run from its first step; then every ``discovery_period`` it looks at the
+graph (``get_topic_names_and_types``) and subscribes to any other topic that appears in its
+namespace, or ``/rosout``, as ``ros2 bag record`` does for new topics.  Subscriptions take the
+serialized messages (``raw=True``): what goes into the bag is what came off the wire.  The
+subscription QoS follows the publishers' offers (reliable when every publisher is, as rosbag2
+adapts it) with a deep queue (``depth``), so a busy moment does not lose messages.
+
+Each message is written with its receive time (ns since the epoch, wall clock): the rmw's
+``received_timestamp`` with rclpy's SingleThreadedExecutor (``TRIFLEX_EXECUTOR=single``), the
+clock read in the callback with the EventsExecutor (the default; rclpy Jazzy's EventsExecutor
+fails on callbacks that take the message info).  The bag is
+``<output_dir>/bag`` (``bag-1``... if that exists); the writing is :mod:`triflex_sim.bag`'s.
+
+The bag is closed (the MCAP summary and ``metadata.yaml`` written) when the node is destroyed:
+on SIGINT or SIGTERM, once the messages already received have been written (``drain_time``,
+:func:`main`).  A bag folder that cannot be created is refused at start-up (exit status 2).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+from typing import Dict
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from triflex_agents.interface import CLOCK, TOPIC_TYPES
+from triflex_agents.params import CheckedNode, StartupError, declare
+from triflex_agents.runner import EXECUTOR_ENV
+from triflex_sim.bag import BagWriter, bag_folder, qos_profile
+from triflex_sim.recorder_specs import RECORDER_SPECS
+
+__all__ = ['RecorderNode', 'main']
+
+#: Topics outside the namespace that are recorded too.
+GLOBAL_TOPICS = (CLOCK, '/rosout')
+
+
+def _ns(duration) -> int:
+    return int(duration.nanoseconds)
+
+
+def _profile(q) -> dict:
+    """A publisher's offered QoS (rclpy QoSProfile) as :func:`triflex_sim.bag.qos_profile`."""
+    return qos_profile(int(q.history), q.depth, int(q.reliability), int(q.durability),
+                       _ns(q.deadline), _ns(q.lifespan), int(q.liveliness),
+                       _ns(q.liveliness_lease_duration), q.avoid_ros_namespace_conventions)
+
+
+class RecorderNode(CheckedNode):
+    """The recorder; see the module docstring.
+
+    Attributes
+    ----------
+    bag : triflex_sim.bag.BagWriter
+        The bag being written.
+    received : dict
+        Messages received per topic (written or, for a topic whose type is unknown, not).
+    """
+
+    def __init__(self, node_name: str = 'recorder', **kwargs):
+        super().__init__(node_name, **kwargs)
+        v = declare(self, RECORDER_SPECS)
+        self.params = v
+        folder = v['output_dir'] or os.getcwd()
+        path = next(bag_folder(folder, n) for n in range(10000)
+                    if not os.path.lexists(bag_folder(folder, n)))
+        try:
+            self.bag = BagWriter(path)
+        except Exception as exc:
+            raise StartupError(f'cannot create the bag {path}: {exc}') from None
+        self.received: Dict[str, int] = {}
+        self._subs = {}
+        self._with_info = os.environ.get(EXECUTOR_ENV, 'events') == 'single'
+        ns = self.get_namespace().rstrip('/')
+        self._prefix = ns + '/'
+        for name, msgtype in TOPIC_TYPES.items():
+            self._subscribe(name if name.startswith('/') else f'{ns}/{name}', msgtype)
+        self._discover()
+        self._timer = self.create_timer(v['discovery_period'], self._discover)
+        self.get_logger().info(f'recording to {path}')
+
+    def _in_scope(self, topic: str) -> bool:
+        return topic.startswith(self._prefix) or topic in GLOBAL_TOPICS
+
+    def _qos(self, topic: str) -> QoSProfile:
+        """The subscription's QoS: reliable unless a publisher offers best effort, transient
+        local when every publisher offers it, volatile otherwise; ``depth`` deep."""
+        offers = self.get_publishers_info_by_topic(topic)
+        reliable = all(o.qos_profile.reliability != ReliabilityPolicy.BEST_EFFORT
+                       for o in offers)
+        latched = bool(offers) and all(
+            o.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for o in offers)
+        return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=self.params['depth'],
+                          reliability=(ReliabilityPolicy.RELIABLE if reliable
+                                       else ReliabilityPolicy.BEST_EFFORT),
+                          durability=(DurabilityPolicy.TRANSIENT_LOCAL if latched
+                                      else DurabilityPolicy.VOLATILE))
+
+    def _subscribe(self, topic: str, msgtype: str) -> None:
+        from rosidl_runtime_py.utilities import get_message
+        try:
+            cls = get_message(msgtype)
+        except (AttributeError, ModuleNotFoundError, ValueError) as exc:
+            self.get_logger().warning(f'not recording {topic}: type {msgtype} unknown here '
+                                      f'({exc})')
+            self._subs[topic] = None
+            return
+        self.received[topic] = 0
+        if self._with_info:
+            def callback(data, info, topic=topic, msgtype=msgtype):
+                self._write(topic, msgtype, info['received_timestamp'], data)
+        else:
+            def callback(data, topic=topic, msgtype=msgtype):
+                self._write(topic, msgtype, time.time_ns(), data)
+        self._subs[topic] = self.create_subscription(cls, topic, callback, self._qos(topic),
+                                                     raw=True)
+
+    def _write(self, topic: str, msgtype: str, t_ns: int, data: bytes) -> None:
+        try:
+            self.received[topic] += 1
+            if not self.bag.write(topic, msgtype, t_ns, data) and self.received[topic] == 1:
+                self.get_logger().warning(f'not recording {topic}: {self.bag.skipped[topic]}')
+        except Exception as exc:  # never raise out of a callback
+            self.get_logger().error(f'message on {topic} not recorded: {exc!r}',
+                                    throttle_duration_sec=5.0)
+
+    def _discover(self) -> None:
+        try:
+            for topic, types in self.get_topic_names_and_types():
+                if not self._in_scope(topic):
+                    continue
+                if topic not in self._subs and len(types) == 1:
+                    self._subscribe(topic, types[0])
+                if self._subs.get(topic) is not None:
+                    infos = self.get_publishers_info_by_topic(topic)
+                    self.bag.offer(topic, {bytes(i.endpoint_gid): _profile(i.qos_profile)
+                                           for i in infos},
+                                   str(infos[0].topic_type_hash) if infos else '')
+        except Exception as exc:  # never raise out of a timer
+            self.get_logger().error(f'topic discovery failed: {exc!r}', throttle_duration_sec=5.0)
+
+    def destroy_node(self):
+        self._discover()
+        try:
+            info = self.bag.close()
+        except Exception as exc:    # a full or read-only device: say so, end as a node does
+            self.get_logger().error(f'could not write the bag {self.bag.path}: {exc}')
+        else:
+            self.get_logger().info(
+                f"bag {self.bag.path}: {info['messages']} messages on {len(info['topics'])} "
+                f"topics, {info['bytes'] / 1024:.0f} KiB")
+        return super().destroy_node()
+
+
+def main(args=None):
+    """Run the recorder until SIGINT or SIGTERM, then drain and close the bag.
+
+    After the signal it goes on taking messages until none has come for ``drain_time``
+    (at most 10 s), so what the DDS queues hold at that moment is in the bag too; then the
+    node is destroyed, which closes the bag.  Exit status 2 when refused at start-up.
+    """
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    from triflex_agents.control import ParameterError
+    from triflex_agents.runner import make_executor
+
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = []
+    previous = {s: signal.signal(s, lambda signum, _f: stop.append(signum))
+                for s in (signal.SIGINT, signal.SIGTERM)}
+    node = executor = None
+    try:
+        try:
+            node = RecorderNode()
+        except (StartupError, ParameterError) as exc:
+            rclpy.logging.get_logger('triflex').fatal(f'cannot start: {exc}')
+            return 2
+        executor = make_executor()
+        executor.add_node(node)
+        while not stop and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+        drain = node.params['drain_time']
+        deadline = time.monotonic() + 10.0
+        quiet_since, seen = time.monotonic(), sum(node.received.values())
+        while rclpy.ok() and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=min(0.05, drain) or 0.01)
+            now, total = time.monotonic(), sum(node.received.values())
+            if total != seen:
+                quiet_since, seen = now, total
+            elif now - quiet_since >= drain:
+                break
+    finally:
+        if executor is not None:
+            executor.shutdown(timeout_sec=1.0)
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+        for s, h in previous.items():
+            signal.signal(s, h)
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

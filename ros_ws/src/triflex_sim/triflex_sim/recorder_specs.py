@@ -1,0 +1,24 @@
+"""Parameter specs of the recorder, as plain data (no ROS); see :mod:`triflex_sim.specs`.
+
+Kept apart from :data:`triflex_sim.specs.NODE_SPECS`: the recorder is not a node of the
+formation's scenario (a scenario's sections do not set it), and ``scripts/run.sh`` starts it
+with ``output_dir`` only.
+"""
+
+from __future__ import annotations
+
+from triflex_sim.specs import fixed
+
+__all__ = ['RECORDER_SPECS']
+
+RECORDER_SPECS = (
+    fixed('output_dir', '', '', 'Folder of the bag: <output_dir>/bag (bag-1... if it exists); '
+          'empty: the working directory'),
+    fixed('discovery_period', 0.2, 's', 'Wall time between two looks for new topics',
+          bounds=(0.01, 60.0)),
+    fixed('depth', 10000, 'messages', 'Queue depth of each subscription: messages that may '
+          'wait to be written while the recorder is short of CPU', bounds=(1, 1000000)),
+    fixed('drain_time', 0.3, 's', 'On SIGINT or SIGTERM: the bag is closed once no message '
+          'has come for this long (wall time), at most 10 s after the signal',
+          bounds=(0.0, 10.0)),
+)
