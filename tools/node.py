@@ -117,10 +117,16 @@ def _die_with_parent() -> None:          # in the child, before exec
         pass
 
 
-def run_node(role: str, scenario: str = 'fig4_triangle', out=None) -> int:
+def run_node(role: str, scenario: str = 'fig4_triangle', out=None, remaps=()) -> int:
     """Check the inputs, say what ``role`` joins and run it in the foreground;
     the exit status (see the module's text: the node's own, 2 refused, 130
-    interrupted)."""
+    interrupted).  ``remaps`` are ROS remapping rules ``FROM:=TO`` given to the node
+    (``--remap agent2/cmd_vel:=/cmd_vel`` drives a robot base: docs/robots.md)."""
+    bad = [r for r in remaps if ':=' not in r or r.startswith(':=') or r.endswith(':=')]
+    if bad:
+        run._say(f'[triflex] error: --remap takes FROM:=TO (a ROS remapping), got {bad[0]!r}',
+                 err=True)
+        return 2
     if out is not None and role != 'monitor':
         run._say(f'[triflex] error: --out is the monitor\'s folder; {role} writes no run',
                  err=True)
@@ -163,6 +169,8 @@ def run_node(role: str, scenario: str = 'fig4_triangle', out=None) -> int:
         env.setdefault('ROS_LOG_DIR', str(run_dir / 'ros_log'))
         yaml = run_dir / 'scenario.yaml'
     argv = launch.node_command(role, yaml, run_dir)
+    for rule in remaps:
+        argv += ['-r', rule]
     run._say(f'[triflex] {role}: scenario {name} ({yaml})')
     for line in joined(role, env) + secure:
         run._say(line)
@@ -215,6 +223,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('rest', nargs='*', metavar='[INDEX] [SCENARIO]',
                         help='the agent number (after "agent"), then the scenario')
     parser.add_argument('--out', help="the monitor's run folder (new or empty)")
+    parser.add_argument('--remap', action='append', default=[], metavar='FROM:=TO',
+                        help='a ROS remapping for the node, e.g. agent2/cmd_vel:=/cmd_vel '
+                             '(repeatable; docs/robots.md)')
     parser.add_argument('--network', choices=NETWORKS,
                         help='set by scripts/node.sh before the environment (shown here only)')
     parser.add_argument('--peers', help='set by scripts/node.sh (ROS_STATIC_PEERS)')
@@ -231,7 +242,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         role = role_name(args.role, index)
     except ValueError as exc:
         parser.error(str(exc))
-    return run_node(role, rest[0] if rest else 'fig4_triangle', args.out)
+    return run_node(role, rest[0] if rest else 'fig4_triangle', args.out, args.remap)
 
 
 if __name__ == '__main__':
