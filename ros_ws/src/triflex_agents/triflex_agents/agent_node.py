@@ -199,7 +199,7 @@ class AgentNode(CheckedNode):
             self._drop('error', repr(exc))
 
     def _command(self, ux: float, uy: float):
-        """The law's velocity ``u`` (this frame, m/s) as the robot's command, within limits.
+        """Return the law's velocity ``u`` (this frame, m/s) as the robot's command, limited.
 
         Holonomic: ``u`` scaled to ``max_speed`` if longer; unicycle: ``(v, omega)`` (m/s,
         rad/s) scaled by one factor to ``max_speed`` and ``max_turn_rate``.

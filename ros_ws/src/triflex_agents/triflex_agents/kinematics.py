@@ -61,7 +61,7 @@ def heading_vector(psi):
 
 
 def controlled_point(axle, psi, lookahead):
-    """The point ``q = a + l [cos psi, sin psi]`` a unicycle controls, m.
+    """Return the point ``q = a + l [cos psi, sin psi]`` a unicycle controls, m.
 
     Parameters
     ----------
@@ -77,7 +77,7 @@ def controlled_point(axle, psi, lookahead):
 
 
 def axle_centre(point, psi, lookahead):
-    """The axle centre ``a = q - l [cos psi, sin psi]`` of a controlled point ``q``, m."""
+    """Return the axle centre ``a = q - l [cos psi, sin psi]`` of a controlled point, m."""
     return (np.asarray(point, float)
             - np.asarray(lookahead, float)[..., None] * heading_vector(psi))
 
@@ -265,7 +265,7 @@ def axle_sensing_link_offset(psi_i, psi_j, lookahead):
 
 
 def axle_sensing_bound(lookahead: float, d1: float, d2: float) -> AxleSensingBound:
-    """The end-state bound of a formation whose robots sense axle centres (``docs/robots.md``).
+    """Return the end-state bound of a formation sensing axle centres (``docs/robots.md``).
 
     Every robot's law then sees the axle centres' links, so where the motion stops
     (``u = 0`` for all three: the same equilibrium conditions as the points') the *axle

@@ -69,7 +69,7 @@ def simulate(initial_positions, gains: FormationGains, dt: float, steps: int,
 
 def simulate_robots(initial_positions, gains: FormationGains, dt: float, steps: int,
                     robots, headings, sense: str = 'controlled'):
-    """Controlled points and headings of one formation of robots at every step.
+    """Return the controlled points and headings of one formation of robots at every step.
 
     The simulator's robots (:class:`triflex_sim.world.RobotModel`) in world coordinates:
     each agent's law is :func:`~triflex_agents.control.formation_velocity` on the sensed

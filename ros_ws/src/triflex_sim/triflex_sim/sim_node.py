@@ -86,7 +86,7 @@ _REPORT_AT_ONCE = frozenset({'timeout', 'rejoin', 'silent', 'speaks'})
 
 
 def _robots(values):
-    """The robots and initial headings (rad) of the parameters."""
+    """Return the robots and initial headings (rad) of the parameters."""
     robots = tuple(RobotModel(kind, ell, vmax, wmax) for kind, ell, vmax, wmax in zip(
         values['robot_models'], values['robot_lookahead'], values['robot_max_speed'],
         values['robot_max_turn_rate']))

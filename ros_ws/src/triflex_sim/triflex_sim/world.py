@@ -283,7 +283,7 @@ class World:
             self.axles[k] = self._axle(k)
 
     def _axle(self, k: int) -> np.ndarray:
-        """The axle centre of unicycle ``k`` (index 0..2) from its controlled point."""
+        """Return the axle centre of unicycle ``k`` (index 0..2) from its controlled point."""
         ell, psi = self.robots[k].lookahead, float(self.headings[k])
         q = self.positions[k]
         return np.array([q[0] - ell * math.cos(psi), q[1] - ell * math.sin(psi)])
