@@ -1,0 +1,152 @@
+"""Helpers of tests/test_secure.py, run inside a namespace host.
+
+``python tests/secure_peer.py peer SECONDS PUBLISH [EXPECT,...]`` is a ROS
+node (``stranger`` or ``member``, from ``PEER_NAME``) on this process's
+environment (its Fast DDS profile decides how it tries to join).  For SECONDS
+wall seconds (sooner once it saw every topic of EXPECT) it subscribes to
+``agent1/range_bearing`` and, if PUBLISH is 1, sends every 20 ms a
+``cmd_vel`` of 5 m/s to each of the three agents; it prints (JSON) the topics
+and the nodes it saw, the measurements it received and the commands it sent.
+
+``python tests/secure_peer.py handshake ADDRESS PORT [HOSTDIR]`` makes one TLS
+handshake with the hub at ADDRESS:PORT with Python's own ssl module, with the
+key and certificate of HOSTDIR (none if omitted), trusting no one (the server
+is not verified: a stranger need not know the CA); prints (JSON) whether the
+server took it and what it said.
+
+``python tests/secure_peer.py sniff SECONDS ADDRESS,...`` counts, with a packet
+socket in this namespace (root), the IPv4 frames between two of the given
+addresses that arrive on any interface: TCP and UDP frames, and those that
+carry a formation topic name in plain text (``range_bearing``, ``cmd_vel``,
+``ground_truth``, ``rt/agent``); prints them (JSON) after SECONDS, or at
+SIGINT.
+"""
+
+import json
+import socket
+import ssl
+import struct
+import sys
+import time
+
+ETH_P_ALL, ETH_P_IP = 0x0003, 0x0800
+PACKET_OUTGOING = 4
+PLAIN = (b'range_bearing', b'cmd_vel', b'ground_truth', b'rt/agent')
+
+
+def peer(seconds, publish, expect=()):
+    """See the module's text."""
+    import os
+    import rclpy
+    from geometry_msgs.msg import TwistStamped
+    from sensor_msgs.msg import JointState
+
+    rclpy.init(args=[])
+    node = rclpy.create_node(os.environ.get('PEER_NAME', 'stranger'), enable_rosout=False,
+                             start_parameter_services=False)
+    got = []
+    node.create_subscription(JointState, 'agent1/range_bearing', got.append, 10)
+    sent = [0]
+    if publish:
+        pubs = [node.create_publisher(TwistStamped, f'agent{i}/cmd_vel', 10) for i in (1, 2, 3)]
+
+        def push():
+            for i, pub in enumerate(pubs, start=1):
+                msg = TwistStamped()
+                msg.header.frame_id = f'agent{i}'
+                msg.header.stamp = node.get_clock().now().to_msg()
+                msg.twist.linear.x = 5.0
+                pub.publish(msg)
+                sent[0] += 1
+        node.create_timer(0.02, push)
+    mine = {'/parameter_events', '/rosout', '/agent1/range_bearing',
+            '/agent1/cmd_vel', '/agent2/cmd_vel', '/agent3/cmd_vel'}
+    topics, nodes = set(), set()
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        rclpy.spin_once(node, timeout_sec=0.05)
+        for name, _types in node.get_topic_names_and_types():
+            topics.add(name)
+        nodes.update(n for n, _ in node.get_node_names_and_namespaces())
+        if expect and set(expect) <= topics and got:
+            break
+    nodes.discard(node.get_name())
+    out = {'topics': sorted(topics), 'foreign': sorted(topics - mine), 'nodes': sorted(nodes),
+           'received': len(got), 'sent': sent[0],
+           'range_bearing_publishers': node.count_publishers('agent1/range_bearing'),
+           'cmd_vel_subscribers': node.count_subscribers('agent1/cmd_vel')}
+    node.destroy_node()
+    rclpy.try_shutdown()
+    return out
+
+
+def handshake(address, port, hostdir=None):
+    """See the module's text."""
+    ctx = ssl.SSLContext(ssl.PROTOCOL_TLS_CLIENT)
+    ctx.check_hostname = False
+    ctx.verify_mode = ssl.CERT_NONE
+    if hostdir:
+        ctx.load_cert_chain(f'{hostdir}/cert.pem', f'{hostdir}/key.pem')
+    try:
+        with socket.create_connection((address, int(port)), timeout=5) as raw:
+            with ctx.wrap_socket(raw) as tls:
+                # TLS 1.3: the server judges the client certificate after the
+                # client's Finished; its verdict arrives with the first read
+                tls.settimeout(1.0)
+                try:
+                    data = tls.recv(1)
+                    said = 'closed' if data == b'' else 'data'
+                except socket.timeout:
+                    said = 'open'
+                return {'accepted': said != 'closed', 'said': said, 'version': tls.version()}
+    except (ssl.SSLError, OSError) as exc:
+        return {'accepted': False, 'said': f'{type(exc).__name__}: {exc}'}
+
+
+def sniff(seconds, addresses):
+    """See the module's text."""
+    wanted = {socket.inet_aton(a) for a in addresses}
+    sock = socket.socket(socket.AF_PACKET, socket.SOCK_RAW, socket.htons(ETH_P_ALL))
+    sock.settimeout(0.1)
+    counts = {'tcp': 0, 'udp': 0, 'plain': 0, 'bytes': 0, 'samples': []}
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        try:
+            frame, (_ifname, _proto, pkttype, *_rest) = sock.recvfrom(65536)
+        except socket.timeout:
+            continue
+        except KeyboardInterrupt:           # SIGINT: the end, sooner
+            break
+        if pkttype == PACKET_OUTGOING or len(frame) < 34:
+            continue                        # each frame once: where it arrives
+        if struct.unpack_from('!H', frame, 12)[0] != ETH_P_IP:
+            continue
+        ip = frame[14:]
+        if ip[12:16] not in wanted or ip[16:20] not in wanted:
+            continue
+        counts['bytes'] += len(ip)
+        if ip[9] == 6:
+            counts['tcp'] += 1
+        elif ip[9] == 17:
+            counts['udp'] += 1
+        if any(p in ip for p in PLAIN):
+            counts['plain'] += 1
+            if len(counts['samples']) < 3:
+                counts['samples'].append(ip[:120].hex())
+    sock.close()
+    return counts
+
+
+if __name__ == '__main__':
+    mode, args = (sys.argv[1], sys.argv[2:]) if len(sys.argv) > 1 else ('', [])
+    if mode == 'peer' and len(args) in (2, 3):
+        expect = args[2].split(',') if len(args) == 3 and args[2] else ()
+        result = peer(float(args[0]), args[1] == '1', expect)
+    elif mode == 'handshake' and len(args) in (2, 3):
+        result = handshake(*args)
+    elif mode == 'sniff' and len(args) == 2:
+        result = sniff(float(args[0]), args[1].split(','))
+    else:
+        sys.exit('usage: python tests/secure_peer.py peer SECONDS 0|1 [EXPECT,...] | '
+                 'handshake ADDRESS PORT [HOSTDIR] | sniff SECONDS ADDRESS,...')
+    print(json.dumps(result), flush=True)

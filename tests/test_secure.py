@@ -1,0 +1,203 @@
+"""A secure formation: Fast DDS TCPv4 with mutual TLS only (docs/security.md).
+
+The certificates are made by :mod:`tools.certs` (``scripts/certs.sh``): one CA
+per formation, one key and certificate per host.  Across the namespace hosts
+of :mod:`netns` (root only; skipped elsewhere, with the reason), each node is
+started as a user starts it, ``scripts/node.sh ROLE SCENARIO --network secure
+--certs HOSTDIR`` (the simulator is the hub and listens, the others add
+``--hub ADDRESS``), while strangers on another host try to join the same
+domain through the hub: with no certificate, a self-signed one, one from
+another CA (each trusting the formation's CA, the best case for them), and
+plain TCP without TLS.  They publish ``cmd_vel`` to the three agents all the
+while.  The run is lockstep, so a command of theirs that reached the simulator
+would change the trajectory: the CSV must be the one-machine run's.
+"""
+
+import json
+import pathlib
+import re
+import signal
+import subprocess
+import sys
+import time
+import xml.dom.minidom
+
+import pytest
+
+import netns
+from test_hosts import NAMES, ROLES, SAMPLES, base_env, one_machine, scenario  # noqa: F401
+from tools import certs
+from tools.launch import Graph, environment
+
+REASON = netns.available()
+pytestmark = pytest.mark.timeout(120)
+hosts_needed = pytest.mark.skipif(REASON is not None, reason=str(REASON))
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+NODE_SH = str(ROOT / 'scripts' / 'node.sh')
+PEER = str(ROOT / 'tests' / 'secure_peer.py')
+STRANGERS = ('none', 'self', 'other', 'plain')
+
+
+@pytest.fixture(scope='module')
+def pki(tmp_path_factory):
+    """The formation's CA and host folders (host1..host5, member), and the
+    strangers' folders (each with the formation's CA certificate as trusted)."""
+    top = tmp_path_factory.mktemp('pki')
+    ca = top / 'formation'
+    certs.make_ca(ca)
+    for name in [f'host{n}' for n in range(1, 6)] + ['member']:
+        certs.make_host(ca, name)
+    other = top / 'other'
+    certs.make_ca(other, 'another CA')
+    certs.make_host(other, 'intruder')
+    (other / 'intruder' / certs.CA_CERT).write_bytes((ca / certs.CA_CERT).read_bytes())
+    selfie = certs.self_signed(top / 'selfie')
+    (selfie / certs.CA_CERT).write_bytes((ca / certs.CA_CERT).read_bytes())
+    return {'ca': ca, 'other': other / 'intruder', 'self': selfie}
+
+
+def test_certificates_are_checked_before_a_node_may_use_them(pki):
+    ca = pki['ca']
+    assert certs.check_host(ca / 'host1') == []
+    assert any('not signed by' in p for p in certs.check_host(pki['other']))
+    assert any('not signed by' in p for p in certs.check_host(pki['self']))
+    assert 'has no' in certs.check_host(ca)[0]        # the CA folder is no host folder
+    with pytest.raises(FileExistsError):
+        certs.make_ca(ca)
+    # a key that is not the certificate's, and a key readable by others
+    mixed = ca.parent / 'mixed'
+    mixed.mkdir()
+    for name, src in ((certs.KEY, ca / 'host2'), (certs.CERT, ca / 'host1'),
+                      (certs.CA_CERT, ca)):
+        (mixed / name).write_bytes((src / name).read_bytes())
+    (mixed / certs.KEY).chmod(0o644)
+    problems = certs.check_host(mixed)
+    assert any('is not the key of' in p for p in problems), problems
+    assert any('readable by others' in p for p in problems), problems
+    # the profile is well-formed XML with TLS on TCPv4 and no other transport
+    text = certs.profile_xml(ca / 'host2', hub=('10.0.0.1', certs.tls_port(7)))
+    dom = xml.dom.minidom.parseString(text)
+    assert [t.firstChild.data for t in dom.getElementsByTagName('type')] == ['TCPv4']
+    assert dom.getElementsByTagName('useBuiltinTransports')[0].firstChild.data == 'false'
+    assert dom.getElementsByTagName('physical_port')[0].firstChild.data == '9350'
+    assert not dom.getElementsByTagName('listening_ports')
+
+
+def test_node_sh_refuses_a_secure_node_without_fit_certificates(pki, scenario):  # noqa: F811
+    env = dict(environment(base=base_env()))
+    for argv, says in (
+            (['agent', '1', '--network', 'secure', '--hub', '10.0.0.1'], 'needs --certs'),
+            (['agent', '1', '--network', 'secure', '--certs', str(pki['self']),
+              '--hub', '10.0.0.1'], 'is not signed by'),
+            (['agent', '1', '--network', 'secure', '--certs', str(pki['ca'] / 'host2')],
+             'give --hub'),
+            (['agent', '1', '--network', 'secure', '--certs', str(pki['ca'] / 'host2'),
+              '--hub', 'robot1'], 'IPv4 address')):
+        proc = subprocess.run([NODE_SH, *argv, str(scenario)], env=env, stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True, timeout=60)
+        assert proc.returncode == 2 and says in proc.stderr, (argv, proc.stderr)
+
+
+def stranger_profile(pki, kind, hub):
+    """The Fast DDS profile a stranger of ``kind`` joins with (through the hub)."""
+    folder = {'none': pki['ca'] / 'host1', 'self': pki['self'],
+              'other': pki['other'], 'plain': pki['ca'] / 'host1'}[kind]
+    text = certs.profile_xml(folder, hub=hub)
+    if kind == 'none':                  # TLS, the CA trusted, no certificate of its own
+        text = re.sub(r'\s*<(private_key_file|cert_chain_file)>[^<]*</\1>', '', text)
+    elif kind == 'plain':               # TCP without TLS
+        text = re.sub(r'\s*<tls>.*</tls>', '', text, flags=re.S)
+    return text
+
+
+@hosts_needed
+def test_only_enrolled_hosts_join_and_a_strangers_cmd_vel_moves_no_agent(
+        pki, scenario, one_machine, tmp_path):  # noqa: F811
+    out = tmp_path / 'run'
+    env = base_env()
+    with netns.Hosts(7) as hosts, Graph(scenario, tmp_path / 'logs', env=env) as graph:
+        port = certs.tls_port(graph.env['ROS_DOMAIN_ID'])
+        hub = (hosts.addresses[0], port)
+        jobs = []
+        peer_env = dict(graph.env, ROS_AUTOMATIC_DISCOVERY_RANGE='SUBNET')
+        peer_env.pop('OPENSSL_CONF', None)
+        for kind in STRANGERS:
+            profile = tmp_path / f'stranger_{kind}.xml'
+            profile.write_text(stranger_profile(pki, kind, hub))
+            jobs.append((6, [sys.executable, PEER, 'peer', '8', '1'],
+                         dict(peer_env, FASTRTPS_DEFAULT_PROFILES_FILE=str(profile),
+                              PEER_NAME=f'stranger_{kind}')))
+        member = tmp_path / 'member.xml'
+        member.write_text(certs.profile_xml(pki['ca'] / 'member', hub=hub))
+        jobs.append((7, [sys.executable, PEER, 'peer', '20', '0', '/clock,/ground_truth'],
+                     dict(peer_env, FASTRTPS_DEFAULT_PROFILES_FILE=str(member),
+                          OPENSSL_CONF=str(certs.OPENSSL_CONF), PEER_NAME='member')))
+        sniff = subprocess.Popen(['ip', 'netns', 'exec', hosts.bridge_ns, sys.executable, PEER,
+                                  'sniff', '90', ','.join(hosts.addresses[:5])],
+                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        t0 = time.monotonic()
+        for n, role in enumerate(ROLES, start=1):
+            argv = [NODE_SH, *role, str(scenario), '--network', 'secure',
+                    '--certs', str(pki['ca'] / f'host{n}')]
+            if n > 1:
+                argv += ['--hub', hosts.addresses[0]]
+            if role[0] == 'monitor':
+                argv += ['--out', str(out)]
+            graph.spawn(NAMES[n - 1], hosts.prefix_argv(n, argv))
+        procs = [subprocess.Popen(hosts.prefix_argv(h, argv), env=e, stdin=subprocess.DEVNULL,
+                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                 for h, argv, e in jobs]
+        try:
+            # TLS handshakes with the hub from a stranger's host, by Python's ssl
+            shake = {}
+            for kind, folder in (('member', pki['ca'] / 'member'), ('none', None),
+                                 ('self', pki['self']), ('other', pki['other'])):
+                argv = [sys.executable, PEER, 'handshake', hub[0], str(port)]
+                argv += [str(folder)] if folder else []
+                deadline = time.monotonic() + 20
+                while True:
+                    res = json.loads(hosts.run(6, argv, env=peer_env).stdout)
+                    if 'ConnectionRefused' not in res['said'] or time.monotonic() > deadline:
+                        break
+                    time.sleep(0.2)
+                shake[kind] = res
+            seen = {}
+            for (_h, argv, e), p in zip(jobs, procs):
+                stdout, stderr = p.communicate(timeout=60)
+                assert p.returncode == 0, stderr[-2000:]
+                seen[e['PEER_NAME']] = json.loads(stdout.strip().splitlines()[-1])
+            status = graph.wait('monitor', timeout=60)
+            wall = time.monotonic() - t0
+            sniff.send_signal(signal.SIGINT)        # the whole run captured
+            wire = json.loads(sniff.communicate(timeout=30)[0])
+        finally:
+            for p in procs + [sniff]:
+                if p.poll() is None:
+                    p.kill()
+                    p.wait()
+        logs = {name: graph.log(name) for name in NAMES}
+    assert status == 0, logs['monitor'][-3000:]
+    assert 'TLS (mutual)' in logs['simulator'] and 'listening on TCP port' in logs['simulator']
+    assert not any('without security' in text for text in logs.values())
+    # the strangers saw nothing of the formation and nobody took their commands ...
+    for kind in STRANGERS:
+        s = seen[f'stranger_{kind}']
+        assert s['sent'] > 100, (kind, s)
+        assert (s['foreign'], s['received'], s['range_bearing_publishers'],
+                s['cmd_vel_subscribers']) == ([], 0, 0, 0), (kind, s)
+    # ... while an enrolled host on the same footing saw it
+    m = seen['member']
+    assert {'/clock', '/ground_truth'} <= set(m['foreign']) and m['received'] > 0, m
+    assert shake['member']['accepted'], shake
+    assert not any(shake[k]['accepted'] for k in ('none', 'self', 'other')), shake
+    # lockstep: a command of theirs applied would change the trajectory
+    csv = (out / 'metrics.csv').read_bytes()
+    assert csv.count(b'\n') == SAMPLES + 1
+    assert csv == one_machine, 'the secure formation CSV differs from the one-machine one'
+    # the formation's traffic (between its five hosts) is TCP, none of it readable
+    assert wire['tcp'] > 1000 and wire['udp'] == 0 and wire['plain'] == 0, wire
+    print(f'secure, five hosts: {SAMPLES} samples in {wall:.1f} s wall, CSV byte-identical; '
+          f'strangers sent {[seen["stranger_" + k]["sent"] for k in STRANGERS]} commands, '
+          f'saw {[seen["stranger_" + k]["foreign"] for k in STRANGERS]}; handshakes '
+          f'{ {k: v["said"][:60] for k, v in shake.items()} }; wire {wire}')
