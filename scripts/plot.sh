@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# Draw a run's CSV as a PNG in the style of the paper's Figs. 2-4:
-#   scripts/plot.sh runs/<run>/metrics.csv [-o picture.png] [--title T]
+# Draw a run (its CSV, or its bag) as a PNG in the style of the paper's Figs. 2-4:
+#   scripts/plot.sh runs/<run>/metrics.csv|runs/<run>/bag [-o picture.png] [--title T]
 set -euo pipefail
 # shellcheck source=lib/env.sh
 . "$(dirname "${BASH_SOURCE[0]}")/lib/env.sh"

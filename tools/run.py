@@ -35,7 +35,8 @@ from tools.launch import POLL, ROLES, Graph, LaunchError  # noqa: E402
 from triflex_sim.csvlog import OUTPUT_FAILED, numbered_index  # noqa: E402
 
 __all__ = ['find_scenario', 'scenario_names', 'DOMAIN_IDS', 'DISCOVERY_RANGES', 'RunRole',
-           'EXTRA_ROLES', 'default_extras', 'available_rmw', 'environment_problems',
+           'EXTRA_ROLES', 'default_extras', 'wait_for_recorder', 'available_rmw',
+           'environment_problems',
            'run_folder_problem', 'check_inputs', 'run', 'main']
 
 
@@ -375,6 +376,10 @@ def run(scenario: str = 'fig4_triangle', timeout: float = 900.0, out=None,
             if first:
                 graph.wait_for_discovery(60.0, roles=first)
             for role in ROLES + tuple(r.name for r in extras if not r.first):
+                if role == 'monitor' and 'recorder' in first and not interrupted:
+                    # The simulator steps once the monitor is there: the recorder must have
+                    # matched the simulator's and the agents' publishers before that.
+                    wait_for_recorder(graph, 60.0)
                 if not interrupted:
                     graph.start(role)
         except (LaunchError, TimeoutError) as exc:
@@ -432,6 +437,34 @@ def run(scenario: str = 'fig4_triangle', timeout: float = 900.0, out=None,
         for s, h in handlers.items():
             signal.signal(s, h)
     return 130 if interrupted else status
+
+
+#: Topics the recorder must have matched before the monitor starts: the simulator's and
+#: the agents' (their publishers exist by then).
+RECORDED_FIRST = ('/ground_truth', '/clock') + tuple(
+    f'/agent{i}/{t}' for i in (1, 2, 3) for t in ('range_bearing', 'cmd_vel'))
+
+
+def wait_for_recorder(graph: Graph, timeout: float, topics: Sequence[str] = RECORDED_FIRST
+                      ) -> None:
+    """Wait until the recorder's log says it matched a publisher on each of ``topics``
+    (``matched <topic>: <n> publishers``); TimeoutError after ``timeout`` wall seconds,
+    LaunchError if the recorder exits first."""
+    deadline = time.monotonic() + timeout
+    want = set(topics)
+    while True:
+        text = graph.log('recorder')
+        seen = {line.split('matched ', 1)[1].split(':')[0] for line in text.splitlines()
+                if 'matched ' in line}
+        if want <= seen:
+            return
+        if graph.procs['recorder'].poll() is not None:
+            raise LaunchError(f'the recorder exited with status '
+                              f"{graph.procs['recorder'].returncode}:\n{graph.tail('recorder')}")
+        if time.monotonic() >= deadline:
+            raise TimeoutError('the recorder has not matched ' + ', '.join(sorted(want - seen))
+                               + f' after {timeout:g} s')
+        time.sleep(POLL)
 
 
 def _print_bag(run_dir: Path, graph: Graph) -> None:

@@ -35,8 +35,27 @@ def _pyplot():
     return plt
 
 
+def _is_bag(path: str) -> bool:
+    return path.endswith('.mcap') or os.path.isfile(os.path.join(path, 'metadata.yaml'))
+
+
+def _run_folder(path: str) -> str:
+    """The run folder of a CSV (its folder) or of a bag (the bag folder's parent)."""
+    path = os.path.abspath(path)
+    if path.endswith('.mcap'):
+        path = os.path.dirname(path)
+    return os.path.dirname(path)
+
+
 def load_run(csv_path: str) -> Dict[str, np.ndarray]:
-    """Return the columns of a monitor CSV as float arrays."""
+    """Return the columns of a monitor CSV as float arrays.
+
+    ``csv_path`` may also be a rosbag2 bag of the run (its folder or ``.mcap`` file): the
+    same columns from its ground truth (:func:`triflex_sim.bag.load_run`).
+    """
+    if _is_bag(csv_path):
+        from triflex_sim.bag import load_run as load_bag
+        return load_bag(csv_path)
     with open(csv_path, newline='', encoding='utf-8') as fh:
         reader = csv.reader(fh)
         header = next(reader)
@@ -46,7 +65,7 @@ def load_run(csv_path: str) -> Dict[str, np.ndarray]:
 
 
 def _summary_for(csv_path: str) -> Optional[dict]:
-    path = os.path.join(os.path.dirname(os.path.abspath(csv_path)), 'summary.json')
+    path = os.path.join(_run_folder(csv_path), 'summary.json')
     try:
         with open(path, encoding='utf-8') as fh:
             return json.load(fh)
@@ -56,7 +75,7 @@ def _summary_for(csv_path: str) -> Optional[dict]:
 
 def plot_run(csv_path: str, png_path: str, title: Optional[str] = None,
              target_angle_deg: Optional[float] = None) -> str:
-    """Draw the run in ``csv_path`` to ``png_path``; returns ``png_path``."""
+    """Draw the run in ``csv_path`` (a CSV or a bag) to ``png_path``; returns ``png_path``."""
     plt = _pyplot()
     d = load_run(csv_path)
     if d['t'].size == 0:
@@ -66,7 +85,7 @@ def plot_run(csv_path: str, png_path: str, title: Optional[str] = None,
         target_angle_deg = summary.get('expected', {}).get('angle_deg')
     if title is None:
         title = ((summary or {}).get('scenario')
-                 or os.path.basename(os.path.dirname(os.path.abspath(csv_path))))
+                 or os.path.basename(_run_folder(csv_path)))
     t = d['t']
     xy = [np.stack([d[f'x{i}'], d[f'y{i}']], axis=1) for i in (1, 2, 3)]
 
@@ -201,12 +220,14 @@ def plot_drift(biases: Sequence[float], times: Sequence[float], png_path: str,
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog='triflex-plot',
-                                     description='Draw a triflex run CSV as a PNG.')
-    parser.add_argument('csv', help='a monitor CSV (metrics.csv)')
-    parser.add_argument('-o', '--output', help='PNG path (default: formation.png beside the CSV)')
+                                     description='Draw a triflex run (CSV or bag) as a PNG.')
+    parser.add_argument('csv', help='a monitor CSV (metrics.csv) or a bag (runs/<run>/bag)')
+    parser.add_argument('-o', '--output', help='PNG path (default: formation.png beside the '
+                        'CSV; bag.png in the run folder of a bag)')
     parser.add_argument('--title', help='title (default: the scenario name)')
     args = parser.parse_args(argv)
-    out = args.output or os.path.join(os.path.dirname(os.path.abspath(args.csv)), 'formation.png')
+    out = args.output or os.path.join(_run_folder(args.csv),
+                                      'bag.png' if _is_bag(args.csv) else 'formation.png')
     try:
         print(plot_run(args.csv, out, title=args.title))
     except (OSError, ValueError) as exc:

@@ -10,9 +10,10 @@ subscription QoS follows the publishers' offers (reliable when every publisher i
 adapts it) with a deep queue (``depth``), so a busy moment does not lose messages.
 
 Each message is written with its receive time (ns since the epoch, wall clock): the rmw's
-``received_timestamp`` with rclpy's SingleThreadedExecutor (``TRIFLEX_EXECUTOR=single``), the
-clock read in the callback with the EventsExecutor (the default; rclpy Jazzy's EventsExecutor
-fails on callbacks that take the message info).  The bag is
+``received_timestamp``, as Jazzy's ``ros2 bag record`` does.  The node spins rclpy's
+SingleThreadedExecutor whatever ``TRIFLEX_EXECUTOR`` says: the EventsExecutor of the Jazzy
+wheels fails on callbacks that take the message info, and with a dozen raw subscriptions it
+was seen to deliver only some topics' messages.  The bag is
 ``<output_dir>/bag`` (``bag-1``... if that exists); the writing is :mod:`triflex_sim.bag`'s.
 
 The bag is closed (the MCAP summary and ``metadata.yaml`` written) when the node is destroyed:
@@ -31,7 +32,6 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from triflex_agents.interface import CLOCK, TOPIC_TYPES
 from triflex_agents.params import CheckedNode, StartupError, declare
-from triflex_agents.runner import EXECUTOR_ENV
 from triflex_sim.bag import BagWriter, bag_folder, qos_profile
 from triflex_sim.recorder_specs import RECORDER_SPECS
 
@@ -76,7 +76,8 @@ class RecorderNode(CheckedNode):
             raise StartupError(f'cannot create the bag {path}: {exc}') from None
         self.received: Dict[str, int] = {}
         self._subs = {}
-        self._with_info = os.environ.get(EXECUTOR_ENV, 'events') == 'single'
+        self._matched: Dict[str, int] = {}
+        self._with_info = True       # SingleThreadedExecutor: see main()
         ns = self.get_namespace().rstrip('/')
         self._prefix = ns + '/'
         for name, msgtype in TOPIC_TYPES.items():
@@ -137,8 +138,13 @@ class RecorderNode(CheckedNode):
                     continue
                 if topic not in self._subs and len(types) == 1:
                     self._subscribe(topic, types[0])
-                if self._subs.get(topic) is not None:
+                sub = self._subs.get(topic)
+                if sub is not None:
                     infos = self.get_publishers_info_by_topic(topic)
+                    matched = min(sub.get_publisher_count(), len(infos))
+                    if matched > self._matched.get(topic, 0):
+                        self._matched[topic] = matched
+                        self.get_logger().info(f'matched {topic}: {matched} publishers')
                     self.bag.offer(topic, {bytes(i.endpoint_gid): _profile(i.qos_profile)
                                            for i in infos},
                                    str(infos[0].topic_type_hash) if infos else '')
@@ -182,7 +188,9 @@ def main(args=None):
         except (StartupError, ParameterError) as exc:
             rclpy.logging.get_logger('triflex').fatal(f'cannot start: {exc}')
             return 2
-        executor = make_executor()
+        # Not the EventsExecutor: with a dozen raw subscriptions it was seen to deliver
+        # only a few topics' messages (rclpy Jazzy wheels); nor the message info.
+        executor = make_executor(kind='single')
         executor.add_node(node)
         while not stop and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)

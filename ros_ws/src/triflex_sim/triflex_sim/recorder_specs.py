@@ -16,7 +16,7 @@ RECORDER_SPECS = (
           'empty: the working directory'),
     fixed('discovery_period', 0.2, 's', 'Wall time between two looks for new topics',
           bounds=(0.01, 60.0)),
-    fixed('depth', 10000, 'messages', 'Queue depth of each subscription: messages that may '
+    fixed('depth', 1000, 'messages', 'Queue depth of each subscription: messages that may '
           'wait to be written while the recorder is short of CPU', bounds=(1, 1000000)),
     fixed('drain_time', 0.3, 's', 'On SIGINT or SIGTERM: the bag is closed once no message '
           'has come for this long (wall time), at most 10 s after the signal',
