@@ -26,6 +26,7 @@ setup(
             'simulator = triflex_sim.sim_node:main',
             'monitor = triflex_sim.monitor_node:main',
             'recorder = triflex_sim.recorder_node:main',
+            'markers = triflex_sim.markers_node:main',
         ],
     },
 )
