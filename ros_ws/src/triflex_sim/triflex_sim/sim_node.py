@@ -68,8 +68,9 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
 from triflex_agents.interface import (AGENTS, CLOCK, CLOCK_QOS, DIAGNOSTICS, DIAGNOSTICS_QOS,
-                                      GROUND_TRUTH, LINK_QOS, SIMULATOR, TRUTH_QOS, WORLD_FRAME,
-                                      cmd_vel_topic, frame_name, range_bearing_topic)
+                                      GROUND_TRUTH, LINK_QOS, MONITOR, SIMULATOR, TRUTH_QOS,
+                                      WORLD_FRAME, cmd_vel_topic, frame_name,
+                                      range_bearing_topic)
 from triflex_agents.messages import encode_range_bearing, ns_to_stamp, stamp_to_ns
 from triflex_agents.params import CheckedNode, StartupError, declare
 from triflex_agents.runner import run_node
@@ -246,7 +247,15 @@ class SimulatorNode(CheckedNode):
             return False
         if not all(s.get_publisher_count() > 0 for s in self._cmd_subs):
             return False
-        return not self._wait_for_monitor or self._truth_pub.get_subscription_count() > 0
+        return not self._wait_for_monitor or self._monitor_listens()
+
+    def _monitor_listens(self) -> bool:
+        # The monitor itself, not any reader of ground truth: a recorder or a `ros2 topic
+        # echo` started first must not start the run before the monitor can log it.
+        if self._truth_pub.get_subscription_count() == 0:
+            return False
+        return any(info.node_name == MONITOR
+                   for info in self.get_subscriptions_info_by_topic(self._truth_pub.topic_name))
 
     def _try_start(self) -> None:
         if self.started or not self._graph_ready():
