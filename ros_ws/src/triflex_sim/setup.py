@@ -27,6 +27,7 @@ setup(
             'monitor = triflex_sim.monitor_node:main',
             'recorder = triflex_sim.recorder_node:main',
             'markers = triflex_sim.markers_node:main',
+            'live = triflex_sim.live_node:main',
         ],
     },
 )
