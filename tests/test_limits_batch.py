@@ -283,3 +283,17 @@ def test_travelling_study_ends_at_the_corner_of_the_set():
 def test_bad_robot_settings_are_refused(bad):
     with pytest.raises(lim.LimitsError):
         lim.Robot(**bad)
+
+
+def test_the_limits_page_and_picture_are_written(tmp_path):
+    """tools/limits_study.py (scripts/reproduce.sh --only limits) on 3 starts and short
+    horizons writes limits.md with both tables and figures/limits.png."""
+    from tools import limits_study
+    res = limits_study.write(str(tmp_path), n=3, travel_n=2, t_end=30.0, travel_t_end=30.0)
+    text = (tmp_path / 'limits.md').read_text()
+    assert len(res['rows']) == 9 and len(res['travel']) == 3
+    for name in ('holonomic, max_speed 0.1 m/s', 'unicycle l = 0.05 m, no limit',
+                 'max_turn_rate 20 rad/s', 'triangle (0.3, 0.3), (0.3, 1.4), (1.4, 0.3)'):
+        assert name in text, name
+    assert '](robots.md)' not in text                  # no robots.md beside it here
+    assert (tmp_path / 'figures' / 'limits.png').stat().st_size > 20000

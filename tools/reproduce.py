@@ -4,7 +4,9 @@
 Figs. 2, 3 and 4 and the bias-drift scenario through ``scripts/run.sh`` (five processes over DDS
 each, as a user runs them), draws each run, compares every step of it with the centralised
 reference model, computes the stability map, the basins of attraction and the drift time scale,
-and writes ``<out>/reproduction.md`` with the figures and numbers.
+and writes ``<out>/reproduction.md`` with the figures and numbers; the study of speed
+limits and unicycles (:mod:`tools.limits_study`) writes ``<out>/limits.md``
+(``--limits-n 0`` skips it, ``--only limits`` runs it alone).
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ import time
 
 import numpy as np
 
+from tools import limits_study
 from tools.analysis_cli import START, print_basin
 from tools.paths import ROOT, RUNS, SCENARIOS
 from triflex_sim import analysis, scenario
@@ -168,10 +171,21 @@ def main(argv=None) -> int:
                                      description=__doc__.split('\n\n')[0])
     parser.add_argument('--out', default=str(ROOT / 'docs'), help='output folder (docs)')
     parser.add_argument('--basin-n', type=int, default=1000, help='initial conditions per law')
+    parser.add_argument('--limits-n', type=int, default=1000,
+                        help='random starts per setting of the limits study (0: skip it)')
+    parser.add_argument('--only', choices=('all', 'limits'), default='all',
+                        help='limits: only the limits study (docs/limits.md)')
     args = parser.parse_args(argv)
     out = os.path.abspath(args.out)
     figs = os.path.join(out, 'figures')
     os.makedirs(figs, exist_ok=True)
+    if args.limits_n > 0 or args.only == 'limits':
+        # speed limits and unicycles (docs/limits.md): about 2 minutes at 1000 starts
+        print('[reproduce] speed limits and unicycles ...', flush=True)
+        limits_study.write(out, max(args.limits_n, 1))
+        print(f'[reproduce] wrote {os.path.join(out, "limits.md")}', flush=True)
+    if args.only == 'limits':
+        return 0
 
     rows = _runs(figs)
     rates, at60 = _stability_map(out, figs)

@@ -99,7 +99,7 @@ class Robot:
         return self.model == 'unicycle'
 
     def label(self) -> str:
-        """A short description for tables, e.g. ``unicycle l = 0.2 m``."""
+        """Describe the robot for tables, e.g. ``unicycle l = 0.2 m, no limit``."""
         lim = []
         if self.max_speed:
             lim.append(f'max_speed {self.max_speed:g} m/s')
@@ -236,7 +236,7 @@ class _LimitedKernel(_EulerKernel):
         np.add(self.axle[1::2], s, out=self.state[1::2])
 
     def velocities(self) -> np.ndarray:
-        """The limited velocities ``sat(u_i)`` of points now, (N, 3, 2), m/s."""
+        """Return the limited velocities ``sat(u_i)`` of points now, (N, 3, 2), m/s."""
         if self.robot.unicycle:
             raise LimitsError('velocities() is for holonomic batches')
         self._saturated_displacements()
@@ -380,7 +380,7 @@ def integrate_limited(points0, gains: FormationGains, dt: float, steps: int, rob
 
 def trajectory(points0, gains: FormationGains, dt: float, steps: int, robot: Robot,
                headings=None, record_every: int = 1) -> Tuple[np.ndarray, np.ndarray]:
-    """Controlled points of N formations every ``record_every`` steps.
+    """Record the controlled points of N formations every ``record_every`` steps.
 
     Returns
     -------
@@ -402,7 +402,7 @@ def trajectory(points0, gains: FormationGains, dt: float, steps: int, robot: Rob
 
 
 def travelling_gain(gains: FormationGains) -> float:
-    """The gain ``k`` of agent 2's term on a collinear shape with agents 1 and 3 on one side.
+    """Return ``k``, agent 2's gain on a collinear shape with agents 1 and 3 on one side.
 
     With ``zh1 = n`` and ``zh2 = -W(phi) n`` (the angle ``180 deg + phi``), agent 2's
     extra term is ``2 k cos((theta - phi)/2) W(phi/2) n``: for the biased law with
@@ -419,7 +419,7 @@ def travelling_gain(gains: FormationGains) -> float:
 
 
 def saturated_travelling_set(k: float, max_speed: float) -> Dict:
-    """The collinear travelling equilibria (angle 180 deg) under a speed limit.
+    """Return the collinear travelling equilibria (angle 180 deg) under a speed limit.
 
     Collinear with agents 1 and 3 on one side of agent 2 (``zh1 = -zh2 = n``), the
     laws give ``u1 = -e1 n``, ``u3 = -e2 n`` and ``u2 = (e1 + e2 + 2k) n``
@@ -484,7 +484,7 @@ def travelling_angle_rate(d1: float, d2: float, k: float, max_speed: float,
 
 
 def stable_travelling_speed(d1: float, d2: float, k: float) -> float:
-    """The largest ``max_speed`` at which some saturated travelling state is stable, m/s.
+    """Return the largest ``max_speed`` at which a saturated travelling state is stable, m/s.
 
     For ``k > 0`` the most stable point of :func:`saturated_travelling_set` is its
     vertex ``(e1, e2) = (-(2k - 2 vmax), -vmax)``; :func:`travelling_angle_rate` is
@@ -508,7 +508,7 @@ def stable_travelling_speed(d1: float, d2: float, k: float) -> float:
 
 
 def random_headings(n: int, seed: int) -> np.ndarray:
-    """Initial headings of n formations, (n, 3), uniform in [-pi, pi) rad."""
+    """Draw the initial headings of n formations, (n, 3), uniform in [-pi, pi) rad."""
     return np.random.default_rng(seed).uniform(-math.pi, math.pi, (n, 3))
 
 
@@ -610,7 +610,9 @@ def travelling_study(start, n: int = 1000, seed: int = 0, box: float = 50.0,
         over the random starts: ``fraction_travelling`` (collinear within
         0.5 deg, every agent at the predicted speed within 1e-3 m/s),
         ``fraction_in_set`` (their errors inside the predicted set, 1 mm
-        margin), ``e_min``, ``e_max`` (m, over both links of those travelling).
+        margin), ``fraction_corner`` (within 1 mm of its first vertex, where agents
+        1 and 3 are just at the limit), ``e_min``, ``e_max`` (m, over both links of
+        those travelling).
     """
     from triflex_sim.analysis import random_initial_positions
     gains = _fig3_gains(d1, d2)
@@ -649,6 +651,10 @@ def travelling_study(start, n: int = 1000, seed: int = 0, box: float = 50.0,
                         else math.nan,
                         'e_max': float(max(f1[trav].max(), f2[trav].max())) if trav.any()
                         else math.nan,
+                        'fraction_corner': float((trav & (np.abs(f1 - pred['vertices'][0][0])
+                                                          < 1e-3)
+                                                  & (np.abs(f2 - pred['vertices'][0][1])
+                                                     < 1e-3)).mean()),
                         'final_errors': np.stack([f1, f2], axis=1)[trav]})
         out.append(row)
     return out
