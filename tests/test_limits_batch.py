@@ -289,7 +289,7 @@ def test_the_limits_page_and_picture_are_written(tmp_path):
     """tools/limits_study.py (scripts/reproduce.sh --only limits) on 3 starts and short
     horizons writes limits.md with both tables and figures/limits.png."""
     from tools import limits_study
-    res = limits_study.write(str(tmp_path), n=3, travel_n=2, t_end=30.0, travel_t_end=30.0)
+    res = limits_study.write(str(tmp_path), n=3, travel_n=2, t_end=10.0, travel_t_end=10.0)
     text = (tmp_path / 'limits.md').read_text()
     assert len(res['rows']) == 9 and len(res['travel']) == 3
     for name in ('holonomic, max_speed 0.1 m/s', 'unicycle l = 0.05 m, no limit',
