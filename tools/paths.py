@@ -31,6 +31,8 @@ EXECUTABLES: Dict[str, Tuple[str, str]] = {
     'agent': ('triflex_agents', 'agent'),
     'monitor': ('triflex_sim', 'monitor'),
     'recorder': ('triflex_sim', 'recorder'),
+    'markers': ('triflex_sim', 'markers'),
+    'live': ('triflex_sim', 'live'),
 }
 
 

@@ -74,6 +74,10 @@ class RunRole:
 EXTRA_ROLES: Tuple[RunRole, ...] = (
     RunRole('recorder', 'bag', True, 'do not record the run into <run>/bag (rosbag2, MCAP)',
             first=True),
+    RunRole('markers', 'markers', False, 'publish visualization_msgs/MarkerArray on markers '
+            'for RViz2 and Foxglove (docs/viewing.md)'),
+    RunRole('live', 'live', False, 'serve the run to the Foxglove app on ws://127.0.0.1:8765, '
+            'with the markers (docs/viewing.md)'),
 )
 
 
@@ -354,8 +358,11 @@ def run(scenario: str = 'fig4_triangle', timeout: float = 900.0, out=None,
 
     extras = [r for r in EXTRA_ROLES if r.name in set(
         default_extras() if extras is None else extras)]
+    from tools.view import VIEW_ROLES, view_params
     graph = Graph(run_dir / 'scenario.yaml', run_dir, out=run_dir, domain_id=domain,
-                  ros_log_dir=run_dir / 'ros_log', pids_file=run_dir / 'pids')
+                  ros_log_dir=run_dir / 'ros_log', pids_file=run_dir / 'pids',
+                  params=(view_params(yaml) if any(r.name in VIEW_ROLES for r in extras)
+                          else None))
     follow = _Follow(graph.log_path('monitor', 1), sys.stdout.buffer)
     # Ctrl-C reaches the whole process group: the nodes stop by themselves,
     # and this process notes it, stops what is left and says so.
@@ -549,6 +556,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                        dest=role.name, action='store_false' if role.default else 'store_true',
                        default=role.default, help=role.help)
     args = r.parse_args(argv)
+    args.markers = args.markers or args.live        # the live view shows the markers too
     return run(args.scenario, args.timeout, args.out,
                [role.name for role in EXTRA_ROLES if getattr(args, role.name)])
 

@@ -51,12 +51,7 @@ class LiveNode(CheckedNode):
         self.params = v
         import foxglove
         self._fox = foxglove.Context()
-        try:
-            self._server = foxglove.start_server(name='triflex', host=v['host'], port=v['port'],
-                                                 context=self._fox)
-        except Exception as exc:      # the port is taken, the address not ours
-            raise StartupError(f"cannot serve on {v['host']}:{v['port']}: {exc}") from None
-        self.port = self._server.port
+        self._server = None
         self.forwarded: Dict[str, int] = {}
         self._channels = {}
         self._throttles: Dict[str, Throttle] = {}
@@ -73,6 +68,13 @@ class LiveNode(CheckedNode):
             self._throttles[topic] = Throttle(v['max_rate_hz'])
             self.forwarded[full] = 0
             self._subs.append(sub)
+        # Every channel exists before the server: a client never sees half of them.
+        try:
+            self._server = foxglove.start_server(name='triflex', host=v['host'], port=v['port'],
+                                                 context=self._fox)
+        except Exception as exc:      # the port is taken, the address not ours
+            raise StartupError(f"cannot serve on {v['host']}:{v['port']}: {exc}") from None
+        self.port = self._server.port
         self._timer = self.create_timer(FLUSH_PERIOD, self._flush,
                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
