@@ -12,6 +12,8 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/scenarios', sorted(glob('scenarios/*.yaml'))),
+        ('share/' + package_name + '/config', ['config/triflex.rviz',
+                                                'config/triflex.foxglove.json']),
     ],
     install_requires=['setuptools'],
     tests_require=['pytest'],
