@@ -225,10 +225,19 @@ def main(argv=None) -> int:
     parser.add_argument('-o', '--output', help='PNG path (default: formation.png beside the '
                         'CSV; bag.png in the run folder of a bag)')
     parser.add_argument('--title', help='title (default: the scenario name)')
+    parser.add_argument('--animate', action='store_true', help='an animation instead '
+                        '(-o .gif or .mp4, default formation.gif/bag.gif; '
+                        'triflex_sim.animation)')
+    parser.add_argument('--frames', type=int, default=150, help='frames of the animation')
     args = parser.parse_args(argv)
-    out = args.output or os.path.join(_run_folder(args.csv),
-                                      'bag.png' if _is_bag(args.csv) else 'formation.png')
+    kind = 'gif' if args.animate else 'png'
+    name = 'bag.' if _is_bag(args.csv) else 'formation.'
+    out = args.output or os.path.join(_run_folder(args.csv), name + kind)
     try:
+        if args.animate:
+            from triflex_sim.animation import animate_run
+            print(animate_run(args.csv, out, frames=args.frames))
+            return 0
         print(plot_run(args.csv, out, title=args.title))
     except (OSError, ValueError) as exc:
         print(f'error: {exc}', file=sys.stderr)
