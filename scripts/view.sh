@@ -4,7 +4,8 @@
 # world, for RViz2 or Foxglove) and with --live a Foxglove WebSocket server, on the domain
 # the run or replay printed, until Ctrl-C (docs/viewing.md).
 #
-#   ROS_DOMAIN_ID=<id> scripts/view.sh [SCENARIO | RUN_FOLDER] [--live] [--port P] [--no-markers]
+#   ROS_DOMAIN_ID=<id> scripts/view.sh [SCENARIO | RUN_FOLDER] [--live] [--port P] [--host H]
+#                                              [--no-markers]
 #
 # SCENARIO (default fig4_triangle) or the run folder's scenario.yaml gives d1, d2 and the
 # target angle of the target triangle.

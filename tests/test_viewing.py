@@ -47,3 +47,19 @@ def test_the_markers_get_the_scenarios_distances_and_target_angle():
     flexible = view_params(paths.SCENARIOS / 'flexible.yaml')['markers']
     assert 'target_angle_deg' not in flexible or not math.isnan(flexible['target_angle_deg'])
     assert view_params(paths.ROOT / 'no-such-file.yaml') == {}
+
+
+def test_docs_viewing_names_every_parameter_of_the_viewing_nodes():
+    from triflex_sim.view_specs import LIVE_SPECS, MARKERS_SPECS
+    text = (paths.ROOT / 'docs' / 'viewing.md').read_text(encoding='utf-8')
+    for spec in MARKERS_SPECS + LIVE_SPECS:
+        assert f'`{spec.name}`' in text, spec.name
+
+
+def test_view_sh_refuses_to_start_without_a_domain():
+    import os
+    import subprocess
+    env = {k: v for k, v in os.environ.items() if k != 'ROS_DOMAIN_ID'}
+    proc = subprocess.run([str(paths.ROOT / 'scripts' / 'view.sh')], env=env, text=True,
+                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, timeout=120)
+    assert proc.returncode == 2 and 'ROS_DOMAIN_ID' in proc.stdout

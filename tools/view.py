@@ -1,7 +1,7 @@
 """Viewing a formation that runs elsewhere: the markers node and the live view on a domain.
 
 ``scripts/view.sh`` execs ``python tools/view.py [SCENARIO] [--live] [--port P]
-[--no-markers]``: on ``ROS_DOMAIN_ID`` (which must be set: the domain a run or a replay
+[--host H] [--no-markers]``: on ``ROS_DOMAIN_ID`` (which must be set: the domain a run or a replay
 printed) it starts the markers node (with the scenario's ``d1``, ``d2`` and the monitor's
 ``target_angle_deg``, :func:`view_params`) and, with ``--live``, the Foxglove WebSocket
 server, then waits for Ctrl-C and stops them.  ``scripts/run.sh --markers`` / ``--live``
@@ -54,7 +54,7 @@ def _say(text: str, err: bool = False) -> None:
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
-    """``python tools/view.py [SCENARIO] [--live] [--port P] [--no-markers]``."""
+    """``python tools/view.py [SCENARIO] [--live] [--port P] [--host H] [--no-markers]``."""
     from tools.run import find_scenario
     p = argparse.ArgumentParser(prog='scripts/view.sh', description=(
         'Markers (and the Foxglove live view) for a run or replay on ROS_DOMAIN_ID.'))
@@ -64,6 +64,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     p.add_argument('--live', action='store_true',
                    help='serve a Foxglove WebSocket (ws://127.0.0.1:PORT) as well')
     p.add_argument('--port', type=int, default=8765, help='port of the live view (8765)')
+    p.add_argument('--host', default='127.0.0.1', help='address the live view listens on '
+                   '(127.0.0.1; 0.0.0.0 for other machines)')
     p.add_argument('--no-markers', action='store_true', help='no markers node')
     args = p.parse_args(argv)
     domain = os.environ.get('ROS_DOMAIN_ID', '')
@@ -89,7 +91,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         _say('[triflex] error: nothing to start (--no-markers without --live)', err=True)
         return 2
     params = view_params(scenario)
-    params['live'] = {'port': args.port}
+    params['live'] = {'port': args.port, 'host': args.host}
     logs = Path(tempfile.mkdtemp(prefix='triflex-view-'))
     interrupted: List[int] = []
     handlers = {s: signal.signal(s, lambda signum, _frame: interrupted.append(signum))
@@ -102,7 +104,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         if 'markers' in roles:
             _say('[triflex] markers: visualization_msgs/MarkerArray on markers, frame world')
         if 'live' in roles:
-            _say(f'[triflex] live view: ws://127.0.0.1:{args.port} (Foxglove: Open connection)')
+            _say(f'[triflex] live view: ws://{args.host}:{args.port} (Foxglove: Open connection)')
         _say('[triflex] Ctrl-C stops')
         while not interrupted:
             dead = graph.dead()
