@@ -17,13 +17,11 @@ import os
 from typing import Callable, Dict, Optional
 
 from triflex_agents.interface import TOPIC_TYPES
+from triflex_sim.markers import MARKERS_TOPIC, MARKERS_TYPE
 
-__all__ = ['MARKERS_TOPIC', 'MARKERS_TYPE', 'SEPARATOR', 'live_topics', 'share_of',
+__all__ = ['SEPARATOR', 'live_topics', 'share_of',
            'ros2msg_definition', 'Throttle']
 
-#: The markers node's topic and type (triflex_sim.markers_node).
-MARKERS_TOPIC = 'markers'
-MARKERS_TYPE = 'visualization_msgs/msg/MarkerArray'
 #: The line between two definitions of a concatenated ros2msg schema.
 SEPARATOR = '=' * 80
 

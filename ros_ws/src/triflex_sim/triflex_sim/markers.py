@@ -37,9 +37,14 @@ from typing import Deque, List, Optional, Sequence, Tuple
 
 from triflex_sim.metrics import inter_angle_deg
 
-__all__ = ['RGBA', 'AGENT_RGBA', 'THIRD_SIDE_RGBA', 'TARGET_RGBA', 'Shape', 'Trail',
+__all__ = ['MARKERS_TOPIC', 'MARKERS_TYPE', 'RGBA', 'AGENT_RGBA', 'THIRD_SIDE_RGBA',
+           'TARGET_RGBA', 'Shape', 'Trail',
            'error_colour', 'target_triangle', 'yaw_of', 'is_identity', 'build_scene',
            'MARKER_IDS']
+
+#: The markers node's topic (relative) and its type.
+MARKERS_TOPIC = 'markers'
+MARKERS_TYPE = 'visualization_msgs/msg/MarkerArray'
 
 RGBA = Tuple[float, float, float, float]
 #: Agents 1, 2, 3: matplotlib's tab:red, tab:green, tab:blue (triflex_sim.plotting).

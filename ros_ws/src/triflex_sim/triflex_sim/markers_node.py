@@ -26,16 +26,15 @@ from visualization_msgs.msg import Marker, MarkerArray
 from triflex_agents.interface import GROUND_TRUTH, WORLD_FRAME
 from triflex_agents.params import CheckedNode, declare
 from triflex_agents.runner import run_node
-from triflex_sim.markers import Shape, Trail, build_scene, is_identity, yaw_of
+from triflex_sim.markers import MARKERS_TOPIC, Shape, Trail, build_scene, is_identity, yaw_of
 from triflex_sim.view_specs import MARKERS_SPECS
 
-__all__ = ['MARKERS', 'MARKERS_TYPE', 'MARKERS_QOS', 'VIEW_TRUTH_QOS', 'MarkersNode',
+__all__ = ['MARKERS', 'MARKERS_QOS', 'VIEW_TRUTH_QOS', 'MarkersNode',
            'to_marker_array', 'main']
 
-#: The topic (relative), its type and QoS: reliable, depth 10, as RViz2's marker display
-#: subscribes by default.
-MARKERS = 'markers'
-MARKERS_TYPE = 'visualization_msgs/msg/MarkerArray'
+#: The topic (relative, triflex_sim.markers.MARKERS_TOPIC) and its QoS: reliable, depth 10,
+#: as RViz2's marker display subscribes by default.
+MARKERS = MARKERS_TOPIC
 MARKERS_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 #: The viewers' subscription to ground truth: best effort, the newest samples only.
 VIEW_TRUTH_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
