@@ -475,8 +475,10 @@ def wait_for_recorder(graph: Graph, timeout: float, topics: Sequence[str] = RECO
 
 
 def _print_bag(run_dir: Path, graph: Graph) -> None:
-    """The bag's line of the summary: where, how many messages on how many topics, size."""
-    from triflex_sim.bag import bag_info, is_bag
+    """The bag's line of the summary: where, how many messages on how many topics, size;
+    and a warning naming each topic with steps missing inside its recording
+    (:func:`triflex_sim.bag.holes`)."""
+    from triflex_sim.bag import bag_info, holes, is_bag
     path = run_dir / 'bag'
     if not is_bag(path):
         _say(f'[triflex] warning: no bag was written (log: {graph.log_path("recorder")})',
@@ -490,6 +492,15 @@ def _print_bag(run_dir: Path, graph: Graph) -> None:
     _say(f"  bag: {path} ({info['messages']} messages on {len(info['topics'])} topics, "
          f"{info['bytes'] / 2**20:.1f} MiB, rosbag2 v{info['version']} {info['storage']}; "
          f'scripts/replay.sh {path} plays it)')
+    try:
+        missing = {t: n for t, n in holes(path).items() if n}
+    except Exception as exc:            # a bag we cannot read through: say so, no more
+        _say(f'[triflex] warning: the bag {path} cannot be checked ({exc!r})', err=True)
+        return
+    if missing:
+        _say('[triflex] warning: the bag lacks messages the run sent (the recorder fell '
+             'behind or matched late): '
+             + ', '.join(f'{t} {n}' for t, n in sorted(missing.items())), err=True)
 
 
 def _monitor_failure(graph: Graph, status: Optional[int], summary: Optional[dict]

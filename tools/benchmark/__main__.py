@@ -101,6 +101,23 @@ def run_all(args) -> Dict:
             'lockstep step, five processes', lambda: lockstep_processes(args.steps),
             pingpong_two_processes)
 
+    if on('recorder'):
+        # The same lockstep run with and without the recorder, alternately, in this run.
+        pairs = []
+        for _ in range(args.repeats):
+            off = lockstep_processes(args.steps)
+            rec = lockstep_processes(args.steps, recorder=True)
+            pairs.append((rec['us_per_step'] / off['us_per_step'], off, rec))
+        pairs.sort(key=lambda p: p[0])
+        ratio, off, rec = pairs[len(pairs) // 2]
+        res['recorder'] = {'without': off, 'with': rec, 'ratio': ratio,
+                           'ratios': [p[0] for p in pairs]}
+        log(f'[bench] lockstep step, five processes: {off["us_per_step"]:.1f} us without the '
+            f'recorder, {rec["us_per_step"]:.1f} us with it: {ratio:.2f} x (median of '
+            f'{len(pairs)}; {min(res["recorder"]["ratios"]):.2f} to '
+            f'{max(res["recorder"]["ratios"]):.2f}); bag {rec["bag"]["messages"]} messages, '
+            f'steps missing {rec["bag"]["holes"] or "none"}')
+
     res['free'] = {}
     for rate in ((100.0, 1000.0) if on('free') else ()):
         r = free_running(rate, args.free_seconds)
@@ -175,8 +192,8 @@ def parser() -> argparse.ArgumentParser:
                         'alternating with this code')
     p.add_argument('--out', default=str(ROOT / 'docs'))
     p.add_argument('--only', default='',
-                   help='comma-separated sections: lockstep, processes, free, numpy, scale, '
-                        'memory, hosts (the ping-pong baselines always run)')
+                   help='comma-separated sections: lockstep, processes, recorder, free, numpy, '
+                        'scale, memory, hosts (the ping-pong baselines always run)')
     p.add_argument('--merge', action='store_true',
                    help='keep the report in --out and replace only the sections measured now')
     return p

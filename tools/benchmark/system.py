@@ -189,24 +189,48 @@ def _summary(graph, deadline: float, sample=None) -> Dict:
     return summary
 
 
-def lockstep_processes(steps: int) -> Dict:
+def lockstep_processes(steps: int, recorder: bool = False) -> Dict:
     """Steps per second of a lockstep run of the five nodes as processes.
+
+    With ``recorder`` the recorder runs too, started as ``scripts/run.sh`` starts it (first,
+    matched before the monitor starts), and the result has ``bag``: its messages, bytes and
+    the steps missing inside its topics (:func:`triflex_sim.bag.holes`).
 
     Returns
     -------
     dict
         ``steps``, ``wall_s`` (s, the monitor's), ``steps_per_s`` (1/s), ``us_per_step`` (us).
     """
+    from tools.launch import ROLES
+    from tools.run import wait_for_recorder
+    bag_info = None
     with tempfile.TemporaryDirectory(prefix='triflex-bench-') as tmp:
         graph = _graph(bench_scenario(tmp, steps), tmp)
         try:
-            graph.start_all()
+            if recorder:
+                graph.start('recorder')
+                graph.wait_for_discovery(60.0, roles=['recorder'])
+                for role in ROLES:
+                    if role == 'monitor':
+                        wait_for_recorder(graph, 60.0)
+                    graph.start(role)
+            else:
+                graph.start_all()
             s = _summary(graph, time.monotonic() + steps / 50.0 + 120)
         finally:
             graph.stop()
-    return {'steps': s['samples'], 'wall_s': s['wall_s'],
-            'steps_per_s': s['samples'] / s['wall_s'],
-            'us_per_step': s['wall_s'] / s['samples'] * 1e6}
+        if recorder:
+            from triflex_sim.bag import bag_info as info, holes
+            path = os.path.join(tmp, 'run', 'bag')
+            i = info(path)
+            bag_info = {'messages': i['messages'], 'bytes': i['bytes'],
+                        'holes': {t: n for t, n in holes(path).items() if n}}
+    out = {'steps': s['samples'], 'wall_s': s['wall_s'],
+           'steps_per_s': s['samples'] / s['wall_s'],
+           'us_per_step': s['wall_s'] / s['samples'] * 1e6}
+    if bag_info is not None:
+        out['bag'] = bag_info
+    return out
 
 
 def free_running(rate: float, seconds: float) -> Dict:

@@ -12,8 +12,9 @@ writes ``metadata.yaml`` the way ``ros2 bag record`` of ROS 2 Jazzy does:
   was one YAML string with the policies as numbers (and the MCAP channel's own
   ``offered_qos_profiles`` metadata still is a string, in Jazzy too);
 * each topic's Jazzy type name (``geometry_msgs/msg/PoseArray``), ``serialization_format:
-  cdr``, the QoS its publishers offered (as discovery reports them: history ``unknown``,
-  depth 0, the rest as set) and its ``type_description_hash`` (RIHS01, the publisher's);
+  cdr``, the QoS its publishers offered when its first message came (as discovery reports
+  them: history ``unknown``, depth 0, the rest as set; the same in the MCAP channel) and its
+  ``type_description_hash`` (RIHS01, the publisher's);
 * ``ros_distro: jazzy``, ``storage_identifier: mcap``.
 
 Readers: :func:`read_messages` (raw), :func:`ground_truth` (decoded poses), :func:`load_run`
@@ -29,7 +30,7 @@ from typing import Dict, Iterable, Iterator, List, Mapping, Optional, Tuple
 
 __all__ = ['BAG_VERSION', 'ROS_DISTRO', 'BAG_STEM', 'INFINITE_NS', 'qos_profile',
            'BagWriter', 'bag_folder', 'is_bag', 'read_messages', 'ground_truth', 'load_run',
-           'bag_info']
+           'bag_info', 'stamps', 'holes']
 
 #: rosbag2 metadata version written: Jazzy's own (see the module docstring).
 BAG_VERSION = 9
@@ -156,8 +157,8 @@ class BagWriter:
 
     def offer(self, topic: str, offers: Mapping[object, Mapping], type_hash: str = '') -> None:
         """Note the QoS profiles the publishers of ``topic`` offer (publisher id -> profile,
-        :func:`qos_profile`) and its type hash (``RIHS01_...``); a publisher seen once stays
-        in the metadata."""
+        :func:`qos_profile`) and its type hash (``RIHS01_...``): those noted before the
+        topic's first message are its QoS in the bag."""
         self._offers.setdefault(topic, {}).update({k: dict(v) for k, v in offers.items()})
         if type_hash and type_hash.startswith('RIHS01_'):
             self._hashes.setdefault(topic, type_hash)
@@ -194,15 +195,15 @@ class BagWriter:
     def close(self) -> dict:
         """Write the rest of the MCAP file and ``metadata.yaml``; :func:`bag_info` of the bag.
 
-        The metadata lists every publisher's offered QoS seen while recording.  Closing
+        Each topic's offered QoS in the metadata is the one its MCAP channel got with its
+        first message (the publishers known then), as ``ros2 bag record`` writes it: the two
+        must be equal, for readers (``rosbags`` among them) match a channel to its
+        metadata entry by them, and skip the messages of a channel that differs.  Closing
         again does nothing.
         """
         if self.closed:
             return bag_info(self.path)
         self.closed = True
-        for topic, conn in self._conns.items():
-            profiles = conn.ext.offered_qos_profiles
-            profiles[:] = [_rosbags_qos(p) for p in self._offers.get(topic, {}).values()]
         self._writer.close()
         meta = self.path / 'metadata.yaml'
         text = meta.read_text(encoding='utf-8')
@@ -357,3 +358,56 @@ def bag_info(path) -> dict:
             'duration_s': info['duration']['nanoseconds'] * 1e-9, 'topics': topics,
             'files': [str(f) for f in files],
             'bytes': sum(f.stat().st_size for f in folder.iterdir() if f.is_file())}
+
+
+#: Topics (suffixes) whose messages carry a ``std_msgs/Header`` first: their stamp is at a
+#: fixed place in the CDR bytes, read without decoding (:func:`stamps`).
+STAMPED = ('ground_truth', 'metrics', 'range_bearing', 'cmd_vel')
+
+
+def stamps(path) -> Dict[str, List[int]]:
+    """Header stamps (ns) of the :data:`STAMPED` topics of the bag, per topic, in the order
+    received: CDR's 4-byte encapsulation header, then ``int32 sec``, ``uint32 nanosec``
+    (little or big endian as the first bytes say)."""
+    import struct
+    out: Dict[str, List[int]] = {}
+    for topic, _, _, data in read_messages(path):
+        if topic.rsplit('/', 1)[-1] not in STAMPED or len(data) < 12:
+            continue
+        sec, nsec = struct.unpack('<iI' if data[1] & 1 else '>iI', data[4:12])
+        out.setdefault(topic, []).append(sec * 10**9 + nsec)
+    return out
+
+
+def holes(path) -> Dict[str, int]:
+    """Messages missing *inside* each stamped topic's recording, per topic (0: none).
+
+    A step of a lockstep run is one ground-truth stamp, and every measurement, command and
+    metrics message carries the stamp of its step.  So: ground truth lacks the steps between
+    its first and last stamp that are not there (steps of its most common stamp spacing);
+    another topic whose stamps are all ground-truth stamps lacks the ground-truth stamps
+    from the first one to its own last that it has not (so a topic matched late, after
+    the run started, shows its first steps missing).  Negative stamps (the agents'
+    watchdog stops) are left out.  A topic that does not follow the steps (free mode's
+    links, on their own timers) is not judged, nor messages lost after a topic's last
+    recorded one.
+    """
+    from collections import Counter
+    per = {t: [x for x in v if x >= 0] for t, v in stamps(path).items()}
+    truth = next((v for t, v in per.items() if t.endswith('/ground_truth')), None)
+    if not truth:
+        return {}
+    steps = sorted(set(truth))
+    out = {}
+    spacing = Counter(b - a for a, b in zip(steps, steps[1:])).most_common(1)
+    if spacing and spacing[0][0] > 0:
+        dt = spacing[0][0]
+        out[next(t for t in per if t.endswith('/ground_truth'))] = sum(
+            max(0, round((b - a) / dt) - 1) for a, b in zip(steps, steps[1:]))
+    known = set(steps)
+    for topic, values in per.items():
+        if topic.endswith('/ground_truth') or not values or not set(values) <= known:
+            continue
+        have, lo, hi = set(values), steps[0], max(values)
+        out[topic] = sum(1 for x in steps if lo <= x <= hi and x not in have)
+    return out

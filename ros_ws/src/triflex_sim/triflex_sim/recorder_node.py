@@ -9,12 +9,21 @@ serialized messages (``raw=True``): what goes into the bag is what came off the 
 subscription QoS follows the publishers' offers (reliable when every publisher is, as rosbag2
 adapts it) with a deep queue (``depth``), so a busy moment does not lose messages.
 
-Each message is written with its receive time (ns since the epoch, wall clock): the rmw's
-``received_timestamp``, as Jazzy's ``ros2 bag record`` does.  The node spins rclpy's
-SingleThreadedExecutor whatever ``TRIFLEX_EXECUTOR`` says: the EventsExecutor of the Jazzy
-wheels fails on callbacks that take the message info, and with a dozen raw subscriptions it
-was seen to deliver only some topics' messages.  The bag is
-``<output_dir>/bag`` (``bag-1``... if that exists); the writing is :mod:`triflex_sim.bag`'s.
+Each message is written with its **receive time** (ns since the epoch, wall clock): the
+moment this node's callback took it from its reader's queue (``time.time_ns()`` there).
+That is the rmw's arrival time plus the time it waited in the queue, a few microseconds
+while the recorder keeps up, more during a burst it absorbs (Jazzy's ``ros2 bag record``
+takes the rmw's ``received_timestamp`` instead; the EventsExecutor of the Jazzy wheels
+cannot give a callback the message info).  Per message the callback only appends
+``(topic, time, bytes)`` to a list; the main loop writes the list into the bag whenever no
+message is waiting, or when it holds ``buffer`` messages.  The node spins rclpy's
+EventsExecutor: the SingleThreadedExecutor rebuilds its wait set for every callback and
+was measured to take about half the messages of a burst it took whole
+(docs/recording.md).  A topic's reader is deep (``depth``) so that a burst waits in the
+queue instead of being overwritten; a writer's own history (keep last 10 on the links)
+still bounds how long the recorder may fall behind.  What each topic received is in the
+log when the bag is closed; ``tools/run.py`` then looks for steps missing in the bag
+(:func:`triflex_sim.bag.holes`) and names any topic that lacks some.
 
 The bag is closed (the MCAP summary and ``metadata.yaml`` written) when the node is destroyed:
 on SIGINT or SIGTERM, once the messages already received have been written (``drain_time``,
@@ -26,7 +35,7 @@ from __future__ import annotations
 import os
 import signal
 import time
-from typing import Dict
+from typing import Dict, List, Tuple
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -50,6 +59,16 @@ def _profile(q) -> dict:
     return qos_profile(int(q.history), q.depth, int(q.reliability), int(q.durability),
                        _ns(q.deadline), _ns(q.lifespan), int(q.liveliness),
                        _ns(q.liveliness_lease_duration), q.avoid_ros_namespace_conventions)
+
+
+def _compatible(qos: QoSProfile, offers) -> bool:
+    """Whether a reader with ``qos`` matches every offer (a reliable reader matches no
+    best-effort writer, a transient-local reader no volatile one)."""
+    return all(not (qos.reliability == ReliabilityPolicy.RELIABLE
+                    and o.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT)
+               and not (qos.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                        and o.qos_profile.durability == DurabilityPolicy.VOLATILE)
+               for o in offers)
 
 
 class RecorderNode(CheckedNode):
@@ -76,8 +95,11 @@ class RecorderNode(CheckedNode):
             raise StartupError(f'cannot create the bag {path}: {exc}') from None
         self.received: Dict[str, int] = {}
         self._subs = {}
+        self._qos_of: Dict[str, QoSProfile] = {}
+        self._types: Dict[str, str] = {}
         self._matched: Dict[str, int] = {}
-        self._with_info = True       # SingleThreadedExecutor: see main()
+        #: ``(topic, receive time ns, serialized message)`` not yet written.
+        self.pending: List[Tuple[str, int, bytes]] = []
         ns = self.get_namespace().rstrip('/')
         self._prefix = ns + '/'
         for name, msgtype in TOPIC_TYPES.items():
@@ -112,24 +134,36 @@ class RecorderNode(CheckedNode):
                                       f'({exc})')
             self._subs[topic] = None
             return
-        self.received[topic] = 0
-        if self._with_info:
-            def callback(data, info, topic=topic, msgtype=msgtype):
-                self._write(topic, msgtype, info['received_timestamp'], data)
-        else:
-            def callback(data, topic=topic, msgtype=msgtype):
-                self._write(topic, msgtype, time.time_ns(), data)
-        self._subs[topic] = self.create_subscription(cls, topic, callback, self._qos(topic),
-                                                     raw=True)
+        self.received.setdefault(topic, 0)
+        self._types[topic] = msgtype
+        append, now = self.pending.append, time.time_ns
 
-    def _write(self, topic: str, msgtype: str, t_ns: int, data: bytes) -> None:
-        try:
-            self.received[topic] += 1
-            if not self.bag.write(topic, msgtype, t_ns, data) and self.received[topic] == 1:
-                self.get_logger().warning(f'not recording {topic}: {self.bag.skipped[topic]}')
-        except Exception as exc:  # never raise out of a callback
-            self.get_logger().error(f'message on {topic} not recorded: {exc!r}',
-                                    throttle_duration_sec=5.0)
+        def callback(data, topic=topic):
+            append((topic, now(), data))
+        qos = self._qos(topic)
+        old = self._subs.get(topic)
+        self._subs[topic] = self.create_subscription(cls, topic, callback, qos, raw=True)
+        self._qos_of[topic] = qos
+        if old is not None:             # replaced by one that matches the offers
+            self.destroy_subscription(old)
+
+    def flush(self) -> int:
+        """Write the :attr:`pending` messages into the bag; how many were taken."""
+        batch, self.pending[:] = list(self.pending), []
+        received, types, write = self.received, self._types, self.bag.write
+        opened = self.bag.counts
+        for topic, t_ns, data in batch:
+            received[topic] += 1
+            if topic not in opened and topic not in self.bag.skipped:   # its QoS: offers now
+                self._note_offers(topic)
+            try:
+                if not write(topic, types[topic], t_ns, data) and received[topic] == 1:
+                    self.get_logger().warning(f'not recording {topic}: '
+                                              f'{self.bag.skipped[topic]}')
+            except Exception as exc:  # a full device...: say so, go on
+                self.get_logger().error(f'message on {topic} not recorded: {exc!r}',
+                                        throttle_duration_sec=5.0)
+        return len(batch)
 
     def _discover(self) -> None:
         try:
@@ -141,18 +175,29 @@ class RecorderNode(CheckedNode):
                 sub = self._subs.get(topic)
                 if sub is not None:
                     infos = self.get_publishers_info_by_topic(topic)
+                    if infos and not _compatible(self._qos_of[topic], infos):
+                        # e.g. free mode's best-effort links, subscribed at start as
+                        # reliable (which never matches a best-effort writer): follow them
+                        self.get_logger().info(f'{topic}: following the offered QoS')
+                        self._subscribe(topic, self._types[topic])
+                        sub = self._subs[topic]
                     matched = min(sub.get_publisher_count(), len(infos))
                     if matched > self._matched.get(topic, 0):
                         self._matched[topic] = matched
                         self.get_logger().info(f'matched {topic}: {matched} publishers')
-                    self.bag.offer(topic, {bytes(i.endpoint_gid): _profile(i.qos_profile)
-                                           for i in infos},
-                                   str(infos[0].topic_type_hash) if infos else '')
+                    self._note_offers(topic, infos)
         except Exception as exc:  # never raise out of a timer
             self.get_logger().error(f'topic discovery failed: {exc!r}', throttle_duration_sec=5.0)
 
+    def _note_offers(self, topic: str, infos=None) -> None:
+        if infos is None:
+            infos = self.get_publishers_info_by_topic(topic)
+        self.bag.offer(topic, {bytes(i.endpoint_gid): _profile(i.qos_profile) for i in infos},
+                       str(infos[0].topic_type_hash) if infos else '')
+
     def destroy_node(self):
         self._discover()
+        self.flush()
         try:
             info = self.bag.close()
         except Exception as exc:    # a full or read-only device: say so, end as a node does
@@ -161,6 +206,8 @@ class RecorderNode(CheckedNode):
             self.get_logger().info(
                 f"bag {self.bag.path}: {info['messages']} messages on {len(info['topics'])} "
                 f"topics, {info['bytes'] / 1024:.0f} KiB")
+            self.get_logger().info('received ' + ', '.join(
+                f'{t} {n}' for t, n in sorted(self.received.items())))
         return super().destroy_node()
 
 
@@ -188,20 +235,25 @@ def main(args=None):
         except (StartupError, ParameterError) as exc:
             rclpy.logging.get_logger('triflex').fatal(f'cannot start: {exc}')
             return 2
-        # Not the EventsExecutor: with a dozen raw subscriptions it was seen to deliver
-        # only a few topics' messages (rclpy Jazzy wheels); nor the message info.
-        executor = make_executor(kind='single')
+        executor = make_executor(kind='events')
         executor.add_node(node)
+        cap, pending = node.params['buffer'], node.pending
         while not stop and rclpy.ok():
+            before = len(pending)
             executor.spin_once(timeout_sec=0.1)
+            if len(pending) == before or len(pending) >= cap:   # nothing waiting, or full
+                node.flush()
         drain = node.params['drain_time']
         deadline = time.monotonic() + 10.0
-        quiet_since, seen = time.monotonic(), sum(node.received.values())
+        quiet_since = time.monotonic()
         while rclpy.ok() and time.monotonic() < deadline:
+            before = len(pending)
             executor.spin_once(timeout_sec=min(0.05, drain) or 0.01)
-            now, total = time.monotonic(), sum(node.received.values())
-            if total != seen:
-                quiet_since, seen = now, total
+            now = time.monotonic()
+            if len(pending) != before:
+                quiet_since = now
+                if len(pending) >= cap:
+                    node.flush()
             elif now - quiet_since >= drain:
                 break
     finally:

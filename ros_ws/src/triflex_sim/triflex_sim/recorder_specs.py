@@ -16,8 +16,12 @@ RECORDER_SPECS = (
           'empty: the working directory'),
     fixed('discovery_period', 0.2, 's', 'Wall time between two looks for new topics',
           bounds=(0.01, 60.0)),
-    fixed('depth', 1000, 'messages', 'Queue depth of each subscription: messages that may '
-          'wait to be written while the recorder is short of CPU', bounds=(1, 1000000)),
+    fixed('depth', 100000, 'messages', "History depth of each topic's reader: messages that "
+          'may wait in DDS while the recorder is short of CPU (memory is taken as they come)',
+          bounds=(1, 10000000)),
+    fixed('buffer', 200000, 'messages', 'Messages received and held before they are written '
+          'while messages keep coming (they are written at once when none is waiting)',
+          bounds=(1, 10000000)),
     fixed('drain_time', 0.3, 's', 'On SIGINT or SIGTERM: the bag is closed once no message '
           'has come for this long (wall time), at most 10 s after the signal',
           bounds=(0.0, 10.0)),
