@@ -2,49 +2,47 @@
 
 Namespace hosts need root (tools/netns.py); elsewhere the section reports the
 reason it was skipped, and so does this test.  It asserts no time, only that
-the section measures what it says: every round trip between the two hosts,
-every step of the run across five, and ratios a working transport gives.
+the section measures what it says: every round trip between two hosts, with
+a ratio to the same-machine round trip that a working transport gives.
 """
 
 import pytest
 
-from tools.benchmark.hosts import available, cross_host
+from tools.benchmark.hosts import available, cross_host, pingpong_hosts
 from tools.benchmark.report import markdown
+from tools.benchmark.transport import pingpong_two_processes
+from tools.netns import Hosts
 
 REASON = available()
 pytestmark = pytest.mark.timeout(90)
 
 
-def test_cross_host_section_skips_with_the_reason_without_namespaces(monkeypatch):
-    monkeypatch.setattr('tools.benchmark.hosts.available', lambda: 'no root here')
-    assert cross_host(300, 200, 1, log=lambda _text: None) == {'skipped': 'no root here'}
+def test_the_report_says_why_the_section_was_not_measured():
     page = markdown({'date': 'd', 'machine': 'm', 'rmw': 'r', 'pingpong': {}, 'lockstep': {},
                      'free': {}, 'numpy': None, 'scale': {},
                      'baseline_us': {'one_process': 1.0, 'two_processes': 1.0},
-                     'hosts': {'skipped': 'no root here'}})
-    assert 'Across hosts' in page and 'Not measured: no root here.' in page
+                     'hosts': {'skipped': 'network namespaces need root'}})
+    assert 'Across hosts' in page and 'Not measured: network namespaces need root.' in page
+
+
+@pytest.mark.skipif(REASON is None, reason='namespace hosts can be made here')
+def test_without_namespace_hosts_the_section_is_skipped_with_the_reason():
+    assert cross_host(300, 200, 1, log=lambda _text: None) == {'skipped': REASON}
 
 
 @pytest.mark.skipif(REASON is not None, reason=str(REASON))
-def test_cross_host_section_measures_round_trips_and_steps_across_namespace_hosts():
-    lines = []
-    r = cross_host(300, 200, 1, log=lines.append)
-    assert r['hosts'] == 5 and r['network'] == 'lan' and len(r['rounds']) == 1, r
-    assert r['host_rt']['round_trips'] == 200
-    assert r['lockstep']['steps'] >= 299           # the monitor's samples, t = 0 included
-    lat = r['host_rt']['latency_us']
+def test_round_trip_between_two_namespace_hosts_against_the_same_machine_one():
+    # the section's first two figures; its third, the lockstep step with one scripts/node.sh
+    # per host, is the run of tests/test_hosts.py (five node starts: 7 to 40 s here, more
+    # than this file's share of the suite), measured by scripts/benchmark.sh --only hosts
+    with Hosts(2) as hosts:
+        same = pingpong_two_processes('events', 200)
+        rt = pingpong_hosts(hosts, 200)
+    assert rt['round_trips'] == 200
+    lat = rt['latency_us']
     assert 0 < lat['p50'] <= lat['p99']
-    # a veth and a bridge cost neither nothing nor a hundred times a loopback round trip; a
-    # step holds a round trip (measurements out, commands back) and more, but these are means
-    # of 200 round trips on a shared machine, where a few stalls of 5 ms move a mean: wide bounds
-    assert 0.1 < r['rt_ratio'] < 100, r['rt_ratio']
-    assert 0.5 < r['step_ratio'] < 100, r['step_ratio']
-    assert r['step_ratio'] == r['step_ratios'][0]
-    assert any('across hosts' in line for line in lines), lines
-    page = markdown({'date': 'd', 'machine': 'm', 'rmw': 'r', 'pingpong': {}, 'lockstep': {},
-                     'free': {}, 'numpy': None, 'scale': {},
-                     'baseline_us': {'one_process': 1.0, 'two_processes': 1.0}, 'hosts': r})
-    assert '| lockstep step across 5 namespace hosts |' in page
-    print(f"host round trip {lat['mean']:.0f} us = {r['rt_ratio']:.2f} x the same-machine one; "
-          f"five-host step {r['lockstep']['us_per_step']:.0f} us = {r['step_ratio']:.2f} "
-          'host round trips')
+    # a veth and a bridge cost neither nothing nor a hundred times a loopback round trip
+    # (means of 200 round trips on a shared machine, where a few stalls of 5 ms move a mean)
+    ratio = lat['mean'] / same['latency_us']['mean']
+    assert 0.1 < ratio < 100, ratio
+    print(f"host round trip {lat['mean']:.0f} us = {ratio:.2f} x the same-machine one")
