@@ -30,7 +30,9 @@ class Formation:
         self.sim = SimulatorNode(parameter_overrides=_params(simulator), **kw)
         self.agents = []
         for i in (1, 2, 3):
-            values = dict(agents or {}, agent_id=i, use_sim_time=True)
+            # the simulator's link QoS, as the launcher gives it (tools.launch.link_qos)
+            values = dict({'link_qos': self.sim.link_qos}, **(agents or {}), agent_id=i,
+                          use_sim_time=True)
             if i == 2:
                 values.update(agent2 or {})
             self.agents.append(AgentNode(f'agent{i}', parameter_overrides=_params(values), **kw))

@@ -14,9 +14,9 @@ from rclpy.parameter_client import AsyncParameterClient
 from sensor_msgs.msg import JointState
 
 from triflex_agents.agent_node import AgentNode
-from triflex_agents.interface import LINK_QOS, cmd_vel_topic, range_bearing_topic
+from triflex_agents.interface import LINK_QOS, STOP_STAMP_NS, cmd_vel_topic, range_bearing_topic
 from triflex_agents.control import FormationGains
-from triflex_agents.messages import encode_range_bearing, ns_to_stamp
+from triflex_agents.messages import encode_range_bearing, ns_to_stamp, stamp_to_ns
 from triflex_agents.runner import make_executor
 from triflex_sim import analysis
 from triflex_sim.metrics import batch_metrics
@@ -176,6 +176,28 @@ def test_watchdog_stops_the_agent_once_and_resumes(ros_context):
         p.send(measurements=[(2, 32.0, 0.0)])
         assert spin_until(p.executor, lambda: len(p.cmds) == 3, 5)
         assert not p.agent.stopped_by_watchdog and p.cmds[2].twist.linear.x == pytest.approx(2.0)
+    finally:
+        p.close()
+
+
+def test_the_watchdog_trips_on_steady_time_while_the_node_clock_stands_still(ros_context):
+    """On simulated time with no /clock (a host cut off from the simulator) the agent's
+    clock stands at 0; the watchdog still trips after watchdog_timeout of wall time, and
+    its zero command carries the stop stamp (-1 s), which no measurement has."""
+    p = Prober(ros_context, 1, watchdog_timeout=0.3, use_sim_time=True)
+    try:
+        assert p.now_ns() == 0
+        p.send(measurements=[(2, 35.0, 0.0)], stamp_ns=0)
+        assert spin_until(p.executor, lambda: len(p.cmds) == 1, 5)
+        assert stamp_to_ns(p.cmds[0].header.stamp) == 0          # an answer: the step's stamp
+        t0 = time.monotonic()
+        assert spin_until(p.executor, lambda: len(p.cmds) == 2, 3)
+        waited = time.monotonic() - t0
+        assert p.now_ns() == 0 and p.agent.watchdog_trips == 1    # the clock stood still
+        stop = p.cmds[1]
+        assert stamp_to_ns(stop.header.stamp) == STOP_STAMP_NS
+        assert (stop.twist.linear.x, stop.twist.linear.y) == (0.0, 0.0)
+        assert 0.25 < waited < 1.5, waited
     finally:
         p.close()
 

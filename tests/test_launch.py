@@ -79,6 +79,14 @@ def test_paths_and_command_lines(tmp_path):
         ['--params-file', str(paths.SCENARIOS / 'x.yaml')]
     with pytest.raises(ValueError, match='agent<i>'):
         launch.node_command('agent', 's.yaml')
+    # an agent gets the simulator's link QoS: its mode's, or its link_qos (a later file wins)
+    fig4 = paths.SCENARIOS / 'fig4_triangle.yaml'
+    free = launch.write_overrides(tmp_path / 'free.yaml', 'simulator', {'mode': 'free'})
+    pinned = launch.write_overrides(tmp_path / 'pin.yaml', 'simulator', {'link_qos': 'reliable'})
+    for files, kind in (([fig4], 'reliable'), ([fig4, free], 'sensor_data'),
+                        ([fig4, free, pinned], 'reliable')):
+        assert launch.node_command('agent1', files)[-2:] == ['-p', f'link_qos:={kind}'], files
+        assert launch.link_qos(files) == kind
     written = launch.write_overrides(tmp_path / 'o.yaml', 'agent2',
                                      {'theta_deg': 90.0, 'w': [1.0, 2.0]})
     assert yaml.safe_load(written.read_text()) == \

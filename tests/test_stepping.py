@@ -9,6 +9,7 @@ mode) are passed in by the test, so every figure below is exact.
 import numpy as np
 import pytest
 
+from triflex_agents.interface import STOP_STAMP_NS
 from triflex_sim.stepping import ZERO, Event, Stepper
 
 AGENTS = (1, 2, 3)
@@ -146,6 +147,60 @@ def test_free_mode_command_timeout_holds_an_agent_still_and_releases_it_when_it_
     assert st.silent == set()
     assert st.take_events() == [Event('speaks', -1, (2,))]
     assert st.free_commands(1_000_000_000) == [(1.5, 0.0), (2.5, 0.0), (3.5, 0.0)]
+
+
+def test_a_watchdog_stop_is_never_an_answer_in_lockstep():
+    """A stop is stamped STOP_STAMP_NS (-1 s): it matches no step (not step 0, whose stamp
+    0 a stop stamped with a standing clock could have had) and rejoins no held agent."""
+    st = Stepper(AGENTS, resend_after=100.0, lockstep_timeout=5.0)
+    st.publish_step(0, 0, meas(0), 0.0)
+    assert st.on_command(1, 0, law(1, 0), 0.1) is None
+    assert st.on_command(2, STOP_STAMP_NS, ZERO, 0.2) is None       # agent 2's watchdog
+    assert st.on_command(3, 0, law(3, 0), 0.3) is None                # still waits for 2
+    assert st.awaiting == {1: 0, 2: 0, 3: 0} and st.stops == {2: 1}
+    assert st.on_command(2, 0, law(2, 0), 0.4) == [(1.0, 0.0), (2.0, 0.0), (3.0, 0.0)]
+    # an answered agent's stop does not replace its answer
+    st.publish_step(1, DT_NS, meas(1), 1.0)
+    assert st.on_command(1, DT_NS, law(1, DT_NS), 1.1) is None
+    assert st.on_command(1, STOP_STAMP_NS, ZERO, 1.2) is None
+    assert st.on_command(2, DT_NS, law(2, DT_NS), 1.3) is None
+    assert st.on_command(3, DT_NS, law(3, DT_NS), 1.4) == [(1.0, 1.0), (2.0, 1.0), (3.0, 1.0)]
+    # a held agent's stop is no rejoin
+    st.publish_step(2, 2 * DT_NS, meas(2), 2.0)
+    st.on_command(1, 2 * DT_NS, law(1, 2 * DT_NS), 2.0)
+    st.on_command(3, 2 * DT_NS, law(3, 2 * DT_NS), 2.0)
+    st.poll(7.0)
+    assert st.poll(7.1).timed_out == [2]
+    st.publish_step(3, 3 * DT_NS, meas(3), 7.2)
+    assert st.on_command(2, STOP_STAMP_NS, ZERO, 7.3) is None
+    assert st.held == {2} and st.rejoins == 0 and st.rejected == {}
+    c = st.counters()
+    assert (c['watchdog stops agent1'], c['watchdog stops agent2'], c['commands applied late'],
+            c['most late s']) == (1, 2, 0, 0.0)
+
+
+def test_free_mode_applies_a_stop_at_once_and_counts_late_commands():
+    st = Stepper(AGENTS, mode='free', command_timeout_ns=500_000_000)
+    for k in range(3):
+        st.publish_step(k, k * DT_NS, meas(k), 0.0)
+        for i in AGENTS:
+            st.on_command(i, k * DT_NS, (float(i), 1.0), k * DT_NS)
+    assert st.late == 0
+    st.publish_step(3, 3 * DT_NS, meas(3), 0.0)
+    st.on_command(2, DT_NS, (2.0, 2.0), 3 * DT_NS)            # answers step 1, step 3 sent
+    assert (st.late, st.late_max_ns) == (1, 2 * DT_NS)
+    assert st.free_commands(3 * DT_NS) == [(1.0, 1.0), (2.0, 2.0), (3.0, 1.0)]   # applied
+    st.on_command(2, STOP_STAMP_NS, ZERO, 3 * DT_NS)
+    assert st.free_commands(4 * DT_NS) == [(1.0, 1.0), ZERO, (3.0, 1.0)]
+    assert st.late == 1 and st.stops == {2: 1}
+    # a stop is no sign of life: the agent still falls silent after command_timeout
+    for i in (1, 3):
+        st.on_command(i, 3 * DT_NS, (float(i), 1.0), 600_000_000)
+    st.on_command(2, STOP_STAMP_NS, ZERO, 600_000_000)
+    st.free_commands(900_000_000)
+    assert st.silent == {2}
+    c = st.counters()
+    assert (c['commands applied late'], c['most late s']) == (1, 0.02)
 
 
 def _step(st, k, now, answer=(1, 2, 3)):

@@ -280,7 +280,6 @@ def test_the_distances_must_agree_between_the_agents_and_the_monitor():
     ({'clock_period': 0.5}, {}, 'not below the max_future 0.5 s (default) of agent1, agent2, '
                                 'agent3'),
     ({'clock_period': 0.0, 'dt': 1.0}, {}, '/clock goes out every 1 s'),
-    ({'clock_period': 2.0}, {'max_future': 0.0}, 'the watchdog_timeout 1 s'),
 ])
 def test_the_clock_must_tick_faster_than_the_agents_stamp_checks(simulator, agent, words):
     doc = base(**{'/**/simulator': simulator, '/**': agent})
@@ -290,6 +289,34 @@ def test_the_clock_must_tick_faster_than_the_agents_stamp_checks(simulator, agen
     # with the check off, or the clock published by someone else (by hand), no problem
     off = dict(agent, max_future=0.0, watchdog_timeout=0.0)
     assert problems_of(base(**{'/**/simulator': simulator, '/**': off})) == []
+
+
+def test_the_watchdog_runs_on_steady_time_whatever_the_clock_period():
+    # the watchdog (1 s) no longer reads /clock: a clock slower than it is no problem
+    assert problems_of(base(**{'/**/simulator': {'clock_period': 2.0},
+                               '/**': {'max_future': 0.0}})) == []
+
+
+@pytest.mark.parametrize('simulator, agent, words', [
+    ({'link_qos': 'sensor_data'}, None, "lockstep needs link_qos 'reliable'"),
+    ({'mode': 'free', 'rate_hz': 100.0}, {'link_qos': 'reliable'},
+     "link_qos reliable of agent2, but the simulator's links are sensor_data (mode free"),
+    ({}, {'link_qos': 'sensor_data'}, "but the simulator's links are reliable (mode lockstep"),
+    ({'mode': 'free', 'rate_hz': 100.0, 'link_qos': 'reliable'}, {'link_qos': 'sensor_data'},
+     'link_qos reliable (line'),
+])
+def test_the_agents_links_must_have_the_simulators_qos(simulator, agent, words):
+    sections = {'/**/simulator': simulator}
+    if agent is not None:
+        sections['/**/agent2'] = agent
+    got = problems_of(base(**sections))
+    assert len(got) == 1 and words in got[0].message, got
+    assert got[0].node == ('simulator' if agent is None else 'agent2')
+    # the same QoS at both ends (given, or by the mode) is no problem
+    free = {'mode': 'free', 'rate_hz': 100.0}
+    for sim, ag in (({}, {'link_qos': 'reliable'}), (free, {'link_qos': 'sensor_data'}),
+                    (dict(free, link_qos='reliable'), {'link_qos': 'reliable'}), (free, {})):
+        assert problems_of(base(**{'/**/simulator': sim, '/**/agent2': ag})) == [], (sim, ag)
 
 
 def test_no_clock_in_a_run_of_the_script_stalls_the_agents():

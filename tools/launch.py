@@ -64,11 +64,30 @@ def node_command(role: str, params_files, output_dir=None) -> List[str]:
         if not role[5:].isdigit():
             raise ValueError(f'an agent role is agent<i>, got {role!r}')
         argv += ['-p', f'agent_id:={int(role[5:])}', '-p', 'use_sim_time:=true']
+        qos = link_qos(files)           # the simulator's: the links connect only then
+        if qos is not None:
+            argv += ['-p', f'link_qos:={qos}']
     elif kind in SIM_TIME_KINDS:
         argv += ['-p', 'use_sim_time:=true']
     if kind in OUTPUT_KINDS and output_dir is not None:
         argv += ['-p', f'output_dir:={output_dir}']
     return argv
+
+
+def link_qos(params_files) -> Optional[str]:
+    """The link QoS (``reliable`` or ``sensor_data``) the simulator of these parameter files
+    uses, from its ``mode`` and ``link_qos`` (triflex_agents.specs.link_qos_of; a later file
+    wins), which every agent must use too; None if the files do not tell (unreadable, or a
+    value the checks refuse: the nodes then refuse it themselves)."""
+    from triflex_agents.specs import link_qos_of
+    from triflex_sim.scenario import node_parameters
+    sim = {}
+    try:
+        for f in params_files:
+            sim.update(node_parameters(str(f), 'simulator'))
+        return link_qos_of(sim.get('mode', 'lockstep'), sim.get('link_qos', 'auto'))
+    except (ValueError, OSError, TypeError):
+        return None
 
 
 def write_overrides(path, role: str, params: Mapping[str, object]) -> Path:

@@ -20,8 +20,14 @@ future or the past (in the clock the node runs on) is dropped, counted by
 kind, and reported with a throttled warning.  A range of exactly zero
 (coincident agents) makes that link contribute nothing.  A watchdog commands
 zero velocity once no fresh measurement has arrived for ``watchdog_timeout``
-and resumes with the next fresh one.  Counters go out once a second on
-``diagnostics`` (diagnostic_msgs/DiagnosticArray).
+of steady wall time (not the node clock: ``/clock`` stops with a cut link),
+from the first one on, and resumes with the next fresh one; its zero command is stamped
+``STOP_STAMP_NS`` (-1 s), which no measurement has, so a lockstep simulator
+never takes it for an answer.  Counters go out once a second on
+``diagnostics`` (diagnostic_msgs/DiagnosticArray), and at once when the
+watchdog trips.  ``link_qos`` (``reliable`` or ``sensor_data``,
+triflex_agents.interface) is the QoS of both links; it must be the
+simulator's.
 
 Topic names are relative, so ``-r __ns:=/f1`` moves a formation into a
 namespace.  Run three times: ``agent --ros-args -r __node:=agent2 -p
@@ -40,11 +46,12 @@ from rclpy.clock import Clock, ClockType
 from sensor_msgs.msg import JointState
 
 from triflex_agents.control import NEIGHBOURS, MeasurementError, ParameterError, agent_command
-from triflex_agents.interface import (DIAGNOSTICS, DIAGNOSTICS_QOS, LINK_QOS, cmd_vel_topic,
-                                      frame_name, range_bearing_topic)
+from triflex_agents.interface import (DIAGNOSTICS, DIAGNOSTICS_QOS, STOP_STAMP_NS, cmd_vel_topic,
+                                      frame_name, link_event_callbacks, link_qos,
+                                      range_bearing_topic)
 from triflex_agents.kinematics import (UNICYCLE, saturate_twist_scalar,
                                        saturate_velocity_scalar, unicycle_command_scalar)
-from triflex_agents.messages import decode_range_bearing, stamp_to_ns
+from triflex_agents.messages import decode_range_bearing, ns_to_stamp, stamp_to_ns
 from triflex_agents.params import CheckedNode, StartupError, declare
 from triflex_agents.runner import run_node
 from triflex_agents.specs import AGENT_SPECS, GAIN_NAMES, LIMIT_NAMES, gains_from
@@ -101,20 +108,31 @@ class AgentNode(CheckedNode):
         self._watchdog_timeout = values['watchdog_timeout']
         self._max_age_ns = int(values['max_age'] * 1e9)
         self._max_future_ns = int(values['max_future'] * 1e9)
-        self._last_fresh_ns = None              # node-clock time of the newest usable measurement
+        # The watchdog runs on a steady clock: a simulated clock (/clock) stops with the link
+        # that carries it, and a watchdog on it would never trip while its host is cut off.
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._last_fresh_ns = None              # steady-clock time of the newest usable one
+        self._stop_stamp = TwistStamped().header.stamp
+        ns_to_stamp(STOP_STAMP_NS, self._stop_stamp)
         self._frame = frame_name(self.agent_id)
         self._neighbours = list(NEIGHBOURS[self.agent_id])
-        self._pub = self.create_publisher(TwistStamped, cmd_vel_topic(self.agent_id), LINK_QOS)
+        self.link_qos = values['link_qos']
+        qos, cmd_topic = link_qos(self.link_qos), cmd_vel_topic(self.agent_id)
+        meas_topic = range_bearing_topic(self.agent_id)
+        self._pub = self.create_publisher(
+            TwistStamped, cmd_topic, qos, event_callbacks=link_event_callbacks(
+                self.get_logger(), cmd_topic, self.link_qos, publisher=True))
         self._sub = self.create_subscription(
-            JointState, range_bearing_topic(self.agent_id), self._on_measurement, LINK_QOS)
+            JointState, meas_topic, self._on_measurement, qos,
+            event_callbacks=link_event_callbacks(self.get_logger(), meas_topic, self.link_qos,
+                                                 publisher=False))
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAGNOSTICS_QOS)
         self._cmd = TwistStamped()
         self._cmd.header.frame_id = self._frame
         if self._watchdog_timeout > 0:
             self._watchdog = self.create_timer(min(self._watchdog_timeout / 4.0, 0.25),
-                                               self._check_watchdog)
-        self._diag_timer = self.create_timer(1.0, self._publish_diagnostics,
-                                             clock=Clock(clock_type=ClockType.STEADY_TIME))
+                                               self._check_watchdog, clock=self._steady)
+        self._diag_timer = self.create_timer(1.0, self._publish_diagnostics, clock=self._steady)
         self.get_logger().info(
             f'agent {self.agent_id} up: '
             f'law={self.gains.law if self.agent_id == 2 else "flexible"} '
@@ -189,7 +207,7 @@ class AgentNode(CheckedNode):
                 self.get_logger().warning(
                     'a neighbour at range 0 (coincident): that link contributes nothing',
                     throttle_duration_sec=5.0)
-            self._last_fresh_ns = now_ns
+            self._last_fresh_ns = self._steady.now().nanoseconds
             if self.stopped_by_watchdog:
                 self.stopped_by_watchdog = False
                 self.get_logger().info('fresh measurements again: resuming')
@@ -228,18 +246,19 @@ class AgentNode(CheckedNode):
     # -- watchdog and diagnostics ---------------------------------------------
     def _check_watchdog(self) -> None:
         try:
-            now = self.get_clock().now()
-            if self._last_fresh_ns is None:
-                self._last_fresh_ns = now.nanoseconds       # the timeout runs from start-up
-                return
-            age = (now.nanoseconds - self._last_fresh_ns) * 1e-9
+            if self._last_fresh_ns is None:         # armed by the first usable measurement:
+                return                              # before it, no command was ever sent
+            now_ns = self._steady.now().nanoseconds
+            age = (now_ns - self._last_fresh_ns) * 1e-9
             if age > self._watchdog_timeout and not self.stopped_by_watchdog:
                 self.stopped_by_watchdog = True
                 self.watchdog_trips += 1
-                self._send(now.to_msg(), 0.0, 0.0)
+                # Stamped STOP_STAMP_NS (-1 s): no simulator takes it for an answer to a step.
+                self._send(self._stop_stamp, 0.0, 0.0)
                 self.get_logger().warning(
                     f'no fresh measurement for {age:.2f} s '
                     f'(timeout {self._watchdog_timeout:g} s): commanding zero velocity')
+                self._publish_diagnostics()             # the trip is seen at once
         except Exception as exc:
             self.get_logger().error(f'watchdog: {exc!r}', throttle_duration_sec=5.0)
 

@@ -21,13 +21,17 @@ from __future__ import annotations
 
 from typing import Iterable, List
 
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from triflex_agents.specs import LINK_QOS_KINDS, MODE_LINK_QOS, link_qos_of
 
 __all__ = [
     'AGENTS', 'SIMULATOR', 'MONITOR', 'WORLD_FRAME', 'GROUND_TRUTH', 'METRICS', 'DIAGNOSTICS',
     'CLOCK', 'TOPIC_TYPES', 'agent_name', 'frame_name', 'range_bearing_topic', 'cmd_vel_topic',
     'range_channel', 'bearing_channel', 'range_bearing_names', 'parse_channel',
-    'LINK_QOS', 'TRUTH_QOS', 'METRICS_QOS', 'DIAGNOSTICS_QOS', 'CLOCK_QOS',
+    'LINK_QOS', 'SENSOR_LINK_QOS', 'LINK_QOS_KINDS', 'MODE_LINK_QOS', 'link_qos',
+    'link_qos_of', 'STOP_STAMP_NS', 'link_event_callbacks',
+    'TRUTH_QOS', 'METRICS_QOS', 'DIAGNOSTICS_QOS', 'CLOCK_QOS',
 ]
 
 #: Agent ids, in the order of every per-agent list (positions, frames, poses).
@@ -113,10 +117,80 @@ def _topic_types():
 #: Every topic of one formation and its type (names relative to the formation's namespace).
 TOPIC_TYPES = _topic_types()
 
-#: Measurements and commands: reliable, so lockstep never loses a step.
+#: Measurements and commands, ``reliable``: every sample delivered, in order, so lockstep
+#: never loses a step (the default, and lockstep's).
 LINK_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-#: Ground truth: reliable with a deep queue so the monitor's CSV is complete.
-TRUTH_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+#: Measurements and commands, ``sensor_data`` (the ROS sensor-data convention: best effort,
+#: keep last 1, volatile): a sample lost is never sent again, so after a partition or a
+#: loss the newest sample goes first, never a stale one queued ahead of it (free mode's).
+SENSOR_LINK_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                             reliability=ReliabilityPolicy.BEST_EFFORT,
+                             durability=DurabilityPolicy.VOLATILE)
+
+
+def link_qos(kind: str) -> QoSProfile:
+    """Return the profile of ``agent<i>/range_bearing`` and ``agent<i>/cmd_vel``.
+
+    ``kind`` is one of :data:`LINK_QOS_KINDS` (ValueError for any other).  Which kind a run
+    uses is chosen per simulator mode in :data:`MODE_LINK_QOS` (plain data, in
+    :mod:`triflex_agents.specs` so that the scenario checks need no rclpy).
+    """
+    if kind not in LINK_QOS_KINDS:
+        raise ValueError(f"link_qos must be one of {', '.join(LINK_QOS_KINDS)}, got {kind!r}")
+    return LINK_QOS if kind == 'reliable' else SENSOR_LINK_QOS
+
+
+#: Stamp of the agents' watchdog stop (a zero ``cmd_vel``), ns: -1 s, before every
+#: measurement's stamp (simulated time starts at 0, wall time at 1970), so a simulator
+#: can never take it for the answer to a measurement; a driver executes it at once.
+STOP_STAMP_NS = -1_000_000_000
+
+
+def link_event_callbacks(logger, topic: str, kind: str, publisher: bool):
+    """Return event callbacks that log an error when the other end cannot match this QoS.
+
+    A ``reliable`` reader and a ``best effort`` writer never connect in DDS: not one sample
+    would pass, so a link QoS that differs from the simulator's is logged at both ends.
+
+    Parameters
+    ----------
+    logger : rclpy logger
+    topic : str
+        The topic, for the message.
+    kind : str
+        This end's link QoS kind.
+    publisher : bool
+        Whether this end publishes (PublisherEventCallbacks) or subscribes.
+    """
+    from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
+    from rclpy.qos import QoSPolicyKind
+
+    def incompatible(event):
+        try:
+            policy = QoSPolicyKind(event.last_policy_kind).name
+        except (AttributeError, ValueError):
+            policy = 'a policy'
+        logger.error(
+            f'{topic}: a {"subscriber" if publisher else "publisher"} with an incompatible '
+            f'QoS ({policy}) will never connect: this node uses '
+            f"link_qos {kind!r}; every node of a formation needs the same link QoS (an "
+            "agent's link_qos must be the simulator's: 'reliable' in lockstep, "
+            "'sensor_data' in free mode unless the simulator sets link_qos)")
+
+    if publisher:
+        return PublisherEventCallbacks(incompatible_qos=incompatible)
+    return SubscriptionEventCallbacks(incompatible_qos=incompatible)
+
+
+#: Ground truth: reliable with a deep queue so the monitor's CSV is complete.  The depth
+#: must hold a cut-off monitor's hole plus what arrives while the repair waits: reliable
+#: delivery is in order, so the samples that arrive after a heal wait behind the hole in
+#: the reader's history until the writer's next heartbeat (Fast DDS: every 3 s) has the
+#: hole sent again, and when hole and waiting samples exceed the depth the oldest are lost,
+#: silently (docs/hosts.md: a 5 s cut at 100 Hz held 500 + about 300 samples, depth 1000
+#: left 2 s of margin).  5000: a cut of 44 s at 100 Hz, repaired within 6 s, loses nothing;
+#: a longer one loses its oldest samples, which the monitor records as a gap.
+TRUTH_QOS = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
 #: Metrics, diagnostics and the clock: the rclpy default (reliable, depth 10).
 METRICS_QOS = QoSProfile(depth=10)
 DIAGNOSTICS_QOS = QoSProfile(depth=10)

@@ -19,13 +19,45 @@ from typing import Any, Dict, Mapping, Optional, Tuple
 from triflex_agents.control import LAWS, MAX_DISTANCE, MAX_GAIN, FormationGains
 from triflex_agents.kinematics import HOLONOMIC, KINEMATICS
 
-__all__ = ['ParamSpec', 'AGENT_SPECS', 'GAIN_NAMES', 'LIMIT_NAMES', 'MAX_LOOKAHEAD',
+__all__ = ['LINK_QOS_KINDS', 'MODE_LINK_QOS', 'link_qos_of',
+           'ParamSpec', 'AGENT_SPECS', 'GAIN_NAMES', 'LIMIT_NAMES', 'MAX_LOOKAHEAD',
            'MAX_LIMIT', 'gains_from', 'by_name', 'coerce']
 
 #: Largest look-ahead distance accepted, m.
 MAX_LOOKAHEAD = 100.0
 #: Largest speed (m/s) or turn rate (rad/s) limit accepted.
 MAX_LIMIT = 1.0e4
+
+#: The link QoS kinds (``link_qos`` of the agents and the simulator): ``reliable``, or
+#: ``sensor_data`` (best effort, keep last 1); the profiles are in triflex_agents.interface.
+LINK_QOS_KINDS = ('reliable', 'sensor_data')
+#: The one choice of link QoS per simulator mode (docs/architecture.md, QoS): lockstep
+#: waits for every answer, so it needs every sample; a free-running formation is better
+#: served by the newest sample than by a late copy of an old one.
+MODE_LINK_QOS = {'lockstep': 'reliable', 'free': 'sensor_data'}
+
+
+def link_qos_of(mode: str, kind: str = '') -> str:
+    """Return the link QoS kind of a run.
+
+    That is ``kind`` (the simulator's ``link_qos``) unless it is ``auto`` (or empty), else
+    the mode's (:data:`MODE_LINK_QOS`).
+
+    Raises
+    ------
+    ValueError
+        For an unknown mode or kind, and for lockstep on ``sensor_data`` links (a step
+        whose sample is lost would wait for a resend).
+    """
+    if mode not in MODE_LINK_QOS:
+        raise ValueError(f"mode must be one of {', '.join(MODE_LINK_QOS)}, got {mode!r}")
+    kind = MODE_LINK_QOS[mode] if kind in ('', 'auto') else kind
+    if kind not in LINK_QOS_KINDS:
+        raise ValueError(f"link_qos must be one of {', '.join(LINK_QOS_KINDS)}, got {kind!r}")
+    if mode == 'lockstep' and kind != 'reliable':
+        raise ValueError(f"lockstep needs link_qos 'reliable', got {kind!r}")
+    return kind
+
 
 #: Type names of parameter values (those of rcl_interfaces/msg/ParameterType).
 _TYPES = {bool: 'bool', int: 'integer', float: 'double', str: 'string'}
@@ -208,13 +240,20 @@ AGENT_SPECS = (
               bounds=(0.0, MAX_LIMIT)),
     ParamSpec('max_turn_rate', 0.0, 'rad/s', 'Unicycle: turn-rate limit |omega| applied before '
               'publishing (curvature kept); 0 for none', bounds=(0.0, MAX_LIMIT)),
-    ParamSpec('watchdog_timeout', 1.0, 's', 'Command zero velocity when the newest usable '
-              'measurement is older than this (node clock); 0 disables', bounds=(0.0, 3600.0),
-              read_only=True),
+    ParamSpec('watchdog_timeout', 1.0, 's', 'Command zero velocity (stamped -1 s, never an '
+              'answer to a measurement) when no usable measurement came for this long since '
+              'the last one, in steady wall time (it runs while a simulated clock stands '
+              'still); 0 disables',
+              bounds=(0.0, 3600.0), read_only=True),
     ParamSpec('max_age', 1.0, 's', "Drop a measurement stamped more than this before the "
               "node's now; 0 disables", bounds=(0.0, 3600.0), read_only=True),
     ParamSpec('max_future', 0.5, 's', "Drop a measurement stamped more than this after the "
               "node's now; 0 disables", bounds=(0.0, 3600.0), read_only=True),
+    ParamSpec('link_qos', 'reliable', '', 'QoS of range_bearing and cmd_vel: reliable '
+              '(lockstep) or sensor_data (best effort, keep last 1: free mode); it must be the '
+              "simulator's (the two never connect otherwise): scripts/run.sh and "
+              "scripts/node.sh set it from the scenario's mode", choices=LINK_QOS_KINDS,
+              read_only=True),
 )
 
 #: The agent parameters that make up :class:`~triflex_agents.control.FormationGains`

@@ -97,6 +97,8 @@ class MonitorNode(CheckedNode):
         self.tracker = ConvergenceTracker(tolerances, self.expected, v['hold_time'])
         self.samples = 0
         self.out_of_order = 0
+        self.gaps = []              # samples that never came: {'after_t', 'before_t', 'missing'}
+        self._step_ns = None        # the smallest stamp step seen: the simulator's dt
         self.last = {}
         self.last_positions = None
         self.headings = v['headings']
@@ -194,6 +196,8 @@ class MonitorNode(CheckedNode):
         if self._prev is not None and t_ns <= self._prev[0]:
             self.out_of_order += 1
             return
+        if self._prev is not None:
+            self._note_gap(self._prev[0], t_ns)
         xy = [(p.position.x, p.position.y) for p in msg.poses]
         cx = (xy[0][0] + xy[1][0] + xy[2][0]) / 3.0
         cy = (xy[0][1] + xy[1][1] + xy[2][1]) / 3.0
@@ -245,6 +249,24 @@ class MonitorNode(CheckedNode):
         if converged or t >= self.params['max_time']:
             self._finish(converged, t)
 
+    def _note_gap(self, prev_ns: int, t_ns: int) -> None:
+        """Record the samples missing between two stamps, if any.
+
+        Steps are of dt, learnt as the smallest step seen: a gap before the first step of dt
+        goes unnoticed.
+        """
+        step = t_ns - prev_ns
+        if self._step_ns is None or step < self._step_ns:
+            self._step_ns = step
+            return
+        missing = round(step / self._step_ns) - 1
+        if missing > 0:
+            self.gaps.append({'after_t': prev_ns * 1e-9, 'before_t': t_ns * 1e-9,
+                              'missing': missing})
+            self.get_logger().warning(
+                f'{missing} ground-truth samples never came between t={prev_ns * 1e-9:.3f} s '
+                f'and t={t_ns * 1e-9:.3f} s: the CSV has a gap there (summary: gaps)')
+
     def _finish(self, converged: bool, t: float, interrupted: bool = False) -> None:
         since = self.tracker.in_band_since if any(
             math.isfinite(x) for x in self.expected.values()) else self.tracker.settled_since
@@ -258,6 +280,8 @@ class MonitorNode(CheckedNode):
             'wall_s': ((self._wall_last - self._wall_first)
                        if self._wall_first is not None else None),
             'out_of_order': self.out_of_order,
+            'missing_samples': sum(g['missing'] for g in self.gaps),
+            'gaps': self.gaps,
             'final': {k: self.last.get(k, NAN) for k in METRIC_NAMES},
             'final_positions': self.last_positions,
             **({'final_headings_deg': self.last_headings} if self.headings else {}),

@@ -20,6 +20,14 @@ Stepping modes
     agent silent for ``command_timeout`` (simulated time) is treated as
     stopped until it speaks again.
 
+The links' QoS is ``link_qos`` (``auto``: the mode's, reliable in lockstep and
+``sensor_data`` in free mode; triflex_agents.specs.MODE_LINK_QOS); an agent
+with another one never connects, which both ends log as an error.  An agent's
+watchdog stop (a zero command stamped -1 s) is never taken for an answer: in
+lockstep it is only counted, in free mode it holds the agent still.  Free
+mode counts the commands applied late (stamped before the newest measurement
+sent to their agent): ``commands applied late`` and ``most late s``.
+
 A dead agent in lockstep: the step's measurements go again to a silent agent
 every ``resend_after`` wall seconds; after ``lockstep_timeout`` wall seconds
 the step proceeds with that agent held still, and it rejoins when it answers
@@ -68,9 +76,9 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
 from triflex_agents.interface import (AGENTS, CLOCK, CLOCK_QOS, DIAGNOSTICS, DIAGNOSTICS_QOS,
-                                      GROUND_TRUTH, LINK_QOS, MONITOR, SIMULATOR, TRUTH_QOS,
-                                      WORLD_FRAME, cmd_vel_topic, frame_name,
-                                      range_bearing_topic)
+                                      GROUND_TRUTH, MONITOR, SIMULATOR, TRUTH_QOS, WORLD_FRAME,
+                                      cmd_vel_topic, frame_name, link_event_callbacks, link_qos,
+                                      link_qos_of, range_bearing_topic)
 from triflex_agents.messages import encode_range_bearing, ns_to_stamp, stamp_to_ns
 from triflex_agents.params import CheckedNode, StartupError, declare
 from triflex_agents.runner import run_node
@@ -139,6 +147,10 @@ class SimulatorNode(CheckedNode):
         except WorldError as exc:
             raise StartupError(str(exc)) from None
         self.mode = values['mode']
+        try:
+            self.link_qos = link_qos_of(self.mode, values['link_qos'])
+        except ValueError as exc:
+            raise StartupError(str(exc)) from None
         self._rate_hz = values['rate_hz']
         self.dt_ns = int(round(values['dt'] * 1e9))
         self.max_steps = (int(round(values['duration'] / values['dt']))
@@ -171,10 +183,13 @@ class SimulatorNode(CheckedNode):
         self._unicycle = [r.unicycle for r in self.world.robots]
         self._clock_msg = ClockMsg()
 
-        self._meas_pubs = [self.create_publisher(JointState, range_bearing_topic(i), LINK_QOS)
-                           for i in AGENTS]
+        qos, log, kind = link_qos(self.link_qos), self.get_logger(), self.link_qos
+        self._meas_pubs = [self.create_publisher(
+            JointState, range_bearing_topic(i), qos, event_callbacks=link_event_callbacks(
+                log, range_bearing_topic(i), kind, publisher=True)) for i in AGENTS]
         self._cmd_subs = [self.create_subscription(
-            TwistStamped, cmd_vel_topic(i), lambda msg, i=i: self._on_command(i, msg), LINK_QOS)
+            TwistStamped, cmd_vel_topic(i), lambda msg, i=i: self._on_command(i, msg), qos,
+            event_callbacks=link_event_callbacks(log, cmd_vel_topic(i), kind, publisher=False))
             for i in AGENTS]
         self._truth_pub = self.create_publisher(PoseArray, GROUND_TRUTH, TRUTH_QOS)
         self._clock_pub = (self.create_publisher(ClockMsg, CLOCK, CLOCK_QOS)

@@ -80,8 +80,8 @@ SIM_SPECS = (
           'without any /clock, agents on use_sim_time stay at t = 0 and drop measurements '
           'stamped more than max_future ahead)'),
     fixed('clock_period', 0.05, 's', 'Simulated time between /clock messages (0: every step); '
-          'the nodes on simulated time only need it for their watchdogs and stamp checks, so '
-          "keep it well below the agents' max_future and watchdog_timeout",
+          'the nodes on simulated time only need it for their stamp checks, so '
+          "keep it well below the agents' max_future (their watchdogs run on steady time)",
           bounds=(0.0, 10.0)),
     fixed('wait_for_monitor', True, '', 'Start only once ground_truth has a subscriber'),
     fixed('resend_after', 1.0, 's', 'Lockstep: wall time without progress after which the '
@@ -92,6 +92,10 @@ SIM_SPECS = (
           'ever.  5 s: a dead agent pauses the run for seconds, never for ever, and a healthy '
           'agent on a loaded machine (its message lost and resent every resend_after = 1 s, its '
           'process short of CPU for a while) is not declared dead', bounds=(0.0, 3600.0)),
+    fixed('link_qos', 'auto', '', 'QoS of range_bearing and cmd_vel: auto (the mode\'s: '
+          'reliable in lockstep, sensor_data in free mode), reliable, or sensor_data (best '
+          'effort, keep last 1; free mode only); the agents\' link_qos must be the same',
+          choices=('auto',) + next(s.choices for s in AGENT_SPECS if s.name == 'link_qos')),
     fixed('command_timeout', 1.0, 's', 'Free mode: an agent whose newest command is older '
           'than this (simulated time) is treated as stopped; 0 disables', bounds=(0.0, 3600.0)),
     fixed('drop_probability', 0.0, '', 'Probability that a measurement message is lost '

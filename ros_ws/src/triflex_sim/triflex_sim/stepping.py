@@ -37,6 +37,14 @@ lockstep timeout
 silent agents (free mode)
     An agent whose newest command is older than ``command_timeout`` of simulated time is held
     still (zero command) until it speaks again.
+watchdog stops
+    A command stamped before time zero (``STOP_STAMP_NS``, -1 s, of
+    :mod:`triflex_agents.interface`) is an agent's watchdog stop, never an answer: lockstep
+    counts it and matches nothing with it (not a step, not a rejoin); free mode applies zero at
+    once, and it is no sign of life (an agent that only stops still falls silent).
+late commands (free mode)
+    A command whose stamp is older than the newest measurement sent to its agent is applied
+    late (the zero-order hold takes it all the same): counted, with the largest lag.
 """
 
 from __future__ import annotations
@@ -170,7 +178,11 @@ class Stepper:
         self.timeouts = Counter()
         self.rejoins = 0
         self.resends = 0
+        self.stops = Counter()
+        self.late = 0
+        self.late_max_ns = 0
         self.arrived_ns: Optional[int] = None
+        self._sent_ns: Dict[int, Optional[int]] = {i: None for i in self.agents}
         self.events: List[Event] = []
         self._pending: Dict[int, Command] = {}          # lockstep: answers to awaited stamps
         self._history = deque(maxlen=self.delay + 1)    # (stamp_ns, measurements) of recent steps
@@ -216,6 +228,7 @@ class Stepper:
                 self.dropped[i] += 1
                 continue
             sends.append((i, src_ns, arrived[i]))
+            self._sent_ns[i] = src_ns
             if i in self.held:
                 recent = self._recent[i]
                 recent[src_ns] = now
@@ -264,7 +277,16 @@ class Stepper:
         list of (float, float) or None
             Lockstep: the commands to integrate if this answer completed the barrier.
         """
+        if stamp_ns < 0:                # a watchdog stop (interface.STOP_STAMP_NS)
+            self.stops[agent] += 1
+            if not self.lockstep:
+                self.latest[agent] = ZERO
+            return None
         if not self.lockstep:
+            sent = self._sent_ns[agent]
+            if sent is not None and stamp_ns < sent:
+                self.late += 1
+                self.late_max_ns = max(self.late_max_ns, sent - stamp_ns)
             self.latest[agent] = u
             self._latest_ns[agent] = now
             if agent in self.silent:
@@ -347,7 +369,8 @@ class Stepper:
         """Return the counters by name, for the diagnostics.
 
         Lockstep timeouts (in all and by agent), held agents, rejoins, resends, rejected
-        commands by reason and messages lost by the loss line, by agent.
+        commands by reason, messages lost by the loss line, by agent, watchdog stops by agent,
+        and free mode's late commands (how many, and the largest lag in s).
         """
         held = sorted(self.held | self.silent)
         out = {'lockstep timeouts': sum(self.timeouts.values())}
@@ -357,4 +380,7 @@ class Stepper:
         for reason in sorted(set(self.rejected) | {'stale', 'non-finite'}):
             out[f'rejected {reason}'] = self.rejected[reason]
         out.update({f'dropped agent{i}': self.dropped[i] for i in self.agents})
+        out.update({f'watchdog stops agent{i}': self.stops[i] for i in self.agents})
+        out.update({'commands applied late': self.late,
+                    'most late s': round(self.late_max_ns * 1e-9, 9)})
         return out

@@ -38,7 +38,7 @@ from typing import Any, Dict, Iterable, List, NamedTuple, Optional, Tuple
 
 import yaml
 
-from triflex_agents.specs import ParamSpec, by_name
+from triflex_agents.specs import ParamSpec, by_name, link_qos_of
 from triflex_sim.specs import NODE_SPECS
 
 __all__ = ['Problem', 'Value', 'ParamFile', 'NODES', 'SECTIONS', 'RCLPY_SPECS', 'read',
@@ -558,9 +558,12 @@ def cross_problems(pf: ParamFile, launcher: bool = True) -> List[Problem]:
 
     * every agent's and the monitor's ``d1`` agree, and ``d2``;
     * ``clock_period`` (a whole number of steps ``dt``, at least one) is below every
-      agent's ``max_future`` and ``watchdog_timeout`` that is on, when the simulator
-      publishes ``/clock``: otherwise the agents drop measurements stamped ahead of their
-      clock and a lockstep run stalls (the ``publish_clock`` spec);
+      agent's ``max_future`` that is on, when the simulator publishes ``/clock``: otherwise
+      the agents drop measurements stamped ahead of their clock and a lockstep run stalls
+      (the ``publish_clock`` spec; the watchdog runs on steady time, whatever the clock);
+    * the links' QoS: lockstep on ``sensor_data`` links is refused, and every agent's
+      ``link_qos`` given in the file is the simulator's (``link_qos_of`` its ``mode`` and
+      ``link_qos``): a reliable reader and a best-effort writer never connect;
     * the delay ``delay_steps * dt`` is below every agent's ``max_age`` that is on,
       otherwise every measurement arrives stale;
     * a value the simulator's ``mode`` or ``frame_mode`` does not read is not given
@@ -603,7 +606,7 @@ def cross_problems(pf: ParamFile, launcher: bool = True) -> List[Problem]:
     if m.ok(sim, 'publish_clock', 'clock_period', 'dt') and m.get(sim, 'publish_clock'):
         dt = m.get(sim, 'dt')
         period = max(1, int(round(m.get(sim, 'clock_period') / dt))) * dt
-        for name in ('max_future', 'watchdog_timeout'):
+        for name in ('max_future',):
             hit = below(name, period)
             if hit:
                 out.append(Problem(
@@ -634,6 +637,25 @@ def cross_problems(pf: ParamFile, launcher: bool = True) -> List[Problem]:
                 f'{delay:g} s is not below the max_age {m.get(hit[0], "max_age"):g} s'
                 f'{m.where(hit[0], "max_age")} of {", ".join(hit)}: every measurement would '
                 'arrive stale and be dropped', sim))
+
+    if m.ok(sim, 'mode', 'link_qos'):
+        mode, asked = m.get(sim, 'mode'), m.get(sim, 'link_qos')
+        try:
+            kind = link_qos_of(mode, asked)
+        except ValueError as exc:
+            kind = None
+            out.append(Problem(_first_line(m.line(sim, 'link_qos'), m.line(sim, 'mode')),
+                               f'{exc}: a lost measurement would stall the step until its '
+                               'resend; use link_qos auto or reliable', sim))
+        for a in agents:
+            v = m.values[a].get('link_qos')
+            if kind is not None and v is not None and v.ok and v.value != kind:
+                out.append(Problem(
+                    v.line, f'link_qos {v.value} of {a}, but the simulator\'s links are {kind} '
+                            f'(mode {mode}{m.where(sim, "mode")}, link_qos {asked}'
+                            f'{m.where(sim, "link_qos")}): a reliable reader and a best-effort '
+                            'writer never connect; delete it (scripts/run.sh gives every '
+                            "agent the simulator's)", a))
 
     for name, (switch, wanted) in _MODE_ONLY.items():
         v = m.values[sim].get(name)
