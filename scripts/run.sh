@@ -6,7 +6,8 @@
 # picture of the run (formation.png, like the paper's Figs. 2-4), and records
 # every topic into a rosbag2 bag (MCAP) in the run folder's bag/.
 #
-#   scripts/run.sh [SCENARIO] [--timeout SECONDS] [--out DIR] [--no-bag] [--markers] [--live]
+#   scripts/run.sh [SCENARIO] [--timeout SECONDS] [--out DIR] [--no-bag] [--markers]
+#                  [--live [PORT]]
 #
 # SCENARIO is a name from ros_ws/src/triflex_sim/scenarios (default
 # fig4_triangle) or the path of a ROS 2 parameter YAML file; it is checked
@@ -17,10 +18,10 @@
 # (or any topic of docs/architecture.md) in another shell on the same domain
 # shows it; scripts/replay.sh RUN/bag plays a recorded run again.  --markers publishes
 # markers for RViz2 and Foxglove, --live (with the markers) serves the run to the Foxglove
-# app on ws://127.0.0.1:8765 (docs/viewing.md).
+# app on ws://127.0.0.1:8765 or PORT (docs/viewing.md).
 set -euo pipefail
 
-usage() { sed -n '2,20p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,21p' "$0" | sed 's/^# \{0,1\}//'; }
 
 for arg in "$@"; do
     case "$arg" in -h|--help) usage; exit 0 ;; esac

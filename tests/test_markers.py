@@ -150,6 +150,8 @@ def test_the_markers_node_publishes_the_scene_in_world_with_stable_ids(ros_conte
                   for a, b in zip(START, on_target)]
             pub.publish(_pose_array(xy, k * 0.01))
             assert spin_until(lambda: node.samples > k)
+            n = node.published
+            assert spin_until(lambda: node.published > n)     # a tick with this sample
             if k in (0, 19):
                 n = len(got)
                 assert spin_until(lambda: len(got) > n + 1)   # a message of this sample

@@ -314,7 +314,7 @@ def check_inputs(scenario: str, timeout: float, out=None):
 
 
 def run(scenario: str = 'fig4_triangle', timeout: float = 900.0, out=None,
-        extras: Optional[Iterable[str]] = None) -> int:
+        extras: Optional[Iterable[str]] = None, live_port: Optional[int] = None) -> int:
     """Run a scenario as ``scripts/run.sh`` does; the exit status.
 
     Before anything starts, every input is checked (:func:`check_inputs`): the
@@ -328,7 +328,8 @@ def run(scenario: str = 'fig4_triangle', timeout: float = 900.0, out=None,
     summary and draws ``formation.png``.  ``extras`` are the :data:`EXTRA_ROLES` to
     start as well (default :func:`default_extras`: the recorder, whose bag is
     ``<run>/bag``); a ``first`` one is started and seen on the graph before the five
-    nodes, and stopped after them.
+    nodes, and stopped after them.  ``live_port``: the live view's port (default its
+    own, 8765).
 
     Returns
     -------
@@ -361,8 +362,9 @@ def run(scenario: str = 'fig4_triangle', timeout: float = 900.0, out=None,
     from tools.view import VIEW_ROLES, view_params
     graph = Graph(run_dir / 'scenario.yaml', run_dir, out=run_dir, domain_id=domain,
                   ros_log_dir=run_dir / 'ros_log', pids_file=run_dir / 'pids',
-                  params=(view_params(yaml) if any(r.name in VIEW_ROLES for r in extras)
-                          else None))
+                  params={**(view_params(yaml) if any(r.name in VIEW_ROLES for r in extras)
+                             else {}),
+                          **({'live': {'port': live_port}} if live_port is not None else {})})
     follow = _Follow(graph.log_path('monitor', 1), sys.stdout.buffer)
     # Ctrl-C reaches the whole process group: the nodes stop by themselves,
     # and this process notes it, stops what is left and says so.
@@ -375,6 +377,10 @@ def run(scenario: str = 'fig4_triangle', timeout: float = 900.0, out=None,
         _say(f'[triflex] ROS_DOMAIN_ID={graph.domain_id} ROS_AUTOMATIC_DISCOVERY_RANGE='
              + graph.env.get('ROS_AUTOMATIC_DISCOVERY_RANGE', ''))
         _say(f'[triflex] run folder {run_dir}')
+        if any(r.name == 'live' for r in extras):
+            port = LIVE_PORT if live_port is None else live_port
+            _say(f'[triflex] live view: ws://localhost:{port} (the Foxglove app: Open '
+                 'connection; docs/viewing.md)')
         t0 = time.monotonic()
         try:
             first = [r.name for r in extras if r.first]
@@ -388,7 +394,10 @@ def run(scenario: str = 'fig4_triangle', timeout: float = 900.0, out=None,
                     # matched the simulator's and the agents' publishers before that.
                     wait_for_recorder(graph, 60.0)
                 if not interrupted:
-                    graph.start(role)
+                    # The monitor lets the simulator start only once the recorder reads its
+                    # metrics, so the bag has them from the first step.
+                    graph.start(role, {'wait_for_recorder': True}
+                                if role == 'monitor' and 'recorder' in first else None)
         except (LaunchError, TimeoutError) as exc:
             _say(f'[triflex] error: {exc}', err=True)
             return 1
@@ -545,6 +554,18 @@ def _seconds(text: str) -> float:
     return value
 
 
+#: The live view's port unless ``--live PORT`` says (Foxglove's default).
+LIVE_PORT = 8765
+
+
+def _port(text: str) -> int:
+    if not (text.isdigit() and 0 <= int(text) <= 65535):
+        raise argparse.ArgumentTypeError(
+            f'takes an optional port number, 0 to 65535, got {text!r} (the scenario goes '
+            'before --live)')
+    return int(text)
+
+
 class _Parser(argparse.ArgumentParser):
     """An argument parser whose refusal is one line on stderr, exit status 2."""
 
@@ -563,13 +584,18 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     r.add_argument('--out', help='a new run folder, not one holding a run '
                    '(default: a fresh runs/<scenario>-<time>-<pid>)')
     for role in EXTRA_ROLES:
+        if role.name == 'live':             # --live [PORT]
+            r.add_argument('--live', nargs='?', const=LIVE_PORT, default=None, type=_port,
+                           metavar='PORT', help=role.help + f' (or PORT; {LIVE_PORT})')
+            continue
         r.add_argument(f'--no-{role.option}' if role.default else f'--{role.option}',
                        dest=role.name, action='store_false' if role.default else 'store_true',
                        default=role.default, help=role.help)
     args = r.parse_args(argv)
+    live_port, args.live = args.live, args.live is not None
     args.markers = args.markers or args.live        # the live view shows the markers too
     return run(args.scenario, args.timeout, args.out,
-               [role.name for role in EXTRA_ROLES if getattr(args, role.name)])
+               [role.name for role in EXTRA_ROLES if getattr(args, role.name)], live_port)
 
 
 if __name__ == '__main__':

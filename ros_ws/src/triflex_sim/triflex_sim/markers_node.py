@@ -5,9 +5,12 @@ newest sample, and a slow viewer never holds the simulator) and every ``1 / rate
 wall seconds publishes on ``markers`` a MarkerArray in frame ``world``, stamped with the
 newest sample's (simulated) time: what :func:`triflex_sim.markers.build_scene` draws
 from it, with fixed namespaces and ids, so a viewer replaces each marker in place.
-Nothing is published before the first sample.  Trails take one point per
-``trail_period`` of simulated time.  Headings are drawn from the first sample whose
-poses carry an orientation other than the identity (unicycle agents) on.
+Nothing is published before the first sample.  Ground truth comes once per step (a
+lockstep run: hundreds to thousands per second), so it is taken raw and only the newest
+sample is decoded, at each tick: a trail gets a point at a tick with a new sample at
+least ``trail_period`` of simulated time after its last point.  Headings are drawn from
+the first sample whose poses carry an orientation other than the identity (unicycle
+agents) on.
 
 Ground truth is for the simulator, the monitor and the viewers: no agent reads it.
 """
@@ -20,6 +23,7 @@ from typing import Iterable, Optional
 from geometry_msgs.msg import Point, PoseArray
 from rclpy.clock import Clock, ClockType
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
@@ -77,7 +81,7 @@ class MarkersNode(CheckedNode):
     Attributes
     ----------
     samples : int
-        Ground-truth samples received.
+        Ground-truth samples received (each decoded only if it is the newest at a tick).
     published : int
         MarkerArray messages published.
     trails : list of Trail
@@ -92,16 +96,27 @@ class MarkersNode(CheckedNode):
         self.samples = 0
         self.published = 0
         self._latest: Optional[PoseArray] = None
+        self._raw: Optional[bytes] = None       # the newest sample, not yet decoded
         self._headings = False
         self._pub = self.create_publisher(MarkerArray, MARKERS, MARKERS_QOS)
-        self._sub = self.create_subscription(PoseArray, GROUND_TRUTH, self._on_truth,
-                                             VIEW_TRUTH_QOS)
+        self._sub = self.create_subscription(PoseArray, GROUND_TRUTH, self._on_raw,
+                                             VIEW_TRUTH_QOS, raw=True)
         # Wall time: a viewer wants a steady rate whether the run steps fast or not at all.
         self._timer = self.create_timer(1.0 / v['rate_hz'], self._publish,
                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
             f"markers up: {v['rate_hz']:g} Hz on {MARKERS} in frame {WORLD_FRAME}, "
             f"d1={v['d1']:g} m d2={v['d2']:g} m target angle {v['target_angle_deg']:g} deg")
+
+    def _on_raw(self, data: bytes) -> None:
+        self._raw = data
+        self.samples += 1
+
+    def _take(self) -> None:
+        """Decode the newest raw sample, if one came since the last tick, and use it."""
+        data, self._raw = self._raw, None
+        if data is not None:
+            self._on_truth(deserialize_message(data, PoseArray))
 
     def _on_truth(self, msg: PoseArray) -> None:
         try:
@@ -113,7 +128,6 @@ class MarkersNode(CheckedNode):
             if not self._headings:
                 self._headings = any(not is_identity(_quaternion(p)) for p in msg.poses)
             self._latest = msg
-            self.samples += 1
         except Exception as exc:  # never raise out of a callback
             self.get_logger().error(f'ground truth sample not used: {exc!r}',
                                     throttle_duration_sec=5.0)
@@ -131,6 +145,7 @@ class MarkersNode(CheckedNode):
 
     def _publish(self) -> None:
         try:
+            self._take()
             shapes = self.scene()
             if shapes is None or not all(math.isfinite(c) for s in shapes
                                          for pt in s.points for c in pt):
