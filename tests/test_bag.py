@@ -159,12 +159,10 @@ def test_counts_per_topic_match_what_the_nodes_sent(recorded):
     assert counts['/ground_truth'] == STEPS + 1
     # No step missing inside any topic's recording (what run.py's summary checks).
     holes = bag.holes(run / 'bag')
-    assert {t: n for t, n in holes.items() if n and t != '/metrics'} == {}
-    # /metrics: the monitor's; the run starts once the monitor listens, which may be before
-    # the recorder has matched the monitor's publisher (docs/recording.md): not counted.
-    assert counts.get('/metrics', 0) <= STEPS + 1
-    if '/metrics' in holes:             # those missing are the first ones, and said so
-        assert holes['/metrics'] == STEPS + 1 - counts['/metrics']
+    assert {t: n for t, n in holes.items() if n} == {}
+    # /metrics: the monitor's, one per sample it logged; it reads ground truth (and so lets
+    # the simulator start) only once the recorder reads metrics (wait_for_recorder).
+    assert counts['/metrics'] == len(_rows(run))
 
 
 def test_metadata_is_what_jazzy_reads(recorded):
@@ -172,8 +170,6 @@ def test_metadata_is_what_jazzy_reads(recorded):
     info = bag.bag_info(run / 'bag')
     assert (info['version'], info['storage'], info['ros_distro']) == (9, 'mcap', 'jazzy')
     for name, msgtype in TOPIC_TYPES.items():
-        if name == 'metrics' and '/metrics' not in info['topics']:
-            continue                    # matched late (test_counts_per_topic...)
         topic = info['topics'][name if name.startswith('/') else '/' + name]
         assert topic['type'] == msgtype
         assert topic['qos'], f'{name}: no offered QoS'

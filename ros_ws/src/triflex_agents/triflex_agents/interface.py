@@ -39,6 +39,7 @@ AGENTS = (1, 2, 3)
 #: Node names.
 SIMULATOR = 'simulator'
 MONITOR = 'monitor'
+RECORDER = 'recorder'
 #: The simulator's frame: ground truth, metrics and the CSV are in it.
 WORLD_FRAME = 'world'
 #: Topics without an agent id (relative names but ``/clock``).

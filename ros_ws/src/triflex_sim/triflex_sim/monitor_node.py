@@ -40,11 +40,12 @@ from typing import Optional
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseArray
+from rclpy.clock import Clock, ClockType
 from rclpy.task import Future
 from sensor_msgs.msg import JointState
 
 from triflex_agents.interface import (DIAGNOSTICS, DIAGNOSTICS_QOS, GROUND_TRUTH, METRICS,
-                                      METRICS_QOS, MONITOR, TRUTH_QOS, WORLD_FRAME)
+                                      METRICS_QOS, MONITOR, RECORDER, TRUTH_QOS, WORLD_FRAME)
 from triflex_agents.messages import fill_named, stamp_to_ns
 from triflex_agents.params import CheckedNode, StartupError, declare
 from triflex_agents.runner import run_node
@@ -121,13 +122,35 @@ class MonitorNode(CheckedNode):
         self._pub = self.create_publisher(JointState, METRICS, METRICS_QOS)
         self._msg = JointState()
         self._msg.header.frame_id = WORLD_FRAME
-        self._sub = self.create_subscription(PoseArray, GROUND_TRUTH, self._on_truth, TRUTH_QOS)
+        self._sub = None
+        self._recorder_wait = None
+        if v['wait_for_recorder']:
+            # The simulator starts once the monitor reads ground truth: a recorder that has
+            # not yet matched metrics would miss its first messages.
+            self.get_logger().info('waiting for the recorder to read metrics')
+            self._recorder_wait = self.create_timer(
+                0.05, self._subscribe_once_recorded, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        else:
+            self._subscribe_truth()
         self.diagnostics = {}
         self._diag_sub = self.create_subscription(DiagnosticArray, DIAGNOSTICS,
                                                   self._on_diagnostics, DIAGNOSTICS_QOS)
         self.get_logger().info(
             f'monitor up: d1={self.d1:g} m d2={self.d2:g} m d3*={self.d3_target:g} m'
             + (f', writing {self.csv_path}' if self.csv_path else ''))
+
+    def _subscribe_truth(self) -> None:
+        self._sub = self.create_subscription(PoseArray, GROUND_TRUTH, self._on_truth, TRUTH_QOS)
+
+    def _subscribe_once_recorded(self) -> None:
+        if self._pub.get_subscription_count() == 0 or not any(
+                info.node_name == RECORDER
+                for info in self.get_subscriptions_info_by_topic(self._pub.topic_name)):
+            return
+        self.destroy_timer(self._recorder_wait)
+        self._recorder_wait = None
+        self._subscribe_truth()
+        self.get_logger().info('the recorder reads metrics: reading ground truth')
 
     def _open_output(self, folder: str) -> None:
         """Create the CSV (with its header) and the reserve, or refuse the folder."""

@@ -39,7 +39,7 @@ from typing import Dict, List, Tuple
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from triflex_agents.interface import CLOCK, TOPIC_TYPES
+from triflex_agents.interface import CLOCK, RECORDER, TOPIC_TYPES
 from triflex_agents.params import CheckedNode, StartupError, declare
 from triflex_sim.bag import BagWriter, bag_folder, qos_profile
 from triflex_sim.recorder_specs import RECORDER_SPECS
@@ -82,7 +82,7 @@ class RecorderNode(CheckedNode):
         Messages received per topic (written or, for a topic whose type is unknown, not).
     """
 
-    def __init__(self, node_name: str = 'recorder', **kwargs):
+    def __init__(self, node_name: str = RECORDER, **kwargs):
         super().__init__(node_name, **kwargs)
         v = declare(self, RECORDER_SPECS)
         self.params = v
