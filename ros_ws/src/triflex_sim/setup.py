@@ -13,7 +13,7 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/scenarios', sorted(glob('scenarios/*.yaml'))),
         ('share/' + package_name + '/config', ['config/triflex.rviz',
-                                                'config/triflex.foxglove.json']),
+                                               'config/triflex.foxglove.json']),
     ],
     install_requires=['setuptools'],
     tests_require=['pytest'],

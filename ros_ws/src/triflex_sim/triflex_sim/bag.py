@@ -90,9 +90,11 @@ def _msg_file(msgtype: str, prefixes: Iterable[str]) -> Optional[Path]:
 
 
 def _register(store, msgtype: str, prefixes: List[str], seen=None) -> None:
-    """Register ``msgtype`` and the types it uses from the ``.msg`` files under ``prefixes``
-    (``share/<pkg>/msg/<Name>.msg``, as an ament install has them); KeyError if one is not
-    found."""
+    """Register ``msgtype`` and the types it uses from the ``.msg`` files under ``prefixes``.
+
+    The files are ``share/<pkg>/msg/<Name>.msg``, as an ament install has them; KeyError if
+    one is not found.
+    """
     from rosbags.typesys import get_types_from_msg
     seen = set() if seen is None else seen
     if msgtype in store.types or msgtype in seen:
@@ -156,9 +158,11 @@ class BagWriter:
         self.closed = False
 
     def offer(self, topic: str, offers: Mapping[object, Mapping], type_hash: str = '') -> None:
-        """Note the QoS profiles the publishers of ``topic`` offer (publisher id -> profile,
-        :func:`qos_profile`) and its type hash (``RIHS01_...``): those noted before the
-        topic's first message are its QoS in the bag."""
+        """Note the QoS profiles the publishers of ``topic`` offer and its type hash.
+
+        ``offers`` maps publisher id -> profile (:func:`qos_profile`), the type hash is
+        ``RIHS01_...``: those noted before the topic's first message are its QoS in the bag.
+        """
         self._offers.setdefault(topic, {}).update({k: dict(v) for k, v in offers.items()})
         if type_hash and type_hash.startswith('RIHS01_'):
             self._hashes.setdefault(topic, type_hash)
@@ -183,8 +187,10 @@ class BagWriter:
         return conn
 
     def write(self, topic: str, msgtype: str, t_ns: int, data) -> bool:
-        """Write one serialized message received at ``t_ns`` (ns since the epoch); False if
-        the topic is skipped (:attr:`skipped`)."""
+        """Write one serialized message received at ``t_ns`` (ns since the epoch).
+
+        Return False if the topic is skipped (:attr:`skipped`).
+        """
         conn = self._connection(topic, msgtype)
         if conn is None:
             return False
@@ -215,7 +221,7 @@ class BagWriter:
 
 
 def bag_folder(folder, n: int = 0) -> Path:
-    """The ``n``-th bag folder name in ``folder``: ``bag``, then ``bag-<n>``."""
+    """Return the ``n``-th bag folder name in ``folder``: ``bag``, then ``bag-<n>``."""
     return Path(folder) / (BAG_STEM if n == 0 else f'{BAG_STEM}-{n}')
 
 
@@ -233,9 +239,11 @@ def _bag_dir(path) -> Path:
 
 def read_messages(path, topics: Optional[Iterable[str]] = None
                   ) -> Iterator[Tuple[str, str, int, bytes]]:
-    """``(topic, type, receive time ns, serialized data)`` of every message of the bag at
-    ``path`` (its folder or its ``.mcap`` file), in receive-time order; only ``topics`` if
-    given."""
+    """Yield ``(topic, type, receive time ns, serialized data)`` of every message of a bag.
+
+    The bag is at ``path`` (its folder or its ``.mcap`` file); messages come in receive-time
+    order, only those of ``topics`` if given.
+    """
     from rosbags.rosbag2 import Reader
     with Reader(_bag_dir(path)) as reader:
         want = None if topics is None else set(topics)
@@ -251,8 +259,9 @@ def _topic(path, suffix: str, namespace: str = '') -> Optional[str]:
 
 
 def ground_truth(path, namespace: str = '') -> List[Tuple[int, List[Tuple[float, float]], int]]:
-    """The ground-truth samples of the bag: ``(stamp ns, [(x1, y1), (x2, y2), (x3, y3)] in m,
-    receive time ns)``, in the order received.
+    """Return the ground-truth samples of the bag, in the order received.
+
+    Each is ``(stamp ns, [(x1, y1), (x2, y2), (x3, y3)] in m, receive time ns)``.
 
     The topic is ``<namespace>/ground_truth`` (default: the bag's only or first one).
     """
@@ -270,8 +279,10 @@ def ground_truth(path, namespace: str = '') -> List[Tuple[int, List[Tuple[float,
 
 def load_run(path, namespace: str = '', d1: Optional[float] = None,
              d2: Optional[float] = None) -> Dict[str, 'object']:
-    """The monitor CSV's columns (:data:`triflex_sim.metrics.COLUMNS`) from a bag, as float
-    arrays, one row per ground-truth sample (the first of a repeated stamp).
+    """Return the monitor CSV's columns (:data:`triflex_sim.metrics.COLUMNS`) from a bag.
+
+    The columns are float arrays, one row per ground-truth sample (the first of a repeated
+    stamp).
 
     Positions come from ``ground_truth``; the metrics from the ``metrics`` messages of the
     same stamp when the bag has them, else they are computed (:mod:`triflex_sim.metrics`)
@@ -339,9 +350,12 @@ def _scenario_distances(folder: Path):
 
 
 def bag_info(path) -> dict:
-    """What ``metadata.yaml`` of the bag says: ``version``, ``storage``, ``ros_distro``,
-    ``messages``, ``duration_s``, ``topics`` (name -> ``{'type', 'count', 'qos'}``), the
-    ``files``, and ``bytes`` (the folder's size)."""
+    """Return what ``metadata.yaml`` of the bag says.
+
+    The keys are ``version``, ``storage``, ``ros_distro``, ``messages``, ``duration_s``,
+    ``topics`` (name -> ``{'type', 'count', 'qos'}``), the ``files``, and ``bytes`` (the
+    folder's size).
+    """
     import yaml
     folder = _bag_dir(path)
     with open(folder / 'metadata.yaml', encoding='utf-8') as fh:
@@ -366,9 +380,12 @@ STAMPED = ('ground_truth', 'metrics', 'range_bearing', 'cmd_vel')
 
 
 def stamps(path) -> Dict[str, List[int]]:
-    """Header stamps (ns) of the :data:`STAMPED` topics of the bag, per topic, in the order
-    received: CDR's 4-byte encapsulation header, then ``int32 sec``, ``uint32 nanosec``
-    (little or big endian as the first bytes say)."""
+    """Return the header stamps (ns) of the :data:`STAMPED` topics of the bag, per topic.
+
+    They come in the order received, read from the CDR bytes: the 4-byte encapsulation
+    header, then ``int32 sec``, ``uint32 nanosec`` (little or big endian as the first bytes
+    say).
+    """
     import struct
     out: Dict[str, List[int]] = {}
     for topic, _, _, data in read_messages(path):

@@ -62,9 +62,11 @@ def numbered_files(folder: str, stem: str, suffix: str = '.csv') -> List[str]:
 
 
 def read_rows(path: str) -> List[Dict[str, float]]:
-    """Return the whole rows of a CSV written by :class:`LineFile` with a header, each as
-    ``{column: value}`` (floats), by the header's names: readers do not depend on column
-    positions.  A last line without all its fields (a cut write) is left out."""
+    """Return the whole rows of a CSV written by :class:`LineFile` with a header.
+
+    Each row is ``{column: value}`` (floats), by the header's names: readers do not depend
+    on column positions.  A last line without all its fields (a cut write) is left out.
+    """
     import csv
     with open(path, newline='', encoding='utf-8') as fh:
         reader = csv.reader(fh)

@@ -40,7 +40,7 @@ def _is_bag(path: str) -> bool:
 
 
 def _run_folder(path: str) -> str:
-    """The run folder of a CSV (its folder) or of a bag (the bag folder's parent)."""
+    """Return the run folder of a CSV (its folder) or of a bag (the bag folder's parent)."""
     path = os.path.abspath(path)
     if path.endswith('.mcap'):
         path = os.path.dirname(path)

@@ -55,15 +55,20 @@ def _ns(duration) -> int:
 
 
 def _profile(q) -> dict:
-    """A publisher's offered QoS (rclpy QoSProfile) as :func:`triflex_sim.bag.qos_profile`."""
+    """Return a publisher's offered QoS (rclpy QoSProfile) as a bag profile.
+
+    The profile is as :func:`triflex_sim.bag.qos_profile` makes it.
+    """
     return qos_profile(int(q.history), q.depth, int(q.reliability), int(q.durability),
                        _ns(q.deadline), _ns(q.lifespan), int(q.liveliness),
                        _ns(q.liveliness_lease_duration), q.avoid_ros_namespace_conventions)
 
 
 def _compatible(qos: QoSProfile, offers) -> bool:
-    """Whether a reader with ``qos`` matches every offer (a reliable reader matches no
-    best-effort writer, a transient-local reader no volatile one)."""
+    """Tell whether a reader with ``qos`` matches every offer.
+
+    A reliable reader matches no best-effort writer, a transient-local reader no volatile one.
+    """
     return all(not (qos.reliability == ReliabilityPolicy.RELIABLE
                     and o.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT)
                and not (qos.durability == DurabilityPolicy.TRANSIENT_LOCAL
@@ -112,8 +117,11 @@ class RecorderNode(CheckedNode):
         return topic.startswith(self._prefix) or topic in GLOBAL_TOPICS
 
     def _qos(self, topic: str) -> QoSProfile:
-        """The subscription's QoS: reliable unless a publisher offers best effort, transient
-        local when every publisher offers it, volatile otherwise; ``depth`` deep."""
+        """Choose the subscription's QoS for ``topic``.
+
+        Reliable unless a publisher offers best effort, transient local when every publisher
+        offers it, volatile otherwise; ``depth`` deep.
+        """
         offers = self.get_publishers_info_by_topic(topic)
         reliable = all(o.qos_profile.reliability != ReliabilityPolicy.BEST_EFFORT
                        for o in offers)
