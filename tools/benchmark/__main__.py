@@ -219,7 +219,8 @@ def merge(old: Dict, new: Dict, only: str) -> Dict:
             out[key] = {**old[key], **value}
         else:
             out[key] = value
-    out['merged'] = list(old.get('merged', [])) + [
+    now = set(only.split(','))          # earlier merges of only these sections are replaced
+    out['merged'] = [m for m in old.get('merged', []) if set(m['only'].split(',')) - now] + [
         {'date': new['date'], 'only': only, 'machine': new['machine']}]
     return out
 
