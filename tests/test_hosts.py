@@ -201,8 +201,14 @@ def test_lockstep_waits_out_a_cut_of_agent2s_host_and_ends_with_the_same_csv(
         ended = time.monotonic() - t_heal
     assert stalled == cut < SAMPLES + 1, (cut, stalled)
     assert csv.read_bytes() == one_machine, 'after the cut, not the one-machine CSV'
+    # the stall (2 s) outlasts the agents' watchdogs (1 s of steady time): agents 1 and 3
+    # stopped, and the simulator took their stops (stamped -1 s) for no step's answer
+    sim = json.loads((out / 'summary.json').read_text())['diagnostics']['simulator']
+    stops = [int(sim[f'watchdog stops agent{i}']) for i in (1, 2, 3)]
+    assert stops[0] >= 1 and stops[2] >= 1, sim
     print(f'cut of agent 2 at row {cut}: {stalled} rows 2 s later; after the heal, steps again '
-          f'in {resumed:.2f} s, the end in {ended:.1f} s, with the one-machine CSV')
+          f'in {resumed:.2f} s, the end in {ended:.1f} s, with the one-machine CSV; watchdog '
+          f'stops received {stops}, none taken for an answer')
 
 
 @hosts_needed
