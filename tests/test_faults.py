@@ -202,6 +202,40 @@ def test_the_watchdog_trips_on_steady_time_while_the_node_clock_stands_still(ros
         p.close()
 
 
+def test_an_agent_on_other_links_than_the_simulators_is_told_so(ros_context):
+    """A sensor_data agent (best effort) and a reliable simulator: its commands could never
+    reach the simulator (a reliable reader, a best-effort writer), and both ends log it."""
+    import rclpy
+
+    from triflex_agents.interface import link_event_callbacks
+
+    class Said:
+        def __init__(self):
+            self.errors = []
+
+        def error(self, text, **_):
+            self.errors.append(text)
+
+    agent = AgentNode('agent1', context=ros_context, parameter_overrides=[
+        Parameter('agent_id', value=1), Parameter('link_qos', value='sensor_data')])
+    said = Said()
+    sim = rclpy.create_node('sim_end', context=ros_context)
+    ex = make_executor(ros_context)
+    try:
+        sim.create_subscription(TwistStamped, cmd_vel_topic(1), lambda _: None, LINK_QOS,
+                                event_callbacks=link_event_callbacks(
+                                    said, cmd_vel_topic(1), 'reliable', publisher=False))
+        ex.add_node(agent)
+        ex.add_node(sim)
+        assert spin_until(ex, lambda: said.errors, 10)
+        assert 'RELIABILITY' in said.errors[0] and 'will never connect' in said.errors[0]
+        assert agent.link_qos == 'sensor_data' and agent._pub.get_subscription_count() == 0
+    finally:
+        ex.shutdown(timeout_sec=1.0)
+        sim.destroy_node()
+        agent.destroy_node()
+
+
 def test_free_running_simulator_stops_a_silent_agent_and_it_recovers(formation):
     """Agent 2 goes silent (its node leaves the executor); after
     command_timeout the simulator holds it still instead of applying its
