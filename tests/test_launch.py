@@ -222,4 +222,4 @@ def test_the_run_command_reports_an_early_death_and_a_timeout(tmp_path):
     assert '[triflex] error: no summary after 2 s of wall time' in proc.stderr
     assert time.monotonic() - t0 < 60
     pids = [int(line.split()[0]) for line in (tmp_path / 'slow' / 'pids').read_text().splitlines()]
-    assert len(pids) == 5 and not [p for p in pids if running(p)]
+    assert len(pids) == 6 and not [p for p in pids if running(p)]     # five and the recorder

@@ -465,7 +465,7 @@ def wait_for_recorder(graph: Graph, timeout: float, topics: Sequence[str] = RECO
                       ) -> None:
     """Wait until the recorder's log says it matched a publisher on each of ``topics``
     (``matched <topic>: <n> publishers``); TimeoutError after ``timeout`` wall seconds,
-    LaunchError if the recorder exits first."""
+    LaunchError if the recorder or another node started exits first."""
     deadline = time.monotonic() + timeout
     want = set(topics)
     while True:
@@ -477,6 +477,11 @@ def wait_for_recorder(graph: Graph, timeout: float, topics: Sequence[str] = RECO
         if graph.procs['recorder'].poll() is not None:
             raise LaunchError(f'the recorder exited with status '
                               f"{graph.procs['recorder'].returncode}:\n{graph.tail('recorder')}")
+        died = graph.dead()             # a node the recorder waits for is gone: say so now
+        if died:
+            raise LaunchError(f'{died[0]} exited early (status '
+                              f'{graph.procs[died[0]].returncode}); its log:\n'
+                              f'{graph.tail(died[0])}')
         if time.monotonic() >= deadline:
             raise TimeoutError('the recorder has not matched ' + ', '.join(sorted(want - seen))
                                + f' after {timeout:g} s')
