@@ -59,7 +59,7 @@ TOPICS = {
 }
 #: Who each agent measures (the README: range_bearing of agent i).
 NEIGHBOURS = {1: (2,), 2: (1, 3), 3: (2,)}
-NODES = {'/simulator', '/agent1', '/agent2', '/agent3', '/monitor'}
+NODES = {'/simulator', '/agent1', '/agent2', '/agent3', '/monitor', '/recorder'}  # run.sh's
 METRICS = ['e1', 'e2', 'd3', 'e3', 'angle_deg', 'speed']
 
 
@@ -141,7 +141,7 @@ def test_topic_list_shows_every_topic_with_its_documented_type(run):
     assert {name: types[name] for name in TOPICS} == {name: t for name, (t, _) in TOPICS.items()}
 
 
-def test_node_list_shows_the_five_nodes(run):
+def test_node_list_shows_the_five_nodes_and_the_recorder(run):
     seen = set()
 
     def complete():
@@ -290,7 +290,7 @@ def test_ctrl_c_stops_the_run_cleanly(run):
     does, ends it with 130 and the summary says it was interrupted; no node
     of the run is left."""
     pids = [int(line.split()[0]) for line in (run.out / 'pids').read_text().splitlines()]
-    assert len(pids) == 5
+    assert len(pids) == len(NODES)
     assert run.stop() == 130, run.log()
     assert 'interrupted: stopping every node' in run.log()
     summary = json.loads((run.out / 'summary.json').read_text())

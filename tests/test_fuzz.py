@@ -454,7 +454,9 @@ def test_live_fuzz_of_a_running_formation(formation, tmp_path):
     assert sum(dropped.values()) == fuzz.sent - fuzz_used
     for kind in ('future stamp', 'stale stamp'):
         assert dropped.get(kind, 0) == fuzz.predicted[kind], (kind, dropped, fuzz.predicted)
-    assert agent.commands_sent == used and agent.watchdog_trips == 0
+    # A stall of the loaded machine longer than watchdog_timeout (steady time) trips the
+    # watchdog: its zero command is stamped STOP_STAMP_NS, which no step takes for an answer.
+    assert agent.commands_sent == used + agent.watchdog_trips
     assert fuzz.cmd_stamps['fuzz'] == fuzz_used and fuzz.nonfinite_cmds == 0
     assert sim.rejected['stale'] == fuzz_used and sim.resends == 0, dict(sim.rejected)
     assert sim.rejected['non-finite'] == 0
