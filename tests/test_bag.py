@@ -94,7 +94,8 @@ def recorded(tmp_path_factory):
         for role in launch.ROLES:
             if role == 'monitor':
                 wait_for_recorder(graph, 60)
-            graph.start(role)
+            # as tools/run.py starts it
+            graph.start(role, {'wait_for_recorder': True} if role == 'monitor' else None)
         sim = graph.procs['simulator']
         assert listener.spin_until(lambda: sim.poll() is not None, 90), graph.tail('simulator')
         assert sim.returncode == 0, graph.tail('simulator')

@@ -196,3 +196,8 @@ TRUTH_QOS = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
 METRICS_QOS = QoSProfile(depth=10)
 DIAGNOSTICS_QOS = QoSProfile(depth=10)
 CLOCK_QOS = QoSProfile(depth=10)
+#: The recorder's ``recorder/matched`` (std_msgs/String, the topics whose publishers its
+#: readers have matched, one per line): latched, so a node that comes later reads the newest.
+RECORDER_MATCHED = 'recorder/matched'
+LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)

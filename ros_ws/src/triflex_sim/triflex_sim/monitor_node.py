@@ -43,9 +43,11 @@ from geometry_msgs.msg import PoseArray
 from rclpy.clock import Clock, ClockType
 from rclpy.task import Future
 from sensor_msgs.msg import JointState
+from std_msgs.msg import String
 
 from triflex_agents.interface import (DIAGNOSTICS, DIAGNOSTICS_QOS, GROUND_TRUTH, METRICS,
-                                      METRICS_QOS, MONITOR, RECORDER, TRUTH_QOS, WORLD_FRAME)
+                                      LATCHED_QOS, METRICS_QOS, MONITOR, RECORDER,
+                                      RECORDER_MATCHED, TRUTH_QOS, WORLD_FRAME)
 from triflex_agents.messages import fill_named, stamp_to_ns
 from triflex_agents.params import CheckedNode, StartupError, declare
 from triflex_agents.runner import run_node
@@ -128,6 +130,9 @@ class MonitorNode(CheckedNode):
             # The simulator starts once the monitor reads ground truth: a recorder that has
             # not yet matched metrics would miss its first messages.
             self.get_logger().info('waiting for the recorder to read metrics')
+            self._recorded = set()
+            self._recorder_sub = self.create_subscription(
+                String, RECORDER_MATCHED, self._on_recorder_matched, LATCHED_QOS)
             self._recorder_wait = self.create_timer(
                 0.05, self._subscribe_once_recorded, clock=Clock(clock_type=ClockType.STEADY_TIME))
         else:
@@ -142,13 +147,21 @@ class MonitorNode(CheckedNode):
     def _subscribe_truth(self) -> None:
         self._sub = self.create_subscription(PoseArray, GROUND_TRUTH, self._on_truth, TRUTH_QOS)
 
+    def _on_recorder_matched(self, msg) -> None:
+        self._recorded = set(msg.data.splitlines())
+
     def _subscribe_once_recorded(self) -> None:
+        # Both ends matched: the recorder's reader lists metrics (a reader drops data from a
+        # writer it has not matched yet) and this writer sees the recorder's reader.
+        if self._sub is not None or self._pub.topic_name not in self._recorded:
+            return
         if self._pub.get_subscription_count() == 0 or not any(
                 info.node_name == RECORDER
                 for info in self.get_subscriptions_info_by_topic(self._pub.topic_name)):
             return
         self.destroy_timer(self._recorder_wait)
         self._recorder_wait = None
+        self.destroy_subscription(self._recorder_sub)
         self._subscribe_truth()
         self.get_logger().info('the recorder reads metrics: reading ground truth')
 

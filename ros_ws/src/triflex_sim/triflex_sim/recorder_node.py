@@ -39,7 +39,8 @@ from typing import Dict, List, Tuple
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from triflex_agents.interface import CLOCK, RECORDER, TOPIC_TYPES
+from triflex_agents.interface import (CLOCK, LATCHED_QOS, RECORDER, RECORDER_MATCHED,
+                                      TOPIC_TYPES)
 from triflex_agents.params import CheckedNode, StartupError, declare
 from triflex_sim.bag import BagWriter, bag_folder, qos_profile
 from triflex_sim.recorder_specs import RECORDER_SPECS
@@ -109,6 +110,11 @@ class RecorderNode(CheckedNode):
         self._prefix = ns + '/'
         for name, msgtype in TOPIC_TYPES.items():
             self._subscribe(name if name.startswith('/') else f'{ns}/{name}', msgtype)
+        # What its readers have matched (they drop data from a writer they have not matched,
+        # even one that has matched them): the monitor waits for its metrics to be listed.
+        from std_msgs.msg import String
+        self._matched_msg = String()
+        self._matched_pub = self.create_publisher(String, RECORDER_MATCHED, LATCHED_QOS)
         self._discover()
         self._timer = self.create_timer(v['discovery_period'], self._discover)
         self.get_logger().info(f'recording to {path}')
@@ -193,6 +199,8 @@ class RecorderNode(CheckedNode):
                     if matched > self._matched.get(topic, 0):
                         self._matched[topic] = matched
                         self.get_logger().info(f'matched {topic}: {matched} publishers')
+                        self._matched_msg.data = '\n'.join(sorted(self._matched))
+                        self._matched_pub.publish(self._matched_msg)
                     self._note_offers(topic, infos)
         except Exception as exc:  # never raise out of a timer
             self.get_logger().error(f'topic discovery failed: {exc!r}', throttle_duration_sec=5.0)
