@@ -110,6 +110,24 @@ def cut(hosts, host, seconds=CUT):
     return down, time.time()
 
 
+#: Wall time into a cut by which the monitor has written what it had queued before the cut
+#: (a loaded machine's monitor runs up to about 1.5 s behind: 144 rows in one suite run).
+DRAIN = 2.0
+
+
+def cut_watching(hosts, host, count, seconds=CUT):
+    """Cut ``host`` off like :func:`cut`; also the rows ``count()`` gained between ``DRAIN``
+    into the cut and its heal: what came in while cut, past the monitor's own backlog."""
+    hosts.link(host, up=False)
+    down = time.time()
+    time.sleep(DRAIN)           # the cut itself: fixed times, nothing to wait for
+    drained = count()
+    time.sleep(max(0.0, seconds - (time.time() - down)))
+    grown = count() - drained
+    hosts.link(host, up=True)
+    return down, time.time(), grown
+
+
 @pytest.mark.parametrize('links', ['auto', 'reliable'])
 def test_free_run_rides_out_a_cut_of_agent2s_host_and_returns_to_the_band(links, tmp_path):
     """``auto`` is free mode's sensor_data links (the default), ``reliable`` the comparison."""
@@ -173,12 +191,12 @@ def test_free_run_rides_out_cuts_of_the_simulators_host_and_the_monitors(tmp_pat
                 listener.heard(f'agent{i}') for i in (1, 2, 3)), 30, poll=0.01), \
                 graph.tail('simulator')
             before_sim = len(times(csv))
-            sim_down, sim_up = cut(hosts, 1)                # the simulator's host
-            during_sim = len(times(csv)) - before_sim
+            sim_down, sim_up, during_sim = cut_watching(    # the simulator's host
+                hosts, 1, lambda: len(times(csv)))
             assert wait_for(lambda: len(times(csv)) > before_sim + 550, 20, poll=0.01)
             before_mon = len(times(csv))
-            mon_down, mon_up = cut(hosts, 5)                # the monitor's host
-            during_mon = len(times(csv)) - before_mon
+            mon_down, mon_up, during_mon = cut_watching(    # the monitor's host
+                hosts, 5, lambda: len(times(csv)))
             assert wait_monitor(graph, 40) == 0, graph.tail('monitor')
         finally:
             listener.close()
@@ -197,15 +215,16 @@ def test_free_run_rides_out_cuts_of_the_simulators_host_and_the_monitors(tmp_pat
     assert all(abs(x - n * DT) < 1e-9 for n, x in enumerate(t))
     assert summary['samples'] == len(t) and t[-1] >= END - DT / 2, (summary['samples'], t[-1])
     assert summary['missing_samples'] == 0 and summary['gaps'] == []
-    assert during_sim <= 5 and during_mon <= 5, (during_sim, during_mon)   # nothing while cut
+    # nothing came in while cut (past what the monitor had queued before it)
+    assert during_sim == 0 and during_mon == 0, (during_sim, during_mon)
     r = rows(csv)
     k_heal = before_sim + round(CUT / DT) + 100         # 1 s after the simulator's heal
     assert r[-1][1:7] != r[k_heal][1:7]                 # the formation moved on
     print(f'simulator cut {sim_up - sim_down:.1f} s from row {before_sim}: {during_sim} rows '
-          f'while cut; watchdogs tripped '
+          f'from {DRAIN:g} s into the cut to its heal; watchdogs tripped '
           + ', '.join(f'agent{i} {trips[i] - sim_down:.2f} s' for i in (1, 2, 3))
           + ' into the cut; resumed '
           + ', '.join(f'{resumed[i] - sim_up:.2f} s' for i in (1, 2, 3))
           + f' after the heal; monitor cut {mon_up - mon_down:.1f} s from row {before_mon}: '
-          f'{during_mon} rows while cut; {len(t)} rows at the end (t = {t[-1]:.2f} s), '
+          f'{during_mon} rows from {DRAIN:g} s in; {len(t)} rows at the end (t = {t[-1]:.2f} s), '
           'none missing')
