@@ -23,6 +23,7 @@ SIGINT.
 """
 
 import json
+import signal
 import socket
 import ssl
 import struct
@@ -110,13 +111,13 @@ def sniff(seconds, addresses):
     sock.settimeout(0.1)
     counts = {'tcp': 0, 'udp': 0, 'plain': 0, 'bytes': 0, 'samples': []}
     deadline = time.monotonic() + seconds
-    while time.monotonic() < deadline:
+    stop = []       # SIGINT: the end, sooner (a flag: an exception could land mid-frame)
+    signal.signal(signal.SIGINT, lambda _signum, _frame: stop.append(True))
+    while not stop and time.monotonic() < deadline:
         try:
             frame, (_ifname, _proto, pkttype, *_rest) = sock.recvfrom(65536)
         except socket.timeout:
             continue
-        except KeyboardInterrupt:           # SIGINT: the end, sooner
-            break
         if pkttype == PACKET_OUTGOING or len(frame) < 34:
             continue                        # each frame once: where it arrives
         if struct.unpack_from('!H', frame, 12)[0] != ETH_P_IP:

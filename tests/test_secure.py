@@ -167,7 +167,11 @@ def test_only_enrolled_hosts_join_and_a_strangers_cmd_vel_moves_no_agent(
                 stdout, stderr = p.communicate(timeout=60)
                 assert p.returncode == 0, stderr[-2000:]
                 seen[e['PEER_NAME']] = json.loads(stdout.strip().splitlines()[-1])
-            status = graph.wait('monitor', timeout=60)
+            try:
+                status = graph.wait('monitor', timeout=60)
+            except subprocess.TimeoutExpired:
+                pytest.fail('the secure run did not end in 60 s:\n' + '\n'.join(
+                    f'--- {name}\n{graph.tail(name)}' for name in NAMES))
             wall = time.monotonic() - t0
             sniff.send_signal(signal.SIGINT)        # the whole run captured
             wire = json.loads(sniff.communicate(timeout=30)[0])
