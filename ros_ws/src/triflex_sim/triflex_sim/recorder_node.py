@@ -227,6 +227,19 @@ class RecorderNode(CheckedNode):
         return super().destroy_node()
 
 
+def _lower_priority(niceness: int) -> None:
+    """Give every thread of this process (DDS's own included) at least ``niceness``."""
+    if not niceness:
+        return
+    for tid in os.listdir('/proc/self/task'):   # Linux: a niceness is per thread
+        try:
+            tid = int(tid)
+            os.setpriority(os.PRIO_PROCESS, tid,
+                           max(niceness, os.getpriority(os.PRIO_PROCESS, tid)))
+        except (OSError, ValueError):
+            pass                                # a thread that ended meanwhile
+
+
 def main(args=None):
     """Run the recorder until SIGINT or SIGTERM, then drain and close the bag.
 
@@ -251,6 +264,7 @@ def main(args=None):
         except (StartupError, ParameterError) as exc:
             rclpy.logging.get_logger('triflex').fatal(f'cannot start: {exc}')
             return 2
+        _lower_priority(node.params['niceness'])
         executor = make_executor(kind='events')
         executor.add_node(node)
         cap, pending = node.params['buffer'], node.pending
