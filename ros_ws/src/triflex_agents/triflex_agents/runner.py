@@ -9,7 +9,8 @@ Ctrl-C (SIGINT) stops the spin loop between two callbacks rather than as a
 ``KeyboardInterrupt`` raised wherever the node happens to be: a callback
 always runs to its end, so what it records (the monitor's CSV row and its
 sample count, say) is never left half done.  SIGTERM keeps rclpy's own
-handling (``ExternalShutdownException``).
+handling (``ExternalShutdownException``), except for a node that brings its
+own loop to :func:`run_node`.
 """
 
 from __future__ import annotations
@@ -65,15 +66,24 @@ def spin(executor, until: Optional[Future] = None, poll: float = 0.1,
         executor.spin_once(timeout_sec=poll)
 
 
-def run_node(factory: Callable[[], Node], args=None) -> int:
+def run_node(factory: Callable[[], Node], args=None,
+             loop: Optional[Callable[[Node, object, threading.Event], None]] = None,
+             executor_kind: Optional[str] = None) -> int:
     """Build the node with ``factory`` and spin it; the process exit status.
 
     A node may expose ``finished`` (an rclpy Future): the process then ends
-    when it completes.
+    when it completes.  ``loop(node, executor, stop)``, when given, replaces
+    the spin; SIGTERM then sets ``stop`` as SIGINT does, rclpy's handler is
+    not installed and the context stays up, so the loop can finish its work
+    (the recorder drains its readers) before it returns.  ``executor_kind``
+    is :func:`make_executor`'s ``kind``.
     """
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.SIGTERM)
+    own_term = loop is not None
+    handlers = SignalHandlerOptions.NO if own_term else SignalHandlerOptions.SIGTERM
+    rclpy.init(args=args, signal_handler_options=handlers)
     interrupted = threading.Event()
-    previous = signal.signal(signal.SIGINT, lambda *_: interrupted.set())
+    previous = {s: signal.signal(s, lambda *_: interrupted.set())
+                for s in ((signal.SIGINT, signal.SIGTERM) if own_term else (signal.SIGINT,))}
     node = None
     executor = None
     try:
@@ -86,9 +96,12 @@ def run_node(factory: Callable[[], Node], args=None) -> int:
             if not rclpy.ok():      # SIGTERM while the node was being built: a clean stop
                 return 0
             raise
-        executor = make_executor()
+        executor = make_executor(kind=executor_kind)
         executor.add_node(node)
-        spin(executor, getattr(node, 'finished', None), stop=interrupted)
+        if loop is None:
+            spin(executor, getattr(node, 'finished', None), stop=interrupted)
+        else:
+            loop(node, executor, interrupted)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
@@ -97,5 +110,6 @@ def run_node(factory: Callable[[], Node], args=None) -> int:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
-        signal.signal(signal.SIGINT, previous)
+        for s, h in previous.items():
+            signal.signal(s, h)
     return 0

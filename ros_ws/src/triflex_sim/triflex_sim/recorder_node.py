@@ -33,7 +33,6 @@ on SIGINT or SIGTERM, once the messages already received have been written (``dr
 from __future__ import annotations
 
 import os
-import signal
 import time
 from typing import Dict, List, Tuple
 
@@ -240,6 +239,30 @@ def _lower_priority(niceness: int) -> None:
             pass                                # a thread that ended meanwhile
 
 
+def _record(node: RecorderNode, executor, stop) -> None:
+    """Spin, writing the pending messages in batches, until ``stop``; then drain (:func:`main`)."""
+    import rclpy
+    cap, pending = node.params['buffer'], node.pending
+    while not stop.is_set() and rclpy.ok():
+        before = len(pending)
+        executor.spin_once(timeout_sec=0.1)
+        if len(pending) == before or len(pending) >= cap:   # nothing waiting, or full
+            node.flush()
+    drain = node.params['drain_time']
+    deadline = time.monotonic() + 10.0
+    quiet_since = time.monotonic()
+    while rclpy.ok() and time.monotonic() < deadline:
+        before = len(pending)
+        executor.spin_once(timeout_sec=min(0.05, drain) or 0.01)
+        now = time.monotonic()
+        if len(pending) != before:
+            quiet_since = now
+            if len(pending) >= cap:
+                node.flush()
+        elif now - quiet_since >= drain:
+            break
+
+
 def main(args=None):
     """Run the recorder until SIGINT or SIGTERM, then drain and close the bag.
 
@@ -247,54 +270,13 @@ def main(args=None):
     (at most 10 s), so what the DDS queues hold at that moment is in the bag too; then the
     node is destroyed, which closes the bag.  Exit status 2 when refused at start-up.
     """
-    import rclpy
-    from rclpy.signals import SignalHandlerOptions
+    from triflex_agents.runner import run_node
 
-    from triflex_agents.control import ParameterError
-    from triflex_agents.runner import make_executor
-
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = []
-    previous = {s: signal.signal(s, lambda signum, _f: stop.append(signum))
-                for s in (signal.SIGINT, signal.SIGTERM)}
-    node = executor = None
-    try:
-        try:
-            node = RecorderNode()
-        except (StartupError, ParameterError) as exc:
-            rclpy.logging.get_logger('triflex').fatal(f'cannot start: {exc}')
-            return 2
+    def build() -> RecorderNode:
+        node = RecorderNode()
         _lower_priority(node.params['niceness'])
-        executor = make_executor(kind='events')
-        executor.add_node(node)
-        cap, pending = node.params['buffer'], node.pending
-        while not stop and rclpy.ok():
-            before = len(pending)
-            executor.spin_once(timeout_sec=0.1)
-            if len(pending) == before or len(pending) >= cap:   # nothing waiting, or full
-                node.flush()
-        drain = node.params['drain_time']
-        deadline = time.monotonic() + 10.0
-        quiet_since = time.monotonic()
-        while rclpy.ok() and time.monotonic() < deadline:
-            before = len(pending)
-            executor.spin_once(timeout_sec=min(0.05, drain) or 0.01)
-            now = time.monotonic()
-            if len(pending) != before:
-                quiet_since = now
-                if len(pending) >= cap:
-                    node.flush()
-            elif now - quiet_since >= drain:
-                break
-    finally:
-        if executor is not None:
-            executor.shutdown(timeout_sec=1.0)
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-        for s, h in previous.items():
-            signal.signal(s, h)
-    return 0
+        return node
+    return run_node(build, args=args, loop=_record, executor_kind='events')
 
 
 if __name__ == '__main__':
