@@ -41,14 +41,21 @@ def ros_context():
 
 
 @pytest.fixture
-def formation(ros_context):
-    """Build the five nodes of a scenario in this process; see formation.py."""
+def formation(ros_context, tmp_path):
+    """Build the five nodes of a scenario in this process; see formation.py.
+
+    ``scenario`` is a shipped scenario's name or the text of a scenario file (YAML).
+    """
     from formation import Formation
 
     built = []
 
     def make(scenario, **overrides):
-        f = Formation(ros_context, SCENARIOS / f'{scenario}.yaml', **overrides)
+        path = SCENARIOS / f'{scenario}.yaml'
+        if '\n' in scenario:
+            path = tmp_path / f'scenario{len(built)}.yaml'
+            path.write_text(scenario)
+        f = Formation(ros_context, path, **overrides)
         built.append(f)
         return f
 

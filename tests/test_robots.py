@@ -15,7 +15,6 @@ from geometry_msgs.msg import TwistStamped
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from formation import Formation
 from scenarios import triangle_yaml
 from triflex_agents import kinematics as K
 from triflex_agents.control import formation_velocity
@@ -54,27 +53,6 @@ class CommandLog:
         return np.array(self.got[i]).reshape(-1, 3)
 
 
-@pytest.fixture
-def robots(ros_context, tmp_path):
-    """Build a Formation on a scenario file (a shipped one by name, or YAML text)."""
-    built = []
-
-    def make(scenario_file, **overrides):
-        path = SCENARIOS / f'{scenario_file}.yaml'
-        if '\n' in scenario_file:
-            path = tmp_path / f'scenario{len(built)}.yaml'
-            path.write_text(scenario_file)
-        f = Formation(ros_context, path, **overrides)
-        built.append(f)
-        return f
-
-    try:
-        yield make
-    finally:
-        for f in built:
-            f.close()
-
-
 def run_data(f, timeout=60):
     s = f.run(timeout_sec=timeout)
     data = read_csv_with_headings(s['csv'])
@@ -107,7 +85,7 @@ CASES = {
 
 
 @pytest.mark.parametrize('case', sorted(CASES))
-def test_unicycle_fig4_with_controlled_points_is_the_unicycle_reference(robots, tmp_path, case):
+def test_unicycle_fig4_with_controlled_points_is_the_unicycle_reference(formation, tmp_path, case):
     """Fig. 4 (c = 1, 60 deg), 20 s: every CSV row (controlled points and headings) is the
     centralised unicycle reference's to 1e-9 m and 1e-9 rad.  Against the single
     integrators of the controlled points (eq. pdyn1) the run differs only by Euler on the
@@ -115,11 +93,11 @@ def test_unicycle_fig4_with_controlled_points_is_the_unicycle_reference(robots, 
     (kinematics.euler_point_error_bound), and the run stays within twice the sum of those
     over the run (O(dt); measured 0.064 m against a sum of 0.068 m for the unicycles)."""
     models, sim = CASES[case]
-    f = robots('fig4_triangle', simulator=dict(sim, robot_models=models),
-               agents={'kinematics': 'unicycle', 'lookahead': L},
-               agent2={'kinematics': models[1]},
-               monitor={'output_dir': str(tmp_path), 'max_time': 20.0, 'hold_time': 1e6,
-                        'headings': True})
+    f = formation('fig4_triangle', simulator=dict(sim, robot_models=models),
+                  agents={'kinematics': 'unicycle', 'lookahead': L},
+                  agent2={'kinematics': models[1]},
+                  monitor={'output_dir': str(tmp_path), 'max_time': 20.0, 'hold_time': 1e6,
+                           'headings': True})
     world = f.sim.world
     headings0 = world.headings.copy()
     uni = np.array([m == 'unicycle' for m in models])
@@ -150,7 +128,7 @@ def test_unicycle_fig4_with_controlled_points_is_the_unicycle_reference(robots, 
     assert dev.max() > 1e-4              # the heading's Euler step shows
 
 
-def test_axle_centre_sensing_fig4_ends_within_the_bound(robots, tmp_path):
+def test_axle_centre_sensing_fig4_ends_within_the_bound(formation, tmp_path):
     """Three unicycles (l = 0.2 m) whose sensors see axle centres, Fig. 4 with c = 5 m/s:
     the robots stop with their axle centres on the target (1 cm, 0.1 deg) and their
     controlled points within kinematics.axle_sensing_bound: |e_k| <= 2 l = 0.4 m, angle
@@ -158,8 +136,8 @@ def test_axle_centre_sensing_fig4_ends_within_the_bound(robots, tmp_path):
     text = triangle_yaml('axle', simulator={'robot_models': UNI, 'sensed_point': 'axle',
                                             'heading_seed': 5},
                          monitor={'max_time': 40.0, 'hold_time': 1e6, 'headings': True})
-    f = robots(text, agents={'kinematics': 'unicycle', 'lookahead': L},
-               monitor={'output_dir': str(tmp_path)})
+    f = formation(text, agents={'kinematics': 'unicycle', 'lookahead': L},
+                  monitor={'output_dir': str(tmp_path)})
     headings0 = f.sim.world.headings.copy()
     s, data, q = run_data(f)
     psi = headings_rad(data)
@@ -176,13 +154,13 @@ def test_axle_centre_sensing_fig4_ends_within_the_bound(robots, tmp_path):
     assert np.max(np.abs(q - ref)) < 1e-9
 
 
-def test_holonomic_speed_limit_every_step_and_the_triangle_still_forms(robots, tmp_path):
+def test_holonomic_speed_limit_every_step_and_the_triangle_still_forms(formation, tmp_path):
     """max_speed 0.2 m/s on every agent (and as physics): no published command is longer,
     no step moves a robot faster, and the Fig. 4 triangle still forms (c = 5 m/s)."""
     vmax = 0.2
     text = triangle_yaml('limited', simulator={'robot_max_speed': [vmax] * 3},
                          monitor={'max_time': 120.0})
-    f = robots(text, agents={'max_speed': vmax}, monitor={'output_dir': str(tmp_path)})
+    f = formation(text, agents={'max_speed': vmax}, monitor={'output_dir': str(tmp_path)})
     log = CommandLog(f)
     s, data, q = run_data(f)
     assert s['converged'], s
@@ -195,7 +173,7 @@ def test_holonomic_speed_limit_every_step_and_the_triangle_still_forms(robots, t
     assert speed.max() <= vmax * (1 + 1e-9) and speed.max() > 0.99 * vmax
 
 
-def test_unicycle_limits_every_step_and_physics_caps_a_faster_command(robots, tmp_path):
+def test_unicycle_limits_every_step_and_physics_caps_a_faster_command(formation, tmp_path):
     """Unicycles with max_speed 0.3 m/s and max_turn_rate 1 rad/s: agents 1 and 3 publish
     within them, agent 2 (no limits of its own) publishes faster, yet the simulator's
     physics (the same limits) moves no robot faster on any step: |v| from the axle
@@ -204,10 +182,10 @@ def test_unicycle_limits_every_step_and_physics_caps_a_faster_command(robots, tm
     text = triangle_yaml('uni_limited', simulator={
         'robot_models': UNI, 'robot_max_speed': [vmax] * 3, 'robot_max_turn_rate': [wmax] * 3},
         monitor={'max_time': 10.0, 'hold_time': 1e6, 'headings': True})
-    f = robots(text, agents={'kinematics': 'unicycle', 'lookahead': L, 'max_speed': vmax,
-                             'max_turn_rate': wmax},
-               agent2={'max_speed': 0.0, 'max_turn_rate': 0.0},
-               monitor={'output_dir': str(tmp_path)})
+    f = formation(text, agents={'kinematics': 'unicycle', 'lookahead': L, 'max_speed': vmax,
+                                'max_turn_rate': wmax},
+                  agent2={'max_speed': 0.0, 'max_turn_rate': 0.0},
+                  monitor={'output_dir': str(tmp_path)})
     log = CommandLog(f)
     s, data, q = run_data(f)
     for i in (1, 3):
