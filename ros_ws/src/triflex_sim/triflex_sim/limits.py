@@ -38,7 +38,7 @@ import numpy as np
 
 from triflex_agents.control import FormationGains
 from triflex_sim.metrics import batch_metrics, wrap_deg
-from triflex_sim.reference import _EulerKernel
+from triflex_sim.reference import _EulerKernel, in_band
 
 __all__ = [
     'LimitsError', 'Robot', 'LimitedResult', 'integrate_limited', 'trajectory',
@@ -331,10 +331,7 @@ def integrate_limited(points0, gains: FormationGains, dt: float, steps: int, rob
 
     def check(k):
         nonlocal kernel, alive
-        e1, e2, ang = batch_metrics(kernel.positions(), gains.d1, gains.d2)
-        ok = (np.abs(e1 - target[0]) <= tol_m) & (np.abs(e2 - target[1]) <= tol_m)
-        if not math.isnan(target[2]):
-            ok &= np.abs(wrap_deg(ang - target[2])) <= tol_deg
+        ok = in_band(kernel.positions(), gains, target, tol_m, tol_deg)
         s = since[alive]
         s[ok & np.isnan(s)] = k * dt
         s[~ok] = np.nan

@@ -26,7 +26,7 @@ from triflex_agents import kinematics as kin
 from triflex_agents.control import FormationGains, formation_velocity
 from triflex_sim.metrics import batch_metrics, wrap_deg
 
-__all__ = ['simulate', 'simulate_robots', 'BatchResult', 'integrate_batch']
+__all__ = ['simulate', 'simulate_robots', 'BatchResult', 'integrate_batch', 'in_band']
 
 
 def simulate(initial_positions, gains: FormationGains, dt: float, steps: int,
@@ -200,14 +200,26 @@ BLOCK = 16384
 """Samples advanced together by :func:`integrate_batch`."""
 
 
+def in_band(positions, gains: FormationGains, target, tol_m: float,
+            tol_deg: float) -> np.ndarray:
+    """Tell which of N formations are in the band of ``target``, (N,) bool.
+
+    ``target`` is ``(e1, e2, angle_deg)``, the angle NaN for any; in band is
+    ``|e_k - target_k| <= tol_m`` (m) for both links and the inter-angle within
+    ``tol_deg`` (deg) of the target's.  ``positions``: (N, 3, 2), m.
+    """
+    e1, e2, ang = batch_metrics(positions, gains.d1, gains.d2)
+    ok = (np.abs(e1 - target[0]) <= tol_m) & (np.abs(e2 - target[1]) <= tol_m)
+    if not math.isnan(target[2]):
+        ok &= np.abs(wrap_deg(ang - target[2])) <= tol_deg
+    return ok
+
+
 def _integrate_block(p0, gains, dt, steps, target, tol_m, tol_deg, check_every, range_bias, since):
     kernel = _EulerKernel(p0, gains, dt, range_bias)
 
     def check(t):
-        e1, e2, ang = batch_metrics(kernel.positions(), gains.d1, gains.d2)
-        ok = (np.abs(e1 - target[0]) <= tol_m) & (np.abs(e2 - target[1]) <= tol_m)
-        if not math.isnan(target[2]):
-            ok &= np.abs(wrap_deg(ang - target[2])) <= tol_deg
+        ok = in_band(kernel.positions(), gains, target, tol_m, tol_deg)
         since[ok & np.isnan(since)] = t
         since[~ok] = np.nan
 
