@@ -33,6 +33,7 @@ if __name__ == '__main__' and not __package__:
 from tools import paths  # noqa: E402
 from tools.launch import POLL, ROLES, Graph, LaunchError  # noqa: E402
 from triflex_sim.csvlog import OUTPUT_FAILED, numbered_index  # noqa: E402
+from triflex_sim.view_specs import LIVE_SPECS  # noqa: E402
 
 __all__ = ['find_scenario', 'scenario_names', 'DOMAIN_IDS', 'DISCOVERY_RANGES', 'RunRole',
            'EXTRA_ROLES', 'default_extras', 'wait_for_recorder', 'available_rmw',
@@ -559,8 +560,9 @@ def _seconds(text: str) -> float:
     return value
 
 
-#: The live view's port unless ``--live PORT`` says (Foxglove's default).
-LIVE_PORT = 8765
+#: The live view's port unless ``--live PORT`` says: the live node's own default
+#: (:data:`triflex_sim.view_specs.LIVE_SPECS`, Foxglove's 8765).
+LIVE_PORT = next(s.default for s in LIVE_SPECS if s.name == 'port')
 
 
 def _port(text: str) -> int:

@@ -55,7 +55,7 @@ def _say(text: str, err: bool = False) -> None:
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """``python tools/view.py [SCENARIO] [--live] [--port P] [--host H] [--no-markers]``."""
-    from tools.run import find_scenario
+    from tools.run import LIVE_PORT, find_scenario
     p = argparse.ArgumentParser(prog='scripts/view.sh', description=(
         'Markers (and the Foxglove live view) for a run or replay on ROS_DOMAIN_ID.'))
     p.add_argument('scenario', nargs='?', default='fig4_triangle',
@@ -63,7 +63,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                    '(its scenario.yaml); gives d1, d2 and the target angle')
     p.add_argument('--live', action='store_true',
                    help='serve a Foxglove WebSocket (ws://127.0.0.1:PORT) as well')
-    p.add_argument('--port', type=int, default=8765, help='port of the live view (8765)')
+    p.add_argument('--port', type=int, default=LIVE_PORT,
+                   help=f'port of the live view ({LIVE_PORT})')
     p.add_argument('--host', default='127.0.0.1', help='address the live view listens on '
                    '(127.0.0.1; 0.0.0.0 for other machines)')
     p.add_argument('--no-markers', action='store_true', help='no markers node')
