@@ -64,3 +64,33 @@ def formation(ros_context, tmp_path):
     finally:
         for f in built:
             f.close()
+
+
+@pytest.fixture(scope='session')
+def scenario(tmp_path_factory):
+    """The Fig. 4 scenario with ``max_time`` 10 s (1001 samples, lockstep), as a file: the
+    formation that tests/test_hosts.py and tests/test_secure.py run across hosts."""
+    text = (SCENARIOS / 'fig4_triangle.yaml').read_text()
+    assert 'max_time: 300.0' in text
+    path = tmp_path_factory.mktemp('scenario') / 'fig4_short.yaml'
+    path.write_text(text.replace('max_time: 300.0', 'max_time: 10.0'))
+    return path
+
+
+@pytest.fixture(scope='session')
+def one_machine(scenario, tmp_path_factory):
+    """The CSV of :func:`scenario` run on one machine by ``scripts/run.sh`` (the default
+    set-up), once per session for every test that compares a run across hosts with it.
+    ``--no-bag``: a recorder changes no step of a lockstep run, only its wall time (the
+    default Fig. 4 run's CSV with and without it: the same bytes, twice)."""
+    import subprocess
+
+    out = tmp_path_factory.mktemp('one_machine') / 'run'
+    env = dict(os.environ)
+    env.pop('ROS_DOMAIN_ID', None)
+    proc = subprocess.run([str(ROOT / 'scripts' / 'run.sh'), str(scenario), '--out', str(out),
+                           '--timeout', '60', '--no-bag'],
+                          env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                          text=True, timeout=80)
+    assert proc.returncode == 0, proc.stdout[-3000:]
+    return (out / 'metrics.csv').read_bytes()

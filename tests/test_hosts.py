@@ -9,7 +9,8 @@ which would join processes of one machine whatever their namespaces.
 
 The scenario is the shipped Fig. 4 (``fig4_triangle``) with the monitor's
 ``max_time`` cut to 10 s simulated (1001 samples, lockstep, dt = 0.01 s), and the
-one-machine run it is compared with is ``scripts/run.sh`` of the same file.
+one-machine run it is compared with is ``scripts/run.sh`` of the same file (both
+fixtures are conftest's, shared with tests/test_secure.py).
 """
 
 import json
@@ -31,7 +32,6 @@ hosts_needed = pytest.mark.skipif(REASON is not None, reason=str(REASON))
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 NODE_SH = str(ROOT / 'scripts' / 'node.sh')
-RUN_SH = str(ROOT / 'scripts' / 'run.sh')
 PROBE = str(ROOT / 'tests' / 'netns.py')
 #: One node per host: host n runs ROLES[n - 1].
 ROLES = (('simulator',), ('agent', '1'), ('agent', '2'), ('agent', '3'), ('monitor',))
@@ -49,16 +49,6 @@ def base_env():
 
 
 @pytest.fixture(scope='module')
-def scenario(tmp_path_factory):
-    """The Fig. 4 scenario with ``max_time`` 10 s, as a file."""
-    text = (ROOT / 'ros_ws/src/triflex_sim/scenarios/fig4_triangle.yaml').read_text()
-    assert 'max_time: 300.0' in text
-    path = tmp_path_factory.mktemp('scenario') / 'fig4_short.yaml'
-    path.write_text(text.replace('max_time: 300.0', 'max_time: 10.0'))
-    return path
-
-
-@pytest.fixture(scope='module')
 def patient(scenario):
     """The same with ``lockstep_timeout: 0`` (a step waits for ever): a cut longer
     than the default 5 s cannot hold an agent still and change the run."""
@@ -68,19 +58,6 @@ def patient(scenario):
     path = scenario.with_name('fig4_short_patient.yaml')
     path.write_text(text.replace(head, head + '    lockstep_timeout: 0.0\n'))
     return path
-
-
-@pytest.fixture(scope='module')
-def one_machine(scenario, tmp_path_factory):
-    """The CSV of the one-machine run (``scripts/run.sh``, the default set-up)."""
-    out = tmp_path_factory.mktemp('one_machine') / 'run'
-    env = dict(os.environ)
-    env.pop('ROS_DOMAIN_ID', None)
-    proc = subprocess.run([RUN_SH, str(scenario), '--out', str(out), '--timeout', '60'],
-                          env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                          text=True, timeout=80)
-    assert proc.returncode == 0, proc.stdout[-3000:]
-    return (out / 'metrics.csv').read_bytes()
 
 
 def start_formation(graph, hosts, scenario, network, out, peers=None):

@@ -25,7 +25,7 @@ import xml.dom.minidom
 import pytest
 
 import netns
-from test_hosts import NAMES, ROLES, SAMPLES, base_env, one_machine, scenario  # noqa: F401
+from test_hosts import NAMES, ROLES, SAMPLES, base_env
 from tools import certs
 from tools.launch import Graph, environment
 
@@ -84,7 +84,7 @@ def test_certificates_are_checked_before_a_node_may_use_them(pki):
     assert not dom.getElementsByTagName('listening_ports')
 
 
-def test_node_sh_refuses_a_secure_node_without_fit_certificates(pki, scenario):  # noqa: F811
+def test_node_sh_refuses_a_secure_node_without_fit_certificates(pki, scenario):
     env = dict(environment(base=base_env()))
     for argv, says in (
             (['agent', '1', '--network', 'secure', '--hub', '10.0.0.1'], 'needs --certs'),
@@ -113,7 +113,7 @@ def stranger_profile(pki, kind, hub):
 
 @hosts_needed
 def test_only_enrolled_hosts_join_and_a_strangers_cmd_vel_moves_no_agent(
-        pki, scenario, one_machine, tmp_path):  # noqa: F811
+        pki, scenario, one_machine, tmp_path):
     out = tmp_path / 'run'
     env = base_env()
     with netns.Hosts(7) as hosts, Graph(scenario, tmp_path / 'logs', env=env) as graph:
