@@ -16,7 +16,9 @@ diagnostics with the wall time they arrived.
 import json
 import subprocess
 import sys
+import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
@@ -128,13 +130,33 @@ def cut_watching(hosts, host, count, seconds=CUT):
     return down, time.time(), grown
 
 
-@pytest.mark.parametrize('links', ['auto', 'reliable'])
-def test_free_run_rides_out_a_cut_of_agent2s_host_and_returns_to_the_band(links, tmp_path):
+LINKS = ('auto', 'reliable')
+
+
+@pytest.fixture(scope='module')
+def agent2_cuts(tmp_path_factory):
+    """The agent-2 cut of each of :data:`LINKS`, run at the same time (each on hosts and a
+    bridge of its own, so neither hears the other), as futures of :func:`agent2_cut`."""
+    with ThreadPoolExecutor(len(LINKS)) as pool:
+        yield {links: pool.submit(agent2_cut, links, tmp_path_factory.mktemp(f'cut_{links}'))
+               for links in LINKS}
+
+
+@pytest.mark.parametrize('links', LINKS)
+def test_free_run_rides_out_a_cut_of_agent2s_host_and_returns_to_the_band(links, agent2_cuts):
     """``auto`` is free mode's sensor_data links (the default), ``reliable`` the comparison."""
+    agent2_cuts[links].result()
+
+
+def agent2_cut(links, tmp_path):
+    """Agent 2's host cut off for :data:`CUT` s in a free run with ``links``; asserts what
+    the test says (it runs in a thread of :func:`agent2_cuts`: its hosts are named by the
+    thread's id, a live one as :class:`netns.Hosts` needs)."""
     scenario = tmp_path / 'free_100hz.yaml'
     scenario.write_text(free_100hz(links))
     csv = tmp_path / 'run' / 'metrics.csv'
-    with netns.Hosts(5) as hosts, Graph(scenario, tmp_path / 'logs', env=base_env()) as graph:
+    with netns.Hosts(5, run_id=threading.get_native_id()) as hosts, \
+            Graph(scenario, tmp_path / 'logs', env=base_env()) as graph:
         start_formation(graph, hosts, scenario, 'lan', tmp_path / 'run')
         listener = Listener(hosts, 3, graph.env, 40, tmp_path / 'listen3.jsonl')   # agent 2's
         try:
