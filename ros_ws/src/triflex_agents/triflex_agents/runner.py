@@ -18,6 +18,7 @@ from __future__ import annotations
 import os
 import signal
 import threading
+import time
 from typing import Callable, Optional
 
 import rclpy
@@ -29,7 +30,7 @@ from rclpy.task import Future
 from triflex_agents.control import ParameterError
 from triflex_agents.params import StartupError
 
-__all__ = ['make_executor', 'spin', 'run_node']
+__all__ = ['make_executor', 'spin', 'flush_publishers', 'run_node']
 
 #: Environment variable choosing the executor: ``single`` or ``events``.
 EXECUTOR_ENV = 'TRIFLEX_EXECUTOR'
@@ -64,6 +65,31 @@ def spin(executor, until: Optional[Future] = None, poll: float = 0.1,
     while (context.ok() and (until is None or not until.done())
            and (stop is None or not stop.is_set())):
         executor.spin_once(timeout_sec=poll)
+
+
+#: Wall time a node ending by itself gives its reliable readers to take what it sent (s).
+FLUSH_TIMEOUT = 1.0
+
+
+def flush_publishers(node: Node, timeout: float = FLUSH_TIMEOUT) -> bool:
+    """Wait until every reliable reader has acknowledged what ``node`` published.
+
+    A process that exits drops its writers' history, so what a slow reader (the recorder,
+    at a low priority) had not yet taken would be lost; ``timeout`` seconds of wall time
+    in all, for every publisher together.  True if everything was acknowledged.
+    """
+    from rclpy.duration import Duration
+    deadline = time.monotonic() + timeout
+    acked = True
+    for pub in list(node.publishers):
+        left = deadline - time.monotonic()
+        if left <= 0:
+            return False
+        try:
+            acked = pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))) and acked
+        except Exception:       # a publisher already destroyed: nothing of it to wait for
+            pass
+    return acked
 
 
 def run_node(factory: Callable[[], Node], args=None,
@@ -105,6 +131,8 @@ def run_node(factory: Callable[[], Node], args=None,
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        if node is not None and rclpy.ok():
+            flush_publishers(node)
         if executor is not None:
             executor.shutdown(timeout_sec=1.0)
         if node is not None:
