@@ -159,9 +159,9 @@ class MonitorNode(CheckedNode):
                 info.node_name == RECORDER
                 for info in self.get_subscriptions_info_by_topic(self._pub.topic_name)):
             return
-        self.destroy_timer(self._recorder_wait)
-        self._recorder_wait = None
-        self.destroy_subscription(self._recorder_sub)
+        # cancelled, not destroyed: an event the executor has queued for a destroyed entity
+        # raises InvalidHandle out of spin_once (the recorder met it)
+        self._recorder_wait.cancel()
         self._subscribe_truth()
         self.get_logger().info('the recorder reads metrics: reading ground truth')
 

@@ -239,13 +239,28 @@ def _lower_priority(niceness: int) -> None:
             pass                                # a thread that ended meanwhile
 
 
+def _spin_once(executor, timeout: float) -> None:
+    """One ``spin_once``, riding out an event of a subscription replaced meanwhile.
+
+    Following the offered QoS destroys a subscription; an event the EventsExecutor had
+    already queued for it then raises InvalidHandle ("destruction was requested"), which
+    once ended the recorder (status 1) in CI.  Nothing is lost with it: a subscription is
+    replaced only when its QoS cannot match the writers, so it held nothing.
+    """
+    from rclpy._rclpy_pybind11 import InvalidHandle
+    try:
+        executor.spin_once(timeout_sec=timeout)
+    except InvalidHandle:
+        pass
+
+
 def _record(node: RecorderNode, executor, stop) -> None:
     """Spin, writing the pending messages in batches, until ``stop``; then drain (:func:`main`)."""
     import rclpy
     cap, pending = node.params['buffer'], node.pending
     while not stop.is_set() and rclpy.ok():
         before = len(pending)
-        executor.spin_once(timeout_sec=0.1)
+        _spin_once(executor, 0.1)
         if len(pending) == before or len(pending) >= cap:   # nothing waiting, or full
             node.flush()
     drain = node.params['drain_time']
@@ -253,7 +268,7 @@ def _record(node: RecorderNode, executor, stop) -> None:
     quiet_since = time.monotonic()
     while rclpy.ok() and time.monotonic() < deadline:
         before = len(pending)
-        executor.spin_once(timeout_sec=min(0.05, drain) or 0.01)
+        _spin_once(executor, min(0.05, drain) or 0.01)
         now = time.monotonic()
         if len(pending) != before:
             quiet_since = now
