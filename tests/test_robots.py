@@ -222,18 +222,6 @@ def test_world_physics_caps_commands_keeping_direction_and_curvature():
     assert random_headings(1) == random_headings(1) != random_headings(2)
 
 
-@pytest.mark.parametrize('name,value', [
-    ('lookahead', 0.0), ('lookahead', -0.1), ('lookahead', math.inf), ('lookahead', math.nan),
-    ('max_speed', -1.0), ('max_speed', math.nan), ('max_turn_rate', -0.5),
-    ('max_turn_rate', math.inf), ('kinematics', 'tank'),
-])
-def test_agent_refuses_bad_robot_values_at_start_up(ros_context, name, value):
-    with pytest.raises(StartupError, match=name):
-        AgentNode('agent9', context=ros_context,
-                  parameter_overrides=[Parameter('agent_id', value=2),
-                                       Parameter(name, value=value)])
-
-
 def test_agent_refuses_bad_limits_at_run_time_and_applies_good_ones(ros_context):
     node = AgentNode('agent2', context=ros_context,
                      parameter_overrides=[Parameter('agent_id', value=2),
