@@ -49,7 +49,7 @@ class Listener:
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.qos import QoSProfile, ReliabilityPolicy
-        from rosidl_runtime_py.utilities import get_message
+        from triflex_agents.messages import message_class
         self.ctx = Context()
         rclpy.init(context=self.ctx, domain_id=domain_id)
         self.node = rclpy.create_node('bag_test_listener', context=self.ctx)
@@ -58,7 +58,7 @@ class Listener:
         self.raw = {t: [] for t in topics}
         qos = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
         for t in topics:
-            self.node.create_subscription(get_message(TOPIC_TYPES[t.lstrip('/')]), t,
+            self.node.create_subscription(message_class(TOPIC_TYPES[t.lstrip('/')]), t,
                                           lambda d, t=t: self.raw[t].append((time.monotonic(), d)),
                                           qos, raw=True)
         self.diag = {}

@@ -69,9 +69,9 @@ def replay(bag: str, rate: Optional[float] = 1.0, wait: bool = True,
     from rclpy.context import Context
     from rclpy.duration import Duration
     from rclpy.signals import SignalHandlerOptions
-    from rosidl_runtime_py.utilities import get_message
 
     from triflex_agents.domain import free_domain_id
+    from triflex_agents.messages import message_class
     from triflex_sim.bag import bag_info, read_messages
     try:
         info = bag_info(bag)
@@ -81,7 +81,7 @@ def replay(bag: str, rate: Optional[float] = 1.0, wait: bool = True,
     classes = {}
     for topic, t in info['topics'].items():
         try:
-            classes[topic] = get_message(t['type'])
+            classes[topic] = message_class(t['type'])
         except (AttributeError, ModuleNotFoundError, ValueError):
             _say(f"[triflex] error: {topic}: message type {t['type']} is not installed here",
                  err=True)

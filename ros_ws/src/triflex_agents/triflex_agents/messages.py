@@ -16,6 +16,7 @@ echoed.
 
 from __future__ import annotations
 
+import importlib
 import math
 from array import array
 from typing import Dict, Iterable, Mapping, Tuple
@@ -27,7 +28,7 @@ from triflex_agents.interface import RANGE_SUFFIX, parse_channel, range_bearing_
 
 __all__ = [
     'encode_range_bearing', 'decode_range_bearing', 'named_values', 'fill_named',
-    'stamp_to_ns', 'ns_to_stamp',
+    'stamp_to_ns', 'ns_to_stamp', 'message_class',
 ]
 
 
@@ -135,3 +136,22 @@ def decode_range_bearing(msg: JointState, expected=None) -> Mapping[int, Tuple[f
             raise MeasurementError(f'negative range {rng!r} m to agent{j}', 'negative range')
         result[j] = (rng, bearing)
     return result
+
+
+def message_class(type_name: str):
+    """Return the Python class of a message type named ``pkg/msg/Name``.
+
+    What ``rosidl_runtime_py.utilities.get_message`` does, without that package: the
+    PyPI Jazzy wheels do not bring it (only the ros2 CLI does), and a run must not need it.
+
+    Raises
+    ------
+    ValueError
+        If ``type_name`` is not of the form ``pkg/msg/Name``.
+    ModuleNotFoundError, AttributeError
+        If the package or the message is not installed here.
+    """
+    parts = type_name.split('/')
+    if len(parts) != 3 or parts[1] != 'msg' or not all(parts):
+        raise ValueError(f'not a message type name (pkg/msg/Name): {type_name!r}')
+    return getattr(importlib.import_module(f'{parts[0]}.msg'), parts[2])

@@ -19,8 +19,8 @@ from typing import Dict, Optional, Tuple
 
 from rclpy.clock import Clock, ClockType
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rosidl_runtime_py.utilities import get_message
 
+from triflex_agents.messages import message_class
 from triflex_agents.params import CheckedNode, StartupError, declare
 from triflex_agents.runner import run_node
 from triflex_sim.live import Throttle, live_topics, ros2msg_definition
@@ -58,7 +58,7 @@ class LiveNode(CheckedNode):
         self._pending: Dict[str, Tuple[bytes, int]] = {}
         self._subs = []
         for topic, type_name in live_topics().items():
-            sub = self.create_subscription(get_message(type_name), topic,
+            sub = self.create_subscription(message_class(type_name), topic,
                                            self._forwarder(topic), LIVE_QOS, raw=True)
             full = sub.topic_name
             schema = foxglove.Schema(name=type_name, encoding='ros2msg',

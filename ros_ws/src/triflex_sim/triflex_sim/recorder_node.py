@@ -40,6 +40,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from triflex_agents.interface import (CLOCK, LATCHED_QOS, RECORDER, RECORDER_MATCHED,
                                       TOPIC_TYPES)
+from triflex_agents.messages import message_class
 from triflex_agents.params import CheckedNode, StartupError, declare
 from triflex_sim.bag import BagWriter, bag_folder, qos_profile
 from triflex_sim.recorder_specs import RECORDER_SPECS
@@ -139,9 +140,8 @@ class RecorderNode(CheckedNode):
                                       else DurabilityPolicy.VOLATILE))
 
     def _subscribe(self, topic: str, msgtype: str) -> None:
-        from rosidl_runtime_py.utilities import get_message
         try:
-            cls = get_message(msgtype)
+            cls = message_class(msgtype)
         except (AttributeError, ModuleNotFoundError, ValueError) as exc:
             self.get_logger().warning(f'not recording {topic}: type {msgtype} unknown here '
                                       f'({exc})')
