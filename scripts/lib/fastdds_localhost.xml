@@ -3,7 +3,13 @@
      Shared memory and UDP on the loopback interface only (no socket is
      bound to another interface).  scripts/lib/env.sh selects it while
      ROS_AUTOMATIC_DISCOVERY_RANGE is LOCALHOST (its default) and no
-     FASTRTPS_DEFAULT_PROFILES_FILE of your own is set (docs/hosts.md). -->
+     FASTRTPS_DEFAULT_PROFILES_FILE of your own is set (docs/hosts.md).
+     Every participant announces itself each 1 s instead of Fast DDS's 3 s:
+     a newcomer such as a `ros2 param set` whose first exchange with a node
+     went unanswered is found at the next announcement, and that verb gives
+     the parameter services only 5 s.  Measured with run.sh's six nodes,
+     20 fresh participants each: slowest 3.4 s to a node's service at 3 s,
+     1.5 s at 1 s (docs/hosts.md). -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
     <transport_descriptor>
@@ -25,6 +31,11 @@
         <transport_id>triflex_loopback_udp</transport_id>
       </userTransports>
       <useBuiltinTransports>false</useBuiltinTransports>
+      <builtin>
+        <discovery_config>
+          <leaseAnnouncement><sec>1</sec></leaseAnnouncement>
+        </discovery_config>
+      </builtin>
     </rtps>
   </participant>
 </profiles>
