@@ -285,6 +285,16 @@ def test_param_set_changes_theta_live_and_refuses_out_of_range(run):
     print(f'refusal as the CLI prints it: {refused.strip()}')
 
 
+def test_no_node_met_an_incompatible_reader_or_writer(run):
+    """After the echoes, the rate and the parameter calls: no node logged an incompatible
+    QoS.  The recorder's readers of the links exist before their publishers, as best
+    effort in this free run (its ``link_qos``), and each CLI verb adapts to what is
+    offered; a reliable reader of a best-effort link would never match (both ends log
+    it: the agents' and the simulator's link event callbacks)."""
+    for name in ('simulator', 'agent1', 'agent2', 'agent3', 'monitor', 'recorder'):
+        assert 'incompatible' not in run.log(name), (name, run.log(name))
+
+
 def test_ctrl_c_stops_the_run_cleanly(run):
     """Last: SIGINT to the script's process group, as Ctrl-C in its terminal
     does, ends it with 130 and the summary says it was interrupted; no node

@@ -86,6 +86,7 @@ def test_paths_and_command_lines(tmp_path):
     for files, kind in (([fig4], 'reliable'), ([fig4, free], 'sensor_data'),
                         ([fig4, free, pinned], 'reliable')):
         assert launch.node_command('agent1', files)[-2:] == ['-p', f'link_qos:={kind}'], files
+        assert launch.node_command('recorder', files)[-2:] == ['-p', f'link_qos:={kind}']
         assert launch.link_qos(files) == kind
     written = launch.write_overrides(tmp_path / 'o.yaml', 'agent2',
                                      {'theta_deg': 90.0, 'w': [1.0, 2.0]})

@@ -64,11 +64,14 @@ def node_command(role: str, params_files, output_dir=None) -> List[str]:
         if not role[5:].isdigit():
             raise ValueError(f'an agent role is agent<i>, got {role!r}')
         argv += ['-p', f'agent_id:={int(role[5:])}', '-p', 'use_sim_time:=true']
-        qos = link_qos(files)           # the simulator's: the links connect only then
-        if qos is not None:
-            argv += ['-p', f'link_qos:={qos}']
     elif kind in SIM_TIME_KINDS:
         argv += ['-p', 'use_sim_time:=true']
+    if kind in ('agent', 'recorder'):
+        # The simulator's: an agent's links connect only then; the recorder's readers of
+        # the links are made for it before their publishers appear.
+        qos = link_qos(files)
+        if qos is not None:
+            argv += ['-p', f'link_qos:={qos}']
     if kind in OUTPUT_KINDS and output_dir is not None:
         argv += ['-p', f'output_dir:={output_dir}']
     return argv

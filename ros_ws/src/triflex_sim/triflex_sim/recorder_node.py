@@ -7,7 +7,9 @@ graph (``get_topic_names_and_types``) and subscribes to any other topic that app
 namespace, or ``/rosout``, as ``ros2 bag record`` does for new topics.  Subscriptions take the
 serialized messages (``raw=True``): what goes into the bag is what came off the wire.  The
 subscription QoS follows the publishers' offers (reliable when every publisher is, as rosbag2
-adapts it) with a deep queue (``depth``), so a busy moment does not lose messages.
+adapts it) with a deep queue (``depth``), so a busy moment does not lose messages; the links'
+readers, made before their publishers exist, take the run's ``link_qos`` (``scripts/run.sh``
+sets it), so that no agent or simulator ever sees an incompatible reader.
 
 Each message is written with its **receive time** (ns since the epoch, wall clock): the
 moment this node's callback took it from its reader's queue (``time.time_ns()`` there).
@@ -38,8 +40,9 @@ from typing import Dict, List, Tuple
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from triflex_agents.interface import (CLOCK, LATCHED_QOS, RECORDER, RECORDER_MATCHED,
-                                      TOPIC_TYPES)
+from triflex_agents.interface import (AGENTS, CLOCK, LATCHED_QOS, RECORDER, RECORDER_MATCHED,
+                                      TOPIC_TYPES, cmd_vel_topic, link_qos,
+                                      range_bearing_topic)
 from triflex_agents.messages import message_class
 from triflex_agents.params import CheckedNode, StartupError, declare
 from triflex_sim.bag import BagWriter, bag_folder, qos_profile
@@ -108,6 +111,9 @@ class RecorderNode(CheckedNode):
         self.pending: List[Tuple[str, int, bytes]] = []
         ns = self.get_namespace().rstrip('/')
         self._prefix = ns + '/'
+        #: The measurement and command topics (the links).
+        self._links = {f'{ns}/{t(i)}' for i in AGENTS for t in (range_bearing_topic,
+                                                                cmd_vel_topic)}
         for name, msgtype in TOPIC_TYPES.items():
             self._subscribe(name if name.startswith('/') else f'{ns}/{name}', msgtype)
         # What its readers have matched (they drop data from a writer they have not matched,
@@ -126,11 +132,16 @@ class RecorderNode(CheckedNode):
         """Choose the subscription's QoS for ``topic``.
 
         Reliable unless a publisher offers best effort, transient local when every publisher
-        offers it, volatile otherwise; ``depth`` deep.
+        offers it, volatile otherwise; ``depth`` deep.  A link topic no publisher offers yet
+        takes the reliability of the ``link_qos`` parameter when it is set.
         """
         offers = self.get_publishers_info_by_topic(topic)
-        reliable = all(o.qos_profile.reliability != ReliabilityPolicy.BEST_EFFORT
-                       for o in offers)
+        if offers or topic not in self._links or not self.params['link_qos']:
+            reliable = all(o.qos_profile.reliability != ReliabilityPolicy.BEST_EFFORT
+                           for o in offers)
+        else:                           # a link before its publisher: the run's link QoS
+            reliable = link_qos(self.params['link_qos']).reliability == \
+                ReliabilityPolicy.RELIABLE
         latched = bool(offers) and all(
             o.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for o in offers)
         return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=self.params['depth'],

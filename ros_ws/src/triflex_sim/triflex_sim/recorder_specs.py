@@ -2,11 +2,12 @@
 
 Kept apart from :data:`triflex_sim.specs.NODE_SPECS`: the recorder is not a node of the
 formation's scenario (a scenario's sections do not set it), and ``scripts/run.sh`` starts it
-with ``output_dir`` only.
+with ``output_dir`` and ``link_qos`` only.
 """
 
 from __future__ import annotations
 
+from triflex_agents.specs import LINK_QOS_KINDS
 from triflex_sim.specs import fixed
 
 __all__ = ['RECORDER_SPECS']
@@ -28,6 +29,11 @@ RECORDER_SPECS = (
           'without, same benchmark run: 1.36 x at 0, 1.09 x at 19); its deep readers cover the '
           'lag, and the run checks the bag for missing steps',
           bounds=(0, 19)),
+    fixed('link_qos', '', '', "The links' QoS in this run (range_bearing and cmd_vel; "
+          "scripts/run.sh sets it from the scenario's mode): their readers are made for it "
+          'at start, before any publisher is seen, so no link sees an incompatible reader; '
+          'empty: reliable until the publishers are seen, then what they offer',
+          choices=('',) + LINK_QOS_KINDS),
     fixed('drain_time', 0.3, 's', 'On SIGINT or SIGTERM: the bag is closed once no message '
           'has come for this long (wall time), at most 10 s after the signal',
           bounds=(0.0, 10.0)),
