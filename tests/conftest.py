@@ -93,4 +93,6 @@ def one_machine(scenario, tmp_path_factory):
                           env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                           text=True, timeout=80)
     assert proc.returncode == 0, proc.stdout[-3000:]
+    # Without the bag the run still draws its picture (it once did only with a recorder).
+    assert f'  picture: {out / "formation.png"}' in proc.stdout, proc.stdout[-3000:]
     return (out / 'metrics.csv').read_bytes()

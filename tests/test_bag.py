@@ -161,9 +161,69 @@ def test_counts_per_topic_match_what_the_nodes_sent(recorded):
     # No step missing inside any topic's recording (what run.py's summary checks).
     holes = bag.holes(run / 'bag')
     assert {t: n for t, n in holes.items() if n} == {}
+    # Every sender's final report is in the bag, and nothing it sent is missing from it
+    # (the end of each topic's recording too, which holes cannot see).
+    reports = bag.final_reports(run / 'bag')
+    assert set(reports) == {'/simulator'} | {f'/agent{i}' for i in AGENTS}
+    assert reports['/simulator']['/ground_truth'] == STEPS + 1
+    assert reports['/agent2']['/' + cmd_vel_topic(2)] == int(final['agent2']['commands sent'])
+    lost = bag.unrecorded(run / 'bag')
+    assert len(lost) == 7 and set(lost.values()) == {0}, lost
     # /metrics: the monitor's, one per sample it logged; it reads ground truth (and so lets
     # the simulator start) only once the recorder reads metrics (wait_for_recorder).
     assert counts['/metrics'] == len(_rows(run))
+
+
+def _diagnostics(store, name, hardware_id, message, values):
+    t = store.types
+    status = t['diagnostic_msgs/msg/DiagnosticStatus'](
+        level=0, name=name, message=message, hardware_id=hardware_id,
+        values=[t['diagnostic_msgs/msg/KeyValue'](key=k, value=str(v)) for k, v in values.items()])
+    header = t['std_msgs/msg/Header'](stamp=t['builtin_interfaces/msg/Time'](sec=0, nanosec=0),
+                                      frame_id='')
+    return store.serialize_cdr(t['diagnostic_msgs/msg/DiagnosticArray'](
+        header=header, status=[status]), 'diagnostic_msgs/msg/DiagnosticArray')
+
+
+def test_unrecorded_sees_what_was_lost_after_a_topics_last_recorded_message(tmp_path):
+    """A bag written here (no DDS): ground truth of steps 0 to 7 with none missing inside,
+    and the simulator's final report saying it sent 10; agent 1's final report says 5
+    commands, 5 are there; agent 2's last report is not final; agent 3's counts went down
+    (restarted).  ``holes`` sees nothing; ``unrecorded`` gives the 2 lost ground-truth
+    messages and the simulator's measurements lost, and judges neither agent 2 nor 3."""
+    store = bag._typestore()
+    t = store.types
+    writer = bag.BagWriter(tmp_path / 'b')
+    diag, truth = 'diagnostic_msgs/msg/DiagnosticArray', 'geometry_msgs/msg/PoseArray'
+    for k in range(8):
+        header = t['std_msgs/msg/Header'](stamp=t['builtin_interfaces/msg/Time'](
+            sec=0, nanosec=k * 10_000_000), frame_id='world')
+        writer.write('/ground_truth', truth, 1000 + k,
+                     store.serialize_cdr(t[truth](header=header, poses=[]), truth))
+    for k in range(5):
+        writer.write('/agent1/cmd_vel', 'geometry_msgs/msg/TwistStamped', 2000 + k,
+                     store.serialize_cdr(t['geometry_msgs/msg/TwistStamped'](
+                         header=t['std_msgs/msg/Header'](stamp=t['builtin_interfaces/msg/Time'](
+                             sec=0, nanosec=k), frame_id='agent1'),
+                         twist=t['geometry_msgs/msg/Twist'](
+                             linear=t['geometry_msgs/msg/Vector3'](x=0.0, y=0.0, z=0.0),
+                             angular=t['geometry_msgs/msg/Vector3'](x=0.0, y=0.0, z=0.0))),
+                         'geometry_msgs/msg/TwistStamped'))
+    reports = [('/simulator', 'simulator', 'ended', {
+                    'steps': 9, 'sent agent1': 9, 'sent agent2': 0, 'sent agent3': 0,
+                    'sent ground truth': 10}),
+               ('/agent1', 'agent1', 'running; ended', {'commands sent': 5}),
+               ('/agent2', 'agent2', 'running', {'commands sent': 7}),
+               ('/agent3', 'agent3', 'running', {'commands sent': 9}),
+               ('/agent3', 'agent3', 'running; ended', {'commands sent': 4})]
+    for n, (name, hw, message, values) in enumerate(reports):
+        writer.write('/diagnostics', diag, 3000 + n, _diagnostics(store, name, hw, message, values))
+    writer.close()
+    assert {k: v for k, v in bag.holes(tmp_path / 'b').items() if v} == {}
+    assert set(bag.final_reports(tmp_path / 'b')) == {'/simulator', '/agent1'}
+    assert bag.unrecorded(tmp_path / 'b') == {
+        '/ground_truth': 2, '/agent1/range_bearing': 9, '/agent2/range_bearing': 0,
+        '/agent3/range_bearing': 0, '/agent1/cmd_vel': 0}
 
 
 def test_metadata_is_what_jazzy_reads(recorded):

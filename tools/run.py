@@ -433,15 +433,15 @@ def run(scenario: str = 'fig4_triangle', timeout: float = 900.0, out=None,
         if summary is not None:
             _print_summary(summary, wall)
         if 'recorder' in graph.procs:
-            _print_bag(run_dir, graph)
-            if not interrupted and failure is None:
-                png = run_dir / 'formation.png'
-                try:
-                    from triflex_sim.plotting import plot_run
-                    csv_path = summary.get('csv') or str(run_dir / 'metrics.csv')
-                    _say(f'  picture: {plot_run(csv_path, str(png))}')
-                except (OSError, ValueError) as exc:
-                    _say(f'[triflex] warning: no picture ({exc})', err=True)
+            _print_bag(run_dir, graph, summary)
+        if summary is not None and not interrupted and failure is None:
+            png = run_dir / 'formation.png'
+            try:
+                from triflex_sim.plotting import plot_run
+                csv_path = summary.get('csv') or str(run_dir / 'metrics.csv')
+                _say(f'  picture: {plot_run(csv_path, str(png))}')
+            except (OSError, ValueError) as exc:
+                _say(f'[triflex] warning: no picture ({exc})', err=True)
         if failure is not None:
             _say(f'[triflex] error: {failure}', err=True)
         elif summary is None and not interrupted:
@@ -489,11 +489,15 @@ def wait_for_recorder(graph: Graph, timeout: float, topics: Sequence[str] = RECO
         time.sleep(POLL)
 
 
-def _print_bag(run_dir: Path, graph: Graph) -> None:
+def _print_bag(run_dir: Path, graph: Graph, summary: Optional[dict] = None) -> None:
     """The bag's line of the summary: where, how many messages on how many topics, size;
-    and a warning naming each topic with steps missing inside its recording
-    (:func:`triflex_sim.bag.holes`)."""
-    from triflex_sim.bag import bag_info, holes, is_bag
+    and a warning naming each topic that lacks messages the run sent: steps missing inside
+    its recording (:func:`triflex_sim.bag.holes`), fewer messages than the node that sent
+    them reported at its end (:func:`triflex_sim.bag.unrecorded`; so the end of a recording
+    too), fewer metrics than the monitor's samples; and a warning naming a simulator or an
+    agent that ended by itself or by the run's stop but whose final report is not in the bag
+    (what it sent last may be missing)."""
+    from triflex_sim.bag import bag_info, final_reports, holes, is_bag, unrecorded
     path = run_dir / 'bag'
     if not is_bag(path):
         _say(f'[triflex] warning: no bag was written (log: {graph.log_path("recorder")})',
@@ -509,9 +513,24 @@ def _print_bag(run_dir: Path, graph: Graph) -> None:
          f'scripts/replay.sh {path} plays it)')
     try:
         missing = {t: n for t, n in holes(path).items() if n}
+        for topic, n in unrecorded(path).items():
+            if n:
+                missing[topic] = max(n, missing.get(topic, 0))
+        reported = {name.rsplit('/', 1)[-1] for name in final_reports(path)}
     except Exception as exc:            # a bag we cannot read through: say so, no more
         _say(f'[triflex] warning: the bag {path} cannot be checked ({exc!r})', err=True)
         return
+    metrics = next((t for t in info['topics'] if t.rsplit('/', 1)[-1] == 'metrics'), None)
+    if summary and metrics and isinstance(summary.get('samples'), int):
+        short = summary['samples'] - info['topics'][metrics]['count']
+        if short > 0:
+            missing[metrics] = max(short, missing.get(metrics, 0))
+    silent = sorted(role for role, proc in graph.procs.items()
+                    if paths.kind(role) in ('simulator', 'agent') and proc.returncode == 0
+                    and role not in reported)
+    if silent:
+        _say('[triflex] warning: the bag has no final report of ' + ', '.join(silent)
+             + ' (what it sent last may be missing from the bag)', err=True)
     if missing:
         _say('[triflex] warning: the bag lacks messages the run sent (the recorder fell '
              'behind or matched late): '

@@ -103,6 +103,8 @@ class AgentNode(CheckedNode):
         self.dropped = Counter()
         self.coincident = 0
         self.commands_sent = 0
+        #: Set by :meth:`publish_final` as the node ends.
+        self.ended = False
         self.stopped_by_watchdog = False
         self.watchdog_trips = 0
         self._watchdog_timeout = values['watchdog_timeout']
@@ -275,12 +277,18 @@ class AgentNode(CheckedNode):
                     'stopped by watchdog': self.stopped_by_watchdog})
         return out
 
+    def publish_final(self) -> None:
+        """Publish the last diagnostics, as the node ends: message ``...; ended``."""
+        self.ended = True
+        self._publish_diagnostics()
+
     def _publish_diagnostics(self) -> None:
         status = DiagnosticStatus(
             level=(DiagnosticStatus.WARN if (self.stopped_by_watchdog or self.dropped)
                    else DiagnosticStatus.OK),
             name=f'{self.get_fully_qualified_name()}', hardware_id=self._frame,
-            message='stopped by watchdog' if self.stopped_by_watchdog else 'running',
+            message=('stopped by watchdog' if self.stopped_by_watchdog else 'running')
+            + ('; ended' if self.ended else ''),
             values=[KeyValue(key=k, value=str(v)) for k, v in self.diagnostics().items()])
         arr = DiagnosticArray(status=[status])
         arr.header.stamp = self.get_clock().now().to_msg()

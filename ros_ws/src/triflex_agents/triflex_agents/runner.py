@@ -5,12 +5,13 @@ spin, and on Ctrl-C or an external shutdown (SIGTERM) destroy the node and
 shut down.  A node refused at start-up (a bad parameter) logs why and the
 process exits with status 2 instead of a traceback.
 
-Ctrl-C (SIGINT) stops the spin loop between two callbacks rather than as a
-``KeyboardInterrupt`` raised wherever the node happens to be: a callback
-always runs to its end, so what it records (the monitor's CSV row and its
-sample count, say) is never left half done.  SIGTERM keeps rclpy's own
-handling (``ExternalShutdownException``), except for a node that brings its
-own loop to :func:`run_node`.
+Ctrl-C (SIGINT) and SIGTERM (how ``scripts/run.sh`` stops the nodes once the
+monitor has ended) stop the spin loop between two callbacks rather than as a
+``KeyboardInterrupt`` or a context shut down wherever the node happens to be: a
+callback always runs to its end, so what it records (the monitor's CSV row and
+its sample count, say) is never left half done, and the context is still up
+for the node's last diagnostics and for its reliable readers to take what it
+sent (:func:`flush_publishers`) before the process goes.
 """
 
 from __future__ import annotations
@@ -98,18 +99,20 @@ def run_node(factory: Callable[[], Node], args=None,
     """Build the node with ``factory`` and spin it; the process exit status.
 
     A node may expose ``finished`` (an rclpy Future): the process then ends
-    when it completes.  ``loop(node, executor, stop)``, when given, replaces
-    the spin; SIGTERM then sets ``stop`` as SIGINT does, rclpy's handler is
-    not installed and the context stays up, so the loop can finish its work
-    (the recorder drains its readers) before it returns.  ``executor_kind``
-    is :func:`make_executor`'s ``kind``.
+    when it completes.  A node may expose ``publish_final()``: called once as it
+    ends (after its spin, before :func:`flush_publishers`), for its last
+    diagnostics, which say ``ended``, so a reader of the run (the bag) has its
+    final counts.  ``loop(node, executor, stop)``, when given, replaces
+    the spin.  SIGINT and SIGTERM set ``stop`` (rclpy's handlers are not
+    installed, the context stays up), so the spin or the loop ends between two
+    callbacks and the node can finish its work (the recorder drains its
+    readers) before the process ends.  ``executor_kind`` is
+    :func:`make_executor`'s ``kind``.
     """
-    own_term = loop is not None
-    handlers = SignalHandlerOptions.NO if own_term else SignalHandlerOptions.SIGTERM
-    rclpy.init(args=args, signal_handler_options=handlers)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     interrupted = threading.Event()
     previous = {s: signal.signal(s, lambda *_: interrupted.set())
-                for s in ((signal.SIGINT, signal.SIGTERM) if own_term else (signal.SIGINT,))}
+                for s in (signal.SIGINT, signal.SIGTERM)}
     node = None
     executor = None
     try:
@@ -119,7 +122,7 @@ def run_node(factory: Callable[[], Node], args=None,
             rclpy.logging.get_logger('triflex').fatal(f'cannot start: {exc}')
             return 2
         except Exception:
-            if not rclpy.ok():      # SIGTERM while the node was being built: a clean stop
+            if interrupted.is_set() or not rclpy.ok():     # stopped while being built
                 return 0
             raise
         executor = make_executor(kind=executor_kind)
@@ -132,6 +135,12 @@ def run_node(factory: Callable[[], Node], args=None,
         pass
     finally:
         if node is not None and rclpy.ok():
+            final = getattr(node, 'publish_final', None)
+            if final is not None:
+                try:
+                    final()
+                except Exception:       # ending regardless: the flush still runs
+                    pass
             flush_publishers(node)
         if executor is not None:
             executor.shutdown(timeout_sec=1.0)

@@ -30,7 +30,7 @@ from typing import Dict, Iterable, Iterator, List, Mapping, Optional, Tuple
 
 __all__ = ['BAG_VERSION', 'ROS_DISTRO', 'BAG_STEM', 'INFINITE_NS', 'qos_profile',
            'BagWriter', 'bag_folder', 'is_bag', 'read_messages', 'ground_truth', 'load_run',
-           'bag_info', 'stamps', 'holes']
+           'bag_info', 'stamps', 'holes', 'final_reports', 'unrecorded']
 
 #: rosbag2 metadata version written: Jazzy's own (see the module docstring).
 BAG_VERSION = 9
@@ -428,3 +428,70 @@ def holes(path) -> Dict[str, int]:
         have, lo, hi = set(values), steps[0], max(values)
         out[topic] = sum(1 for x in steps if lo <= x <= hi and x not in have)
     return out
+
+
+def final_reports(path) -> Dict[str, Dict[str, int]]:
+    """What each node says it sent, from its last diagnostics in the bag, if they are final.
+
+    A simulator or an agent publishes one last ``diagnostics`` message as it ends (its
+    message says ``ended``: :func:`triflex_agents.runner.run_node`).  From it: the
+    simulator's ``sent ground truth`` and ``sent agent<i>`` (its ``ground_truth`` and
+    ``agent<i>/range_bearing``), an agent's ``commands sent`` (its ``cmd_vel``), topics in
+    the node's namespace.  Returns node name (fully qualified, as in the status) ->
+    ``{topic: messages sent}``; a node whose last status in the bag is not final is left
+    out, and so is one whose counts went down along the bag (a restarted process: the
+    last one's counts are not the node's).
+    """
+    store = _typestore()
+    last: Dict[str, object] = {}
+    restarted = set()
+    for topic, msgtype, _, data in read_messages(path):
+        if topic.rsplit('/', 1)[-1] != 'diagnostics':
+            continue
+        for status in store.deserialize_cdr(data, msgtype).status:
+            before = last.get(status.name)
+            if before is not None and any(
+                    _count(before, kv.key) > _count(status, kv.key) for kv in status.values):
+                restarted.add(status.name)
+            last[status.name] = status
+    out: Dict[str, Dict[str, int]] = {}
+    for name, status in last.items():
+        if name in restarted or 'ended' not in status.message.split('; '):
+            continue
+        values = {kv.key: kv.value for kv in status.values}
+        ns = name.rsplit('/', 1)[0]
+        try:
+            if 'sent ground truth' in values:
+                sent = {f'{ns}/ground_truth': int(values['sent ground truth'])}
+                sent.update({f'{ns}/{k[5:]}/range_bearing': int(v) for k, v in values.items()
+                             if re.fullmatch(r'sent agent\d+', k)})
+            elif 'commands sent' in values and re.fullmatch(r'agent\d+', status.hardware_id):
+                sent = {f'{ns}/{status.hardware_id}/cmd_vel': int(values['commands sent'])}
+            else:
+                continue
+        except ValueError:              # not a count: nothing to judge by
+            continue
+        out[name] = sent
+    return out
+
+
+def _count(status, key: str) -> int:
+    for kv in status.values:
+        if kv.key == key:
+            try:
+                return int(kv.value)
+            except ValueError:
+                return 0
+    return 0
+
+
+def unrecorded(path) -> Dict[str, int]:
+    """Messages the nodes sent that the bag lacks, per topic (:func:`final_reports`).
+
+    Unlike :func:`holes` this covers the end of a recording too (messages lost after a
+    topic's last recorded one), for the topics of the nodes that left a final report.
+    """
+    counts = {t: i['count'] for t, i in bag_info(path)['topics'].items()}
+    return {topic: max(0, n - counts.get(topic, 0))
+            for sent in final_reports(path).values() for topic, n in sent.items()}
+

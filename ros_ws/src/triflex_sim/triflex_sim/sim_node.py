@@ -167,6 +167,10 @@ class SimulatorNode(CheckedNode):
 
         self.step = 0
         self.sent = Counter()
+        #: Ground-truth messages published.
+        self.truth_sent = 0
+        #: Set by :meth:`publish_final` as the node ends.
+        self.ended = False
         self.started = False
         self.finished = Future()
         # Benchmark records (constant memory), only when asked for.
@@ -301,6 +305,7 @@ class SimulatorNode(CheckedNode):
                 truth.poses[k].orientation.z = math.sin(half)
                 truth.poses[k].orientation.w = math.cos(half)
         self._truth_pub.publish(truth)
+        self.truth_sent += 1
 
     def _send(self, agent: int, stamp_ns: int, measurements) -> None:
         msg = self._meas_msgs[agent - 1]
@@ -491,13 +496,19 @@ class SimulatorNode(CheckedNode):
     def diagnostics(self) -> dict:
         """Counters of this node, by name: the stepper's and the messages sent to each agent."""
         return {'steps': self.step, **self.stepper.counters(),
-                **{f'sent agent{i}': self.sent[i] for i in AGENTS}}
+                **{f'sent agent{i}': self.sent[i] for i in AGENTS},
+                'sent ground truth': self.truth_sent}
+
+    def publish_final(self) -> None:
+        """Publish the last diagnostics, as the node ends: state ``ended``, final counts."""
+        self.ended = True
+        self._publish_diagnostics()
 
     def _publish_diagnostics(self) -> None:
         try:
             values = self.diagnostics()
             held = values['agents held'] != 'none'
-            state = ('finished' if self.finished.done() else
+            state = ('ended' if self.ended else 'finished' if self.finished.done() else
                      'stepping' if self.started else 'waiting for the graph')
             status = DiagnosticStatus(
                 level=DiagnosticStatus.WARN if held else DiagnosticStatus.OK,
