@@ -388,8 +388,9 @@ def stamps(path) -> Dict[str, List[int]]:
     """
     import struct
     out: Dict[str, List[int]] = {}
-    for topic, _, _, data in read_messages(path):
-        if topic.rsplit('/', 1)[-1] not in STAMPED or len(data) < 12:
+    stamped = [t for t in bag_info(path)['topics'] if t.rsplit('/', 1)[-1] in STAMPED]
+    for topic, _, _, data in read_messages(path, stamped):
+        if len(data) < 12:
             continue
         sec, nsec = struct.unpack('<iI' if data[1] & 1 else '>iI', data[4:12])
         out.setdefault(topic, []).append(sec * 10**9 + nsec)
@@ -445,9 +446,8 @@ def final_reports(path) -> Dict[str, Dict[str, int]]:
     store = _typestore()
     last: Dict[str, object] = {}
     restarted = set()
-    for topic, msgtype, _, data in read_messages(path):
-        if topic.rsplit('/', 1)[-1] != 'diagnostics':
-            continue
+    diagnostics = [t for t in bag_info(path)['topics'] if t.rsplit('/', 1)[-1] == 'diagnostics']
+    for topic, msgtype, _, data in read_messages(path, diagnostics):
         for status in store.deserialize_cdr(data, msgtype).status:
             before = last.get(status.name)
             if before is not None and any(
