@@ -25,6 +25,35 @@ def test_the_report_says_why_the_section_was_not_measured():
     assert 'Across hosts' in page and 'Not measured: network namespaces need root.' in page
 
 
+def test_the_report_has_the_recorders_cost_as_a_ratio_to_the_run_without_it():
+    step = {'steps': 10, 'wall_s': 1.0, 'steps_per_s': 10.0}
+    page = markdown({'date': 'd', 'machine': 'm', 'rmw': 'r', 'pingpong': {}, 'lockstep': {},
+                     'free': {}, 'numpy': None, 'scale': {},
+                     'baseline_us': {'one_process': 1.0, 'two_processes': 1.0},
+                     'recorder': {'without': {**step, 'us_per_step': 1400.0},
+                                  'with': {**step, 'us_per_step': 1540.0,
+                                           'bag': {'messages': 5, 'holes': {'/metrics': 2}}},
+                                  'ratio': 1.1, 'ratios': [1.0, 1.1, 1.2]}})
+    assert ('| lockstep step, five processes, with the recorder (bag of 5 messages, steps '
+            'missing: /metrics 2) | 1540 us | 1400 us without it, same run | 1.10 (median of '
+            '3: 1.00 to 1.20) |') in page, page
+
+
+def test_the_report_cuts_the_users_run_into_phases_with_and_without_the_bag():
+    def run(start, stepping, end):
+        return {'start_s': start, 'stepping_s': stepping, 'end_s': end,
+                'total_s': start + stepping + end, 'samples': 9751}
+    page = markdown({'date': 'd', 'machine': 'm', 'rmw': 'r', 'pingpong': {}, 'lockstep': {},
+                     'free': {}, 'numpy': None, 'scale': {},
+                     'baseline_us': {'one_process': 1.0, 'two_processes': 1.0},
+                     'runs': {'with': run(3.0, 12.0, 5.0), 'without': run(1.0, 11.0, 2.0),
+                              'ratio': 1.43, 'ratios': [1.2, 1.43, 1.5],
+                              'stepping_ratios': [0.98, 1.09, 1.13]}})
+    assert ('| `scripts/run.sh` (9751 samples) with its bag | start 3.0 s, stepping 12.0 s, '
+            'end 5.0 s: 20.0 s | `--no-bag`: start 1.0 s, stepping 11.0 s, end 2.0 s: 14.0 s | '
+            '1.43 (median of 3: 1.20 to 1.50); stepping alone 1.09 (0.98 to 1.13) |') in page
+
+
 @pytest.mark.skipif(REASON is None, reason='namespace hosts can be made here')
 def test_without_namespace_hosts_the_section_is_skipped_with_the_reason():
     assert cross_host(300, 200, 1, log=lambda _text: None) == {'skipped': REASON}

@@ -10,6 +10,9 @@
 * lockstep throughput of the full system (:mod:`~tools.benchmark.system`: simulator, three
   agents, monitor), all in one process and as five processes, as a multiple of the fastest
   round trip of the same kind;
+* the recorder's cost: the five-process lockstep step with and without it (``recorder``), and
+  the user's ``scripts/run.sh`` with its bag against ``--no-bag``, cut into start, stepping and
+  end from the nodes' logs (``runs``);
 * the free-running loop at 100 Hz and 1 kHz: achieved rate, period jitter, command age;
 * the centralised reference and the batch integrator against a per-sample loop over scipy's
   ``solve_ivp`` (:mod:`~tools.benchmark.numeric`);

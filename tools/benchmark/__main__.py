@@ -27,7 +27,8 @@ from tools.benchmark.hosts import cross_host, serve_ping
 from tools.benchmark.numeric import reference_and_batch
 from tools.benchmark.pattern import serve_skeleton, skeleton, skeleton_one_process
 from tools.benchmark.report import machine, markdown
-from tools.benchmark.system import free_running, lockstep_one_process, lockstep_processes, memory
+from tools.benchmark.system import (free_running, lockstep_one_process, lockstep_processes,
+                                    memory, run_phases)
 from tools.benchmark.transport import (EXECUTORS, pingpong_one_process, pingpong_two_processes,
                                        serve_pong)
 from tools.paths import ROOT
@@ -118,6 +119,23 @@ def run_all(args) -> Dict:
             f'{max(res["recorder"]["ratios"]):.2f}); bag {rec["bag"]["messages"]} messages, '
             f'steps missing {rec["bag"]["holes"] or "none"}')
 
+    if on('runs'):
+        # The user's command with and without its bag, alternately: where the time goes.
+        pairs = []
+        for _ in range(args.repeats):
+            off, rec = run_phases(False), run_phases(True)
+            pairs.append({'without': off, 'with': rec,
+                          'ratio': rec['total_s'] / off['total_s'],
+                          'stepping_ratio': rec['stepping_s'] / off['stepping_s']})
+        mid = sorted(pairs, key=lambda p: p['ratio'])[len(pairs) // 2]
+        res['runs'] = {'pairs': pairs, 'without': mid['without'], 'with': mid['with'],
+                       'ratio': mid['ratio'], 'ratios': sorted(p['ratio'] for p in pairs),
+                       'stepping_ratios': sorted(p['stepping_ratio'] for p in pairs)}
+        sr = res['runs']['stepping_ratios']
+        log(f'[bench] scripts/run.sh with its bag against --no-bag: {mid["ratio"]:.2f} x '
+            f'the whole command (median of {len(pairs)}), stepping {sr[len(sr) // 2]:.2f} x '
+            f'({min(sr):.2f} to {max(sr):.2f})')
+
     res['free'] = {}
     for rate in ((100.0, 1000.0) if on('free') else ()):
         r = free_running(rate, args.free_seconds)
@@ -192,7 +210,7 @@ def parser() -> argparse.ArgumentParser:
                         'alternating with this code')
     p.add_argument('--out', default=str(ROOT / 'docs'))
     p.add_argument('--only', default='',
-                   help='comma-separated sections: lockstep, processes, recorder, free, numpy, '
+                   help='comma-separated sections: lockstep, processes, recorder, runs, free, numpy, '
                         'scale, memory, hosts (the ping-pong baselines always run)')
     p.add_argument('--merge', action='store_true',
                    help='keep the report in --out and replace only the sections measured now')

@@ -65,6 +65,24 @@ def markdown(res: Dict) -> str:
         lines.append(f'| lockstep step, {key} | {r["steps_per_s"]:.0f} steps/s = '
                      f'{r["us_per_step"]:.0f} us | {r["baseline_us"]:.0f} us {kind} round trip | '
                      f'{r["round_trips_per_step"]:.2f} round trips{_spread(r)} |')
+    rec = res.get('recorder')
+    if rec:
+        off, on, bag = rec['without'], rec['with'], rec['with'].get('bag', {})
+        missing = ', '.join(f'{t} {n}' for t, n in sorted((bag.get('holes') or {}).items()))
+        lines.append(f'| lockstep step, five processes, with the recorder (bag of '
+                     f'{bag.get("messages", 0)} messages, steps missing: {missing or "none"}) | '
+                     f'{on["us_per_step"]:.0f} us | {off["us_per_step"]:.0f} us without it, '
+                     f'same run | {rec["ratio"]:.2f}{_spread(rec)} |')
+    runs = res.get('runs')
+    if runs:
+        def phases(r):
+            return (f'start {r["start_s"]:.1f} s, stepping {r["stepping_s"]:.1f} s, end '
+                    f'{r["end_s"]:.1f} s: {r["total_s"]:.1f} s')
+        sr = runs['stepping_ratios']
+        lines.append(f'| `scripts/run.sh` ({runs["with"]["samples"]} samples) with its bag | '
+                     f'{phases(runs["with"])} | `--no-bag`: {phases(runs["without"])} | '
+                     f'{runs["ratio"]:.2f}{_spread(runs)}; stepping alone '
+                     f'{sr[len(sr) // 2]:.2f} ({min(sr):.2f} to {max(sr):.2f}) |')
     for rate, r in res['free'].items():
         per, age, jit = r['period_ms'], r['command_age_ms'], r['jitter_ms']
         lines.append(f'| free-running {rate} Hz | achieved {r["rate_hz"]:.1f} Hz; period p50 '

@@ -11,13 +11,14 @@ from __future__ import annotations
 
 import json
 import os
+import subprocess
 import tempfile
 import time
 from typing import Dict
 
 import yaml
 
-from tools.paths import SCENARIOS
+from tools.paths import ROOT, SCENARIOS
 
 __all__ = ['bench_scenario', 'lockstep_one_process', 'lockstep_processes', 'free_running',
            'memory']
@@ -231,6 +232,49 @@ def lockstep_processes(steps: int, recorder: bool = False) -> Dict:
     if bag_info is not None:
         out['bag'] = bag_info
     return out
+
+
+def _log_time(path: str, text: str) -> float:
+    """Wall time (s since the epoch) of the first line of a node's log holding ``text``."""
+    with open(path, encoding='utf-8', errors='replace') as fh:
+        for line in fh:
+            if text in line and line.startswith('['):
+                return float(line.split('[', 2)[2].split(']', 1)[0])
+    raise RuntimeError(f'no line with {text!r} in {path}')
+
+
+def run_phases(bag: bool, scenario: str = 'fig4_triangle') -> Dict:
+    """One ``scripts/run.sh SCENARIO`` as a user runs it, with its bag or ``--no-bag``.
+
+    Cut into phases by the nodes' log timestamps (wall clock): start, from the command to
+    the simulator's ``all agents connected`` (its first step); stepping, to the monitor's
+    ``summary``; end, to the command's exit (nodes stopped, the bag closed and checked, the
+    picture drawn).
+
+    Returns
+    -------
+    dict
+        ``start_s``, ``stepping_s``, ``end_s``, ``total_s`` (s) and ``samples``.
+    """
+    with tempfile.TemporaryDirectory(prefix='triflex-bench-') as tmp:
+        out = os.path.join(tmp, 'run')
+        env = dict(os.environ)
+        env.pop('ROS_DOMAIN_ID', None)          # the script picks a free one
+        cmd = [str(ROOT / 'scripts' / 'run.sh'), scenario, '--out', out] + \
+            ([] if bag else ['--no-bag'])
+        t0 = time.time()
+        proc = subprocess.run(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                              text=True, timeout=900)
+        t3 = time.time()
+        if proc.returncode != 0:
+            raise RuntimeError(f'{" ".join(cmd)} exited with {proc.returncode}:\n'
+                               f'{proc.stdout[-3000:]}')
+        t1 = _log_time(os.path.join(out, 'simulator.log'), 'all agents connected')
+        t2 = _log_time(os.path.join(out, 'monitor.log'), 'summary:')
+        with open(os.path.join(out, 'summary.json'), encoding='utf-8') as fh:
+            samples = json.load(fh)['samples']
+    return {'start_s': t1 - t0, 'stepping_s': t2 - t1, 'end_s': t3 - t2, 'total_s': t3 - t0,
+            'samples': samples}
 
 
 def free_running(rate: float, seconds: float) -> Dict:
