@@ -217,7 +217,8 @@ def test_unrecorded_sees_what_was_lost_after_a_topics_last_recorded_message(tmp_
                ('/agent3', 'agent3', 'running', {'commands sent': 9}),
                ('/agent3', 'agent3', 'running; ended', {'commands sent': 4})]
     for n, (name, hw, message, values) in enumerate(reports):
-        writer.write('/diagnostics', diag, 3000 + n, _diagnostics(store, name, hw, message, values))
+        writer.write('/diagnostics', diag, 3000 + n,
+                     _diagnostics(store, name, hw, message, values))
     writer.close()
     assert {k: v for k, v in bag.holes(tmp_path / 'b').items() if v} == {}
     assert set(bag.final_reports(tmp_path / 'b')) == {'/simulator', '/agent1'}

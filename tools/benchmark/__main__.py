@@ -210,8 +210,8 @@ def parser() -> argparse.ArgumentParser:
                         'alternating with this code')
     p.add_argument('--out', default=str(ROOT / 'docs'))
     p.add_argument('--only', default='',
-                   help='comma-separated sections: lockstep, processes, recorder, runs, free, numpy, '
-                        'scale, memory, hosts (the ping-pong baselines always run)')
+                   help='comma-separated sections: lockstep, processes, recorder, runs, free, '
+                        'numpy, scale, memory, hosts (the ping-pong baselines always run)')
     p.add_argument('--merge', action='store_true',
                    help='keep the report in --out and replace only the sections measured now')
     return p

@@ -432,7 +432,7 @@ def holes(path) -> Dict[str, int]:
 
 
 def final_reports(path) -> Dict[str, Dict[str, int]]:
-    """What each node says it sent, from its last diagnostics in the bag, if they are final.
+    """Return what each node says it sent, from its last diagnostics in the bag, if final.
 
     A simulator or an agent publishes one last ``diagnostics`` message as it ends (its
     message says ``ended``: :func:`triflex_agents.runner.run_node`).  From it: the
@@ -494,4 +494,3 @@ def unrecorded(path) -> Dict[str, int]:
     counts = {t: i['count'] for t, i in bag_info(path)['topics'].items()}
     return {topic: max(0, n - counts.get(topic, 0))
             for sent in final_reports(path).values() for topic, n in sent.items()}
-
