@@ -3,7 +3,9 @@
      --network lan, docs/hosts.md): UDPv4 only, on every interface, no shared
      memory, so the nodes of a formation talk over the network even when two
      of them share a machine.  Discovery by multicast (239.255.0.1) with
-     ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET, which scripts/lib/env.sh sets. -->
+     ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET, which scripts/lib/env.sh sets.
+     Every participant announces itself each 1 s, not Fast DDS's 3 s, as in
+     fastdds_localhost.xml (why: docs/hosts.md). -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
     <transport_descriptor>
@@ -17,6 +19,11 @@
         <transport_id>triflex_udp</transport_id>
       </userTransports>
       <useBuiltinTransports>false</useBuiltinTransports>
+      <builtin>
+        <discovery_config>
+          <leaseAnnouncement><sec>1</sec></leaseAnnouncement>
+        </discovery_config>
+      </builtin>
     </rtps>
   </participant>
 </profiles>

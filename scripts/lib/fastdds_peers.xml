@@ -7,7 +7,9 @@
      below (any address, the well-known port) means no multicast locator is
      made, so a participant neither listens on nor announces 239.255.0.1:
      a host nobody lists, and that lists nobody, is not found even where
-     multicast works (measured: tests/test_hosts.py). -->
+     multicast works (measured: tests/test_hosts.py).
+     Every participant announces itself each 1 s, not Fast DDS's 3 s, as in
+     fastdds_localhost.xml (why: docs/hosts.md). -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
     <transport_descriptor>
@@ -18,6 +20,9 @@
   <participant profile_name="triflex_peers" is_default_profile="true">
     <rtps>
       <builtin>
+        <discovery_config>
+          <leaseAnnouncement><sec>1</sec></leaseAnnouncement>
+        </discovery_config>
         <metatrafficUnicastLocatorList>
           <locator>
             <udpv4/>
