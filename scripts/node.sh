@@ -5,8 +5,11 @@
 #   scripts/node.sh ROLE [SCENARIO] [--network local|lan|peers|secure]
 #                   [--peers IP;IP;...] [--domain D] [--out DIR]
 #                   [--certs HOSTDIR] [--hub IP[:PORT]] [--listen PORT]
+#                   [--remap FROM:=TO]...
 #
-# ROLE is simulator, agent 1|2|3 (or agent1..agent3) or monitor.  SCENARIO is
+# ROLE is simulator, agent 1|2|3 (or agent1..agent3), monitor, or relay 1|2|3
+# (agent i's TwistStamped commands as a Twist on base_cmd_vel, for a robot base
+# that takes Twist: --remap base_cmd_vel:=/cmd_vel; docs/robots.md).  SCENARIO is
 # a name from ros_ws/src/triflex_sim/scenarios (default fig4_triangle) or a
 # parameter file, checked first as scripts/run.sh checks it (exit 2, nothing
 # started).  --network: local (default: this machine only, as scripts/run.sh),
@@ -19,10 +22,10 @@
 # every machine.  --out DIR is the monitor's run folder (default a new
 # runs/<scenario>-<time>-<pid>).  Prints what it joined; Ctrl-C stops the
 # node (exit 130); a node that ends by itself (the monitor at its end)
-# gives its own exit status.
+# gives its own exit status.  --remap passes a ROS remapping to the node.
 set -euo pipefail
 
-usage() { sed -n '2,22p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,25p' "$0" | sed 's/^# \{0,1\}//'; }
 
 args=("$@")
 i=0

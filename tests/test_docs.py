@@ -15,11 +15,15 @@ def test_parameters_md_is_generated_from_the_current_specs():
 
 
 def test_every_spec_appears_in_the_parameter_reference():
+    from triflex_agents.specs import RELAY_SPECS
+    from triflex_sim.recorder_specs import RECORDER_SPECS
     from triflex_sim.specs import NODE_SPECS
     text = (ROOT / 'docs' / 'parameters.md').read_text(encoding='utf-8')
-    for specs in NODE_SPECS.values():
+    for node, specs in [*NODE_SPECS.items(), ('recorder', RECORDER_SPECS),
+                        ('relay', RELAY_SPECS)]:
+        section = text.split(f'\n## {node}', 1)[1].split('\n## ', 1)[0]
         for s in specs:
-            assert f'| `{s.name}` |' in text, s.name
+            assert f'| `{s.name}` |' in section, (node, s.name)
 
 
 def test_relative_links_point_at_files_of_the_repository():

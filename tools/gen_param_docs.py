@@ -41,6 +41,8 @@ SECTIONS = (
     ('agent', 'agent (agent1, agent2, agent3)'),
     ('simulator', 'simulator'),
     ('monitor', 'monitor'),
+    ('recorder', 'recorder (scripts/run.sh starts it; not set by a scenario)'),
+    ('relay', 'relay (scripts/node.sh relay 1|2|3, a base that takes Twist; docs/robots.md)'),
 )
 
 
@@ -57,14 +59,17 @@ def _value(v) -> str:
 def render() -> str:
     sys.path.insert(0, str(ROOT / 'ros_ws' / 'src' / 'triflex_agents'))
     sys.path.insert(0, str(ROOT / 'ros_ws' / 'src' / 'triflex_sim'))
+    from triflex_agents.specs import RELAY_SPECS
+    from triflex_sim.recorder_specs import RECORDER_SPECS
     from triflex_sim.specs import NODE_SPECS
+    specs = {**NODE_SPECS, 'recorder': RECORDER_SPECS, 'relay': RELAY_SPECS}
 
     lines = [HEADER]
     for node, title in SECTIONS:
         lines += [f'## {title}', '',
                   '| parameter | unit | default | allowed | read-only | meaning |',
                   '|---|---|---|---|---|---|']
-        for s in NODE_SPECS[node]:
+        for s in specs[node]:
             allowed = s.range_text().replace('|', '\\|')
             if allowed == 'any':
                 words = {'bool': 'true, false', 'string': 'any string'}

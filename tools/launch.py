@@ -60,13 +60,13 @@ def node_command(role: str, params_files, output_dir=None) -> List[str]:
     argv = [str(paths.executable(role)), '--ros-args', '-r', f'__node:={role}']
     for f in files:
         argv += ['--params-file', str(f)]
-    if kind == 'agent':
+    if kind in ('agent', 'relay'):
         if not role[5:].isdigit():
-            raise ValueError(f'an agent role is agent<i>, got {role!r}')
-        argv += ['-p', f'agent_id:={int(role[5:])}', '-p', 'use_sim_time:=true']
-    elif kind in SIM_TIME_KINDS:
+            raise ValueError(f'an {kind} role is {kind}<i>, got {role!r}')
+        argv += ['-p', f'agent_id:={int(role[5:])}']
+    if kind in SIM_TIME_KINDS:
         argv += ['-p', 'use_sim_time:=true']
-    if kind in ('agent', 'recorder'):
+    if kind in ('agent', 'recorder', 'relay'):
         # The simulator's: an agent's links connect only then; the recorder's readers of
         # the links are made for it before their publishers appear.
         qos = link_qos(files)

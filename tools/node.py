@@ -50,20 +50,21 @@ _PR_SET_PDEATHSIG = 1
 
 
 def role_name(role: str, index: Optional[str] = None) -> str:
-    """The node's role from ``ROLE [INDEX]``: ``agent 2`` and ``agent2`` are ``agent2``.
+    """The node's role from ``ROLE [INDEX]``: ``agent 2`` and ``agent2`` are ``agent2``;
+    ``relay 2`` (agent 2's commands to a base that takes a ``Twist``) is ``relay2``.
 
     Raises
     ------
     ValueError
-        If it names no node of a formation (agents are 1, 2, 3).
+        If it names no node of a formation (agents are 1, 2, 3) or relay.
     """
-    if role == 'agent' and index is not None:
-        role = f'agent{index}'
+    if role in ('agent', 'relay') and index is not None:
+        role = f'{role}{index}'
     elif index is not None:
-        raise ValueError(f'only an agent takes a number, got {role} {index}')
-    if role not in launch.ROLES:
+        raise ValueError(f'only an agent or a relay takes a number, got {role} {index}')
+    if role not in launch.ROLES and role not in ('relay1', 'relay2', 'relay3'):
         raise ValueError(f"no role '{role}': roles are simulator, agent 1|2|3 (or agent1..agent3)"
-                         ', monitor')
+                         ', monitor, relay 1|2|3')
     return role
 
 
@@ -219,9 +220,9 @@ class _Parser(run._Parser):
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """``python tools/node.py ROLE [INDEX] [SCENARIO] [--out DIR]`` (see the module)."""
     parser = _Parser(prog='scripts/node.sh', description='Run one triflex node.')
-    parser.add_argument('role', help='simulator, agent, agent1..agent3 or monitor')
+    parser.add_argument('role', help='simulator, agent, agent1..agent3, monitor or relay')
     parser.add_argument('rest', nargs='*', metavar='[INDEX] [SCENARIO]',
-                        help='the agent number (after "agent"), then the scenario')
+                        help='the agent number (after "agent" or "relay"), then the scenario')
     parser.add_argument('--out', help="the monitor's run folder (new or empty)")
     parser.add_argument('--remap', action='append', default=[], metavar='FROM:=TO',
                         help='a ROS remapping for the node, e.g. agent2/cmd_vel:=/cmd_vel '
@@ -235,7 +236,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--listen', help='set by scripts/node.sh (TRIFLEX_LISTEN)')
     args = parser.parse_intermixed_args(argv)
     rest = list(args.rest)
-    index = rest.pop(0) if args.role == 'agent' and rest else None
+    index = rest.pop(0) if args.role in ('agent', 'relay') and rest else None
     if len(rest) > 1:
         parser.error(f'unexpected arguments: {" ".join(rest[1:])}')
     try:

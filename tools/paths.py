@@ -29,6 +29,7 @@ RUNS = ROOT / 'runs'
 EXECUTABLES: Dict[str, Tuple[str, str]] = {
     'simulator': ('triflex_sim', 'simulator'),
     'agent': ('triflex_agents', 'agent'),
+    'relay': ('triflex_agents', 'relay'),
     'monitor': ('triflex_sim', 'monitor'),
     'recorder': ('triflex_sim', 'recorder'),
     'markers': ('triflex_sim', 'markers'),
@@ -37,14 +38,15 @@ EXECUTABLES: Dict[str, Tuple[str, str]] = {
 
 
 def kind(role: str) -> str:
-    """The kind of node a role is: ``agent`` for ``agent1``..., else the role.
+    """The kind of node a role is: ``agent`` for ``agent1``..., ``relay`` for ``relay1``...,
+    else the role.
 
     Raises
     ------
     ValueError
         If the role names no triflex node.
     """
-    k = 'agent' if role.startswith('agent') and role[5:].isdigit() else role
+    k = next((p for p in ('agent', 'relay') if role.startswith(p) and role[5:].isdigit()), role)
     if k not in EXECUTABLES:
         raise ValueError(f'no triflex node {role!r}; roles are agent<i>, '
                          + ', '.join(k for k in EXECUTABLES if k != 'agent'))

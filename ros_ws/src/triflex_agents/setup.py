@@ -21,6 +21,7 @@ setup(
     entry_points={
         'console_scripts': [
             'agent = triflex_agents.agent_node:main',
+            'relay = triflex_agents.relay_node:main',
         ],
     },
 )

@@ -19,7 +19,7 @@ from typing import Any, Dict, Mapping, Optional, Tuple
 from triflex_agents.control import LAWS, MAX_DISTANCE, MAX_GAIN, FormationGains
 from triflex_agents.kinematics import HOLONOMIC, KINEMATICS
 
-__all__ = ['LINK_QOS_KINDS', 'MODE_LINK_QOS', 'link_qos_of',
+__all__ = ['LINK_QOS_KINDS', 'MODE_LINK_QOS', 'link_qos_of', 'RELAY_SPECS',
            'ParamSpec', 'AGENT_SPECS', 'GAIN_NAMES', 'LIMIT_NAMES', 'MAX_LOOKAHEAD',
            'MAX_LIMIT', 'gains_from', 'by_name', 'coerce']
 
@@ -274,3 +274,16 @@ def gains_from(values: Mapping[str, Any]) -> FormationGains:
     return FormationGains(d1=values['d1'], d2=values['d2'], law=values['law'], c=values['c'],
                           mu1=values['mu1'], mu2=values['mu2'],
                           theta=math.radians(values['theta_deg']))
+
+
+#: Parameters of the relay to a base that takes an unstamped Twist (triflex_agents.relay_node).
+RELAY_SPECS = (
+    ParamSpec('agent_id', 1, '', "Whose commands to pass on: agent<agent_id>/cmd_vel",
+              bounds=(1, 3), read_only=True),
+    ParamSpec('timeout', 0.5, 's', 'Send one zero Twist when no command came for this long '
+              'after one that was not zero (steady wall time; an agent that died cannot send '
+              "its own watchdog's stop); 0 disables", bounds=(0.0, 3600.0), read_only=True),
+    ParamSpec('link_qos', 'reliable', '', "QoS of the agent's cmd_vel, as the agent's "
+              "link_qos (scripts/node.sh sets it from the scenario's mode)",
+              choices=LINK_QOS_KINDS, read_only=True),
+)
