@@ -50,8 +50,9 @@ def node_command(role: str, params_files, output_dir=None) -> List[str]:
     """The command line starting ``role`` with the parameter file(s)
     ``params_files`` (one path or a sequence: a later file wins).
 
-    The node is named after its role (``-r __node:=<role>``); an agent gets
-    ``agent_id`` from its role; the kinds in :data:`SIM_TIME_KINDS` (agents, monitor)
+    The node is named after its role (``-r __node:=<role>``); an agent or a relay gets
+    ``agent_id`` from its role (``agent2``, ``relay2``), and with the recorder the link QoS
+    of the simulator in the files; the kinds in :data:`SIM_TIME_KINDS` (agents, monitor)
     run on simulated time, those in :data:`OUTPUT_KINDS` (monitor, recorder) write into
     ``output_dir`` if given.
     """

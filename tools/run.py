@@ -513,10 +513,11 @@ def _print_bag(run_dir: Path, graph: Graph, summary: Optional[dict] = None) -> N
          f'scripts/replay.sh {path} plays it)')
     try:
         missing = {t: n for t, n in holes(path).items() if n}
-        for topic, n in unrecorded(path).items():
+        reports = final_reports(path)
+        for topic, n in unrecorded(path, reports).items():
             if n:
                 missing[topic] = max(n, missing.get(topic, 0))
-        reported = {name.rsplit('/', 1)[-1] for name in final_reports(path)}
+        reported = {name.rsplit('/', 1)[-1] for name in reports}
     except Exception as exc:            # a bag we cannot read through: say so, no more
         _say(f'[triflex] warning: the bag {path} cannot be checked ({exc!r})', err=True)
         return

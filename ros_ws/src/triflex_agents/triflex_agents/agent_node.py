@@ -39,7 +39,7 @@ from __future__ import annotations
 import math
 from collections import Counter
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
@@ -51,15 +51,16 @@ from triflex_agents.interface import (DIAGNOSTICS, DIAGNOSTICS_QOS, STOP_STAMP_N
                                       range_bearing_topic)
 from triflex_agents.kinematics import (UNICYCLE, saturate_twist_scalar,
                                        saturate_velocity_scalar, unicycle_command_scalar)
-from triflex_agents.messages import decode_range_bearing, ns_to_stamp, stamp_to_ns
+from triflex_agents.messages import (decode_range_bearing, diagnostics_message, ns_to_stamp,
+                                     stamp_to_ns)
 from triflex_agents.params import CheckedNode, StartupError, declare
-from triflex_agents.runner import run_node
+from triflex_agents.runner import FinalReport, run_node
 from triflex_agents.specs import AGENT_SPECS, GAIN_NAMES, LIMIT_NAMES, gains_from
 
 __all__ = ['AgentNode', 'main']
 
 
-class AgentNode(CheckedNode):
+class AgentNode(FinalReport, CheckedNode):
     """A formation agent; see the module docstring.
 
     Attributes
@@ -103,8 +104,6 @@ class AgentNode(CheckedNode):
         self.dropped = Counter()
         self.coincident = 0
         self.commands_sent = 0
-        #: Set by :meth:`publish_final` as the node ends.
-        self.ended = False
         self.stopped_by_watchdog = False
         self.watchdog_trips = 0
         self._watchdog_timeout = values['watchdog_timeout']
@@ -277,22 +276,11 @@ class AgentNode(CheckedNode):
                     'stopped by watchdog': self.stopped_by_watchdog})
         return out
 
-    def publish_final(self) -> None:
-        """Publish the last diagnostics, as the node ends: message ``...; ended``."""
-        self.ended = True
-        self._publish_diagnostics()
-
     def _publish_diagnostics(self) -> None:
-        status = DiagnosticStatus(
-            level=(DiagnosticStatus.WARN if (self.stopped_by_watchdog or self.dropped)
-                   else DiagnosticStatus.OK),
-            name=f'{self.get_fully_qualified_name()}', hardware_id=self._frame,
-            message=('stopped by watchdog' if self.stopped_by_watchdog else 'running')
-            + ('; ended' if self.ended else ''),
-            values=[KeyValue(key=k, value=str(v)) for k, v in self.diagnostics().items()])
-        arr = DiagnosticArray(status=[status])
-        arr.header.stamp = self.get_clock().now().to_msg()
-        self._diag_pub.publish(arr)
+        self._diag_pub.publish(diagnostics_message(
+            self, bool(self.stopped_by_watchdog or self.dropped), self._frame,
+            ('stopped by watchdog' if self.stopped_by_watchdog else 'running')
+            + ('; ended' if self.ended else ''), self.diagnostics()))
 
 
 def main(args=None):

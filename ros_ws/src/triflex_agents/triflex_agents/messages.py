@@ -27,6 +27,7 @@ from triflex_agents.control import MeasurementError
 from triflex_agents.interface import RANGE_SUFFIX, parse_channel, range_bearing_names
 
 __all__ = [
+    'diagnostics_message',
     'encode_range_bearing', 'decode_range_bearing', 'named_values', 'fill_named',
     'stamp_to_ns', 'ns_to_stamp', 'message_class',
 ]
@@ -155,3 +156,20 @@ def message_class(type_name: str):
     if len(parts) != 3 or parts[1] != 'msg' or not all(parts):
         raise ValueError(f'not a message type name (pkg/msg/Name): {type_name!r}')
     return getattr(importlib.import_module(f'{parts[0]}.msg'), parts[2])
+
+
+def diagnostics_message(node, warn: bool, hardware_id: str, message: str,
+                        values: Mapping[str, object]):
+    """Return one node's ``diagnostic_msgs/DiagnosticArray``, stamped with its clock's now.
+
+    One status: level WARN if ``warn`` else OK, named by the node's fully qualified name,
+    with ``hardware_id``, ``message`` and the ``values`` (counters by name) as strings.
+    """
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    status = DiagnosticStatus(
+        level=DiagnosticStatus.WARN if warn else DiagnosticStatus.OK,
+        name=node.get_fully_qualified_name(), hardware_id=hardware_id, message=message,
+        values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+    arr = DiagnosticArray(status=[status])
+    arr.header.stamp = node.get_clock().now().to_msg()
+    return arr

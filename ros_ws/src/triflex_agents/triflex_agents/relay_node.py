@@ -12,16 +12,17 @@ Counters go out once a second on ``diagnostics``, and a last time as the node en
 
 from __future__ import annotations
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist, TwistStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.qos import QoSProfile
 
 from triflex_agents.interface import (DIAGNOSTICS, DIAGNOSTICS_QOS, cmd_vel_topic, frame_name,
                                       link_event_callbacks, link_qos)
+from triflex_agents.messages import diagnostics_message
 from triflex_agents.params import CheckedNode, declare
 from triflex_agents.relay import Relay
-from triflex_agents.runner import run_node
+from triflex_agents.runner import FinalReport, run_node
 from triflex_agents.specs import RELAY_SPECS
 
 __all__ = ['BASE_CMD_VEL', 'RelayNode', 'main']
@@ -30,7 +31,7 @@ __all__ = ['BASE_CMD_VEL', 'RelayNode', 'main']
 BASE_CMD_VEL = 'base_cmd_vel'
 
 
-class RelayNode(CheckedNode):
+class RelayNode(FinalReport, CheckedNode):
     """Pass an agent's commands on as ``Twist``; see the module docstring.
 
     Attributes
@@ -44,7 +45,6 @@ class RelayNode(CheckedNode):
         values = declare(self, RELAY_SPECS)
         self.agent_id = int(values['agent_id'])
         self.relay = Relay(values['timeout'])
-        self.ended = False
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.link_qos = values['link_qos']
         topic = cmd_vel_topic(self.agent_id)
@@ -94,23 +94,11 @@ class RelayNode(CheckedNode):
                                       'sent to the base')
             self._publish_diagnostics()
 
-    def publish_final(self) -> None:
-        """Publish the last diagnostics, as the node ends: message ``...; ended``."""
-        self.ended = True
-        self._publish_diagnostics()
-
     def _publish_diagnostics(self) -> None:
         try:
-            status = DiagnosticStatus(
-                level=(DiagnosticStatus.WARN if self.relay.dropped_non_finite
-                       else DiagnosticStatus.OK),
-                name=self.get_fully_qualified_name(),
-                hardware_id=f'{frame_name(self.agent_id)} base',
-                message='relaying' + ('; ended' if self.ended else ''),
-                values=[KeyValue(key=k, value=str(v)) for k, v in self.relay.counters().items()])
-            arr = DiagnosticArray(status=[status])
-            arr.header.stamp = self.get_clock().now().to_msg()
-            self._diag_pub.publish(arr)
+            self._diag_pub.publish(diagnostics_message(
+                self, bool(self.relay.dropped_non_finite), f'{frame_name(self.agent_id)} base',
+                'relaying' + ('; ended' if self.ended else ''), self.relay.counters()))
         except Exception as exc:  # never raise out of a callback
             self.get_logger().error(f'diagnostics not published: {exc!r}',
                                     throttle_duration_sec=5.0)

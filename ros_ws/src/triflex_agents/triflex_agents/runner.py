@@ -31,7 +31,7 @@ from rclpy.task import Future
 from triflex_agents.control import ParameterError
 from triflex_agents.params import StartupError
 
-__all__ = ['make_executor', 'spin', 'flush_publishers', 'run_node']
+__all__ = ['make_executor', 'spin', 'flush_publishers', 'FinalReport', 'run_node']
 
 #: Environment variable choosing the executor: ``single`` or ``events``.
 EXECUTOR_ENV = 'TRIFLEX_EXECUTOR'
@@ -91,6 +91,21 @@ def flush_publishers(node: Node, timeout: float = FLUSH_TIMEOUT) -> bool:
         except Exception:       # a publisher already destroyed: nothing of it to wait for
             pass
     return acked
+
+
+class FinalReport:
+    """Mixin of a node whose diagnostics say ``ended`` once it ends (:func:`run_node`).
+
+    The node has ``_publish_diagnostics()``, whose message reads :attr:`ended`.
+    """
+
+    #: Set by :meth:`publish_final` as the node ends.
+    ended = False
+
+    def publish_final(self) -> None:
+        """Publish the last diagnostics, as the node ends: its message says ``ended``."""
+        self.ended = True
+        self._publish_diagnostics()
 
 
 def run_node(factory: Callable[[], Node], args=None,

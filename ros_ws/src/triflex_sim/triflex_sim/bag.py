@@ -485,12 +485,15 @@ def _count(status, key: str) -> int:
     return 0
 
 
-def unrecorded(path) -> Dict[str, int]:
-    """Messages the nodes sent that the bag lacks, per topic (:func:`final_reports`).
+def unrecorded(path, reports: Optional[Mapping[str, Mapping[str, int]]] = None
+               ) -> Dict[str, int]:
+    """Messages the nodes sent that the bag lacks, per topic.
 
     Unlike :func:`holes` this covers the end of a recording too (messages lost after a
-    topic's last recorded one), for the topics of the nodes that left a final report.
+    topic's last recorded one), for the topics of the nodes that left a final report
+    (``reports``: :func:`final_reports` of the bag, read here if not given).
     """
     counts = {t: i['count'] for t, i in bag_info(path)['topics'].items()}
+    reports = final_reports(path) if reports is None else reports
     return {topic: max(0, n - counts.get(topic, 0))
-            for sent in final_reports(path).values() for topic, n in sent.items()}
+            for sent in reports.values() for topic, n in sent.items()}

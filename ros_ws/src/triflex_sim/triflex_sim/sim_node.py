@@ -68,7 +68,7 @@ from collections import Counter
 
 import numpy as np
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Pose, PoseArray, TwistStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.task import Future
@@ -79,9 +79,10 @@ from triflex_agents.interface import (AGENTS, CLOCK, CLOCK_QOS, DIAGNOSTICS, DIA
                                       GROUND_TRUTH, MONITOR, SIMULATOR, TRUTH_QOS, WORLD_FRAME,
                                       cmd_vel_topic, frame_name, link_event_callbacks, link_qos,
                                       link_qos_of, range_bearing_topic)
-from triflex_agents.messages import encode_range_bearing, ns_to_stamp, stamp_to_ns
+from triflex_agents.messages import (diagnostics_message, encode_range_bearing, ns_to_stamp,
+                                     stamp_to_ns)
 from triflex_agents.params import CheckedNode, StartupError, declare
-from triflex_agents.runner import run_node
+from triflex_agents.runner import FinalReport, run_node
 from triflex_sim.specs import SIM_SPECS
 from triflex_sim.stepping import Stepper
 from triflex_sim.timing import Ring, percentiles
@@ -115,7 +116,7 @@ def _frames(values):
     return tuple(LocalFrame(math.radians(rot[i]), (tr[2 * i], tr[2 * i + 1])) for i in range(3))
 
 
-class SimulatorNode(CheckedNode):
+class SimulatorNode(FinalReport, CheckedNode):
     """The simulator; see the module docstring.
 
     Attributes
@@ -169,8 +170,6 @@ class SimulatorNode(CheckedNode):
         self.sent = Counter()
         #: Ground-truth messages published.
         self.truth_sent = 0
-        #: Set by :meth:`publish_final` as the node ends.
-        self.ended = False
         self.started = False
         self.finished = Future()
         # Benchmark records (constant memory), only when asked for.
@@ -499,25 +498,15 @@ class SimulatorNode(CheckedNode):
                 **{f'sent agent{i}': self.sent[i] for i in AGENTS},
                 'sent ground truth': self.truth_sent}
 
-    def publish_final(self) -> None:
-        """Publish the last diagnostics, as the node ends: state ``ended``, final counts."""
-        self.ended = True
-        self._publish_diagnostics()
-
     def _publish_diagnostics(self) -> None:
         try:
             values = self.diagnostics()
             held = values['agents held'] != 'none'
             state = ('ended' if self.ended else 'finished' if self.finished.done() else
                      'stepping' if self.started else 'waiting for the graph')
-            status = DiagnosticStatus(
-                level=DiagnosticStatus.WARN if held else DiagnosticStatus.OK,
-                name=self.get_fully_qualified_name(), hardware_id=self.get_name(),
-                message=state + (f'; held still: {values["agents held"]}' if held else ''),
-                values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
-            arr = DiagnosticArray(status=[status])
-            arr.header.stamp = self.get_clock().now().to_msg()
-            self._diag_pub.publish(arr)
+            self._diag_pub.publish(diagnostics_message(
+                self, held, self.get_name(),
+                state + (f'; held still: {values["agents held"]}' if held else ''), values))
         except Exception as exc:  # never raise out of a callback
             self.get_logger().error(f'diagnostics not published: {exc!r}',
                                     throttle_duration_sec=5.0)
