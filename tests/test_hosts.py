@@ -227,11 +227,14 @@ def test_node_sh_refuses_bad_input_and_stops_on_sigint(scenario):
     for argv, says in ((['agent', '4'], "no role 'agent4'"),
                        (['simulator', 'no_such_scenario'], "no scenario 'no_such_scenario'"),
                        (['monitor', '--network', 'peers'], 'needs --peers'),
-                       (['agent', '2', '--out', 'x'], "--out is the monitor's folder")):
+                       (['agent', '2', '--out', 'x'], "--out is the monitor's folder"),
+                       (['agent', '2', '--clock', 'gps'], '--clock takes sim or wall'),
+                       (['simulator', '--clock', 'wall'], '--clock is for an agent or the')):
         proc = subprocess.run([NODE_SH, *argv], env=env, stdout=subprocess.PIPE,
                               stderr=subprocess.PIPE, text=True, timeout=60)
         assert proc.returncode == 2 and says in proc.stderr, (argv, proc.stderr)
-    node = subprocess.Popen([NODE_SH, 'agent', '1', str(scenario)], env=env,
+    # on this machine's wall clock, as on a robot without the simulator (docs/deployment.md)
+    node = subprocess.Popen([NODE_SH, 'agent', '1', str(scenario), '--clock', 'wall'], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         lines = []
@@ -251,3 +254,4 @@ def test_node_sh_refuses_bad_input_and_stops_on_sigint(scenario):
             'ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST') in text, text
     assert 'profile scripts/lib/fastdds_localhost.xml' in text, text
     assert 'agent1: stopped (SIGINT' in text, text
+    assert "agent1: clock this machine's wall clock (no simulator)" in text, text

@@ -75,6 +75,8 @@ def test_paths_and_command_lines(tmp_path):
                     '-p', 'agent_id:=2', '-p', 'use_sim_time:=true']
     assert launch.node_command('monitor', 's.yaml', '/o')[-4:] == \
         ['-p', 'use_sim_time:=true', '-p', 'output_dir:=/o']
+    assert launch.node_command('agent2', 's.yaml', sim_time=False)[-2:] == \
+        ['-p', 'use_sim_time:=false']               # robots without the simulator
     assert launch.node_command('simulator', paths.SCENARIOS / 'x.yaml')[-2:] == \
         ['--params-file', str(paths.SCENARIOS / 'x.yaml')]
     with pytest.raises(ValueError, match='agent<i>'):

@@ -46,15 +46,16 @@ class LaunchError(RuntimeError):
     """A process of the graph could not be started or exited too soon."""
 
 
-def node_command(role: str, params_files, output_dir=None) -> List[str]:
+def node_command(role: str, params_files, output_dir=None, sim_time: bool = True) -> List[str]:
     """The command line starting ``role`` with the parameter file(s)
     ``params_files`` (one path or a sequence: a later file wins).
 
     The node is named after its role (``-r __node:=<role>``); an agent or a relay gets
     ``agent_id`` from its role (``agent2``, ``relay2``), and with the recorder the link QoS
     of the simulator in the files; the kinds in :data:`SIM_TIME_KINDS` (agents, monitor)
-    run on simulated time, those in :data:`OUTPUT_KINDS` (monitor, recorder) write into
-    ``output_dir`` if given.
+    run on simulated time (on wall time with ``sim_time`` false: robots without the
+    simulator), those in :data:`OUTPUT_KINDS` (monitor, recorder) write into ``output_dir``
+    if given.
     """
     kind = paths.kind(role)
     files = [params_files] if isinstance(params_files, (str, os.PathLike)) else params_files
@@ -66,7 +67,7 @@ def node_command(role: str, params_files, output_dir=None) -> List[str]:
             raise ValueError(f'an {kind} role is {kind}<i>, got {role!r}')
         argv += ['-p', f'agent_id:={int(role[5:])}']
     if kind in SIM_TIME_KINDS:
-        argv += ['-p', 'use_sim_time:=true']
+        argv += ['-p', f'use_sim_time:={"true" if sim_time else "false"}']
     if kind in ('agent', 'recorder', 'relay'):
         # The simulator's: an agent's links connect only then; the recorder's readers of
         # the links are made for it before their publishers appear.

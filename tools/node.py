@@ -40,8 +40,11 @@ if __name__ == '__main__' and not __package__:
 
 from tools import certs, launch, paths, run  # noqa: E402
 
-__all__ = ['NETWORKS', 'INTERRUPTED', 'role_name', 'transports', 'joined', 'run_node', 'main']
+__all__ = ['CLOCKS', 'NETWORKS', 'INTERRUPTED', 'role_name', 'transports', 'joined', 'run_node',
+           'main']
 
+#: The clocks an agent or the monitor can run on (``--clock``).
+CLOCKS = ('sim', 'wall')
 #: The network set-ups of scripts/lib/env.sh (``--network``, ``TRIFLEX_NETWORK``).
 NETWORKS = ('local', 'lan', 'peers', 'secure')
 #: Exit status after SIGINT or SIGTERM (128 + SIGINT, as ``scripts/run.sh``).
@@ -118,15 +121,27 @@ def _die_with_parent() -> None:          # in the child, before exec
         pass
 
 
-def run_node(role: str, scenario: str = 'fig4_triangle', out=None, remaps=()) -> int:
+def run_node(role: str, scenario: str = 'fig4_triangle', out=None, remaps=(),
+             clock: str = 'sim') -> int:
     """Check the inputs, say what ``role`` joins and run it in the foreground;
     the exit status (see the module's text: the node's own, 2 refused, 130
     interrupted).  ``remaps`` are ROS remapping rules ``FROM:=TO`` given to the node
-    (``--remap agent2/cmd_vel:=/cmd_vel`` drives a robot base: docs/robots.md)."""
+    (``--remap agent2/cmd_vel:=/cmd_vel`` drives a robot base: docs/robots.md).
+    ``clock`` is the clock of an agent or the monitor: ``sim`` (the simulator's
+    ``/clock``) or ``wall`` (real robots, whose drivers stamp in wall time:
+    docs/deployment.md)."""
     bad = [r for r in remaps if ':=' not in r or r.startswith(':=') or r.endswith(':=')]
     if bad:
         run._say(f'[triflex] error: --remap takes FROM:=TO (a ROS remapping), got {bad[0]!r}',
                  err=True)
+        return 2
+    if clock not in CLOCKS:
+        run._say(f"[triflex] error: --clock takes {' or '.join(CLOCKS)}, got {clock!r}",
+                 err=True)
+        return 2
+    if clock != 'sim' and paths.kind(role) not in launch.SIM_TIME_KINDS:
+        run._say(f'[triflex] error: --clock is for an agent or the monitor; {role} runs on '
+                 'wall and steady time whatever it is given', err=True)
         return 2
     if out is not None and role != 'monitor':
         run._say(f'[triflex] error: --out is the monitor\'s folder; {role} writes no run',
@@ -169,12 +184,16 @@ def run_node(role: str, scenario: str = 'fig4_triangle', out=None, remaps=()) ->
             return 2
         env.setdefault('ROS_LOG_DIR', str(run_dir / 'ros_log'))
         yaml = run_dir / 'scenario.yaml'
-    argv = launch.node_command(role, yaml, run_dir)
+    argv = launch.node_command(role, yaml, run_dir, sim_time=clock == 'sim')
     for rule in remaps:
         argv += ['-r', rule]
     run._say(f'[triflex] {role}: scenario {name} ({yaml})')
     for line in joined(role, env) + secure:
         run._say(line)
+    if paths.kind(role) in launch.SIM_TIME_KINDS:
+        run._say(f'[triflex] {role}: clock ' + ("the simulator's /clock (use_sim_time)"
+                                                if clock == 'sim' else
+                                                "this machine's wall clock (no simulator)"))
     if run_dir is not None:
         run._say(f'[triflex] {role}: run folder {run_dir}')
 
@@ -227,6 +246,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--remap', action='append', default=[], metavar='FROM:=TO',
                         help='a ROS remapping for the node, e.g. agent2/cmd_vel:=/cmd_vel '
                              '(repeatable; docs/robots.md)')
+    parser.add_argument('--clock', default='sim',
+                        help="an agent's or the monitor's clock: sim (the simulator's /clock, "
+                             "the default) or wall (real robots: docs/deployment.md)")
     parser.add_argument('--network', choices=NETWORKS,
                         help='set by scripts/node.sh before the environment (shown here only)')
     parser.add_argument('--peers', help='set by scripts/node.sh (ROS_STATIC_PEERS)')
@@ -243,7 +265,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         role = role_name(args.role, index)
     except ValueError as exc:
         parser.error(str(exc))
-    return run_node(role, rest[0] if rest else 'fig4_triangle', args.out, args.remap)
+    return run_node(role, rest[0] if rest else 'fig4_triangle', args.out, args.remap,
+                    args.clock)
 
 
 if __name__ == '__main__':
