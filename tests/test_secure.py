@@ -82,6 +82,12 @@ def test_certificates_are_checked_before_a_node_may_use_them(pki):
     assert dom.getElementsByTagName('useBuiltinTransports')[0].firstChild.data == 'false'
     assert dom.getElementsByTagName('physical_port')[0].firstChild.data == '9350'
     assert not dom.getElementsByTagName('listening_ports')
+    # announced each 1 s, the hub's as well (docs/hosts.md: a ros2 verb waits 5 s for services)
+    hub = xml.dom.minidom.parseString(certs.profile_xml(ca / 'host1', listen=certs.tls_port(7)))
+    for d in (dom, hub):
+        announce = d.getElementsByTagName('leaseAnnouncement')[0]
+        assert announce.getElementsByTagName('sec')[0].firstChild.data == '1'
+    assert not hub.getElementsByTagName('initialPeersList')
 
 
 def test_node_sh_refuses_a_secure_node_without_fit_certificates(pki, scenario):

@@ -243,7 +243,6 @@ def profile_xml(certs, listen: Optional[int] = None,
     peers = ''
     if hub is not None:
         peers = f'''
-      <builtin>
         <initialPeersList>
           <locator>
             <tcpv4>
@@ -251,7 +250,13 @@ def profile_xml(certs, listen: Optional[int] = None,
               <physical_port>{int(hub[1])}</physical_port>
             </tcpv4>
           </locator>
-        </initialPeersList>
+        </initialPeersList>'''
+    # announced each 1 s, as in scripts/lib/fastdds_*.xml (docs/hosts.md)
+    builtin = f'''
+      <builtin>
+        <discovery_config>
+          <leaseAnnouncement><sec>1</sec></leaseAnnouncement>
+        </discovery_config>{peers}
       </builtin>'''
     return f'''<?xml version="1.0" encoding="UTF-8"?>
 <!-- triflex's secure profile (tools/certs.py, docs/security.md): TCPv4 with
@@ -282,7 +287,7 @@ def profile_xml(certs, listen: Optional[int] = None,
     </transport_descriptor>
   </transport_descriptors>
   <participant profile_name="triflex_secure" is_default_profile="true">
-    <rtps>{peers}
+    <rtps>{builtin}
       <userTransports>
         <transport_id>triflex_tls</transport_id>
       </userTransports>
