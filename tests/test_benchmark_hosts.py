@@ -54,6 +54,20 @@ def test_the_report_cuts_the_users_run_into_phases_with_and_without_the_bag():
             '1.43 (median of 3: 1.20 to 1.50); stepping alone 1.09 (0.98 to 1.13) |') in page
 
 
+def test_the_report_gives_the_newcomers_wait_against_one_bare_node():
+    def probes(p50, p90, top, over):
+        return {'probes': 20, 'found': 20, 'p50_s': p50, 'p90_s': p90, 'max_s': top,
+                'over_5s': over}
+    page = markdown({'date': 'd', 'machine': 'm', 'rmw': 'r', 'pingpong': {}, 'lockstep': {},
+                     'free': {}, 'numpy': None, 'scale': {},
+                     'baseline_us': {'one_process': 1.0, 'two_processes': 1.0},
+                     'discovery': {'run': probes(0.86, 1.5, 1.52, 0),
+                                   'baseline': probes(0.77, 1.0, 1.02, 0),
+                                   'ratio_p50': 1.12, 'ratio_max': 1.99}})
+    assert ('20 fresh participants | p50 0.86 s, p90 1.50 s, max 1.52 s; 0 over 5 s | one '
+            'bare node: p50 0.77 s, max 1.02 s | p50 1.12, max 1.99 |') in page, page
+
+
 @pytest.mark.skipif(REASON is None, reason='namespace hosts can be made here')
 def test_without_namespace_hosts_the_section_is_skipped_with_the_reason():
     assert cross_host(300, 200, 1, log=lambda _text: None) == {'skipped': REASON}

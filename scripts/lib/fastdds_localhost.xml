@@ -9,7 +9,7 @@
      went unanswered is found at the next announcement, and that verb gives
      the parameter services only 5 s.  Measured with run.sh's six nodes,
      20 fresh participants each: slowest 3.4 s to a node's service at 3 s,
-     1.5 s at 1 s (docs/hosts.md). -->
+     1.5 s at 1 s (docs/hosts.md; scripts/benchmark.sh --only discovery). -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
     <transport_descriptor>

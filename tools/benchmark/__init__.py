@@ -13,6 +13,8 @@
 * the recorder's cost: the five-process lockstep step with and without it (``recorder``), and
   the user's ``scripts/run.sh`` with its bag against ``--no-bag``, cut into start, stepping and
   end from the nodes' logs (``runs``);
+* discovery as ``ros2 param set`` meets it (:mod:`~tools.benchmark.discovery`): how long fresh
+  participants take to find a running formation's parameter service, against one bare node;
 * the free-running loop at 100 Hz and 1 kHz: achieved rate, period jitter, command age;
 * the centralised reference and the batch integrator against a per-sample loop over scipy's
   ``solve_ivp`` (:mod:`~tools.benchmark.numeric`);

@@ -23,6 +23,7 @@ from typing import Dict
 
 import tools.benchmark as package
 from tools.benchmark.before_after import before_and_after
+from tools.benchmark.discovery import discovery
 from tools.benchmark.hosts import cross_host, serve_ping
 from tools.benchmark.numeric import reference_and_batch
 from tools.benchmark.pattern import serve_skeleton, skeleton, skeleton_one_process
@@ -136,6 +137,14 @@ def run_all(args) -> Dict:
             f'the whole command (median of {len(pairs)}), stepping {sr[len(sr) // 2]:.2f} x '
             f'({min(sr):.2f} to {max(sr):.2f})')
 
+    if on('discovery'):
+        d = res['discovery'] = discovery(args.probes)
+        log(f'[bench] a newcomer finds /agent2/set_parameters of a running scripts/run.sh in '
+            f'p50 {d["run"]["p50_s"]:.2f} s, max {d["run"]["max_s"]:.2f} s '
+            f'({d["run"]["over_5s"]} of {d["run"]["probes"]} over 5 s); one bare node: p50 '
+            f'{d["baseline"]["p50_s"]:.2f} s; ratios {d["ratio_p50"]:.2f} and '
+            f'{d["ratio_max"]:.2f}')
+
     res['free'] = {}
     for rate in ((100.0, 1000.0) if on('free') else ()):
         r = free_running(rate, args.free_seconds)
@@ -204,14 +213,17 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument('--repeats', type=int, default=3,
                    help='rounds of each ratio measurement (each with its own baseline); '
                         'the median is reported')
+    p.add_argument('--probes', type=int, default=20,
+                   help='fresh participants per discovery measurement')
     p.add_argument('--memory-steps', type=int, default=100000, help='0 skips the memory run')
     p.add_argument('--before', default='', metavar='REV',
                    help='also measure the code at this git revision (one process), '
                         'alternating with this code')
     p.add_argument('--out', default=str(ROOT / 'docs'))
     p.add_argument('--only', default='',
-                   help='comma-separated sections: lockstep, processes, recorder, runs, free, '
-                        'numpy, scale, memory, hosts (the ping-pong baselines always run)')
+                   help='comma-separated sections: lockstep, processes, recorder, runs, '
+                        'discovery, free, numpy, scale, memory, hosts (the ping-pong baselines '
+                        'always run)')
     p.add_argument('--merge', action='store_true',
                    help='keep the report in --out and replace only the sections measured now')
     return p

@@ -83,6 +83,15 @@ def markdown(res: Dict) -> str:
                      f'{phases(runs["with"])} | `--no-bag`: {phases(runs["without"])} | '
                      f'{runs["ratio"]:.2f}{_spread(runs)}; stepping alone '
                      f'{sr[len(sr) // 2]:.2f} ({min(sr):.2f} to {max(sr):.2f}) |')
+    d = res.get('discovery')
+    if d:
+        r, b = d['run'], d['baseline']
+        lines.append(f'| a newcomer finds `/agent2/set_parameters` of a running `scripts/run.sh` '
+                     f'(what `ros2 param set` waits for, 5 s at most), {r["probes"]} fresh '
+                     f'participants | p50 {r["p50_s"]:.2f} s, p90 {r["p90_s"]:.2f} s, max '
+                     f'{r["max_s"]:.2f} s; {r["over_5s"]} over 5 s | one bare node: p50 '
+                     f'{b["p50_s"]:.2f} s, max {b["max_s"]:.2f} s | p50 {d["ratio_p50"]:.2f}, '
+                     f'max {d["ratio_max"]:.2f} |')
     for rate, r in res['free'].items():
         per, age, jit = r['period_ms'], r['command_age_ms'], r['jitter_ms']
         lines.append(f'| free-running {rate} Hz | achieved {r["rate_hz"]:.1f} Hz; period p50 '
