@@ -103,37 +103,37 @@ def run_all(args) -> Dict:
             'lockstep step, five processes', lambda: lockstep_processes(args.steps),
             pingpong_two_processes)
 
-    if on('recorder'):
-        # The same lockstep run with and without the recorder, alternately, in this run.
+    def alternate(measure_off, measure_on, key):
+        """``repeats`` pairs, without then with; the pairs and the median pair by the ratio
+        of ``key`` (with over without), as ``without``, ``with``, ``ratio``, ``ratios``."""
         pairs = []
         for _ in range(args.repeats):
-            off = lockstep_processes(args.steps)
-            rec = lockstep_processes(args.steps, recorder=True)
-            pairs.append((rec['us_per_step'] / off['us_per_step'], off, rec))
-        pairs.sort(key=lambda p: p[0])
-        ratio, off, rec = pairs[len(pairs) // 2]
-        res['recorder'] = {'without': off, 'with': rec, 'ratio': ratio,
-                           'ratios': [p[0] for p in pairs]}
+            off, with_ = measure_off(), measure_on()
+            pairs.append({'without': off, 'with': with_, 'ratio': with_[key] / off[key]})
+        mid = sorted(pairs, key=lambda p: p['ratio'])[len(pairs) // 2]
+        return pairs, {'without': mid['without'], 'with': mid['with'], 'ratio': mid['ratio'],
+                       'ratios': sorted(p['ratio'] for p in pairs)}
+
+    if on('recorder'):
+        # The same lockstep run with and without the recorder, alternately, in this run.
+        _, r = alternate(lambda: lockstep_processes(args.steps),
+                         lambda: lockstep_processes(args.steps, recorder=True), 'us_per_step')
+        res['recorder'] = r
+        off, rec = r['without'], r['with']
         log(f'[bench] lockstep step, five processes: {off["us_per_step"]:.1f} us without the '
-            f'recorder, {rec["us_per_step"]:.1f} us with it: {ratio:.2f} x (median of '
-            f'{len(pairs)}; {min(res["recorder"]["ratios"]):.2f} to '
-            f'{max(res["recorder"]["ratios"]):.2f}); bag {rec["bag"]["messages"]} messages, '
-            f'steps missing {rec["bag"]["holes"] or "none"}')
+            f'recorder, {rec["us_per_step"]:.1f} us with it: {r["ratio"]:.2f} x (median of '
+            f'{len(r["ratios"])}; {min(r["ratios"]):.2f} to {max(r["ratios"]):.2f}); bag '
+            f'{rec["bag"]["messages"]} messages, steps missing {rec["bag"]["holes"] or "none"}')
 
     if on('runs'):
         # The user's command with and without its bag, alternately: where the time goes.
-        pairs = []
-        for _ in range(args.repeats):
-            off, rec = run_phases(False), run_phases(True)
-            pairs.append({'without': off, 'with': rec,
-                          'ratio': rec['total_s'] / off['total_s'],
-                          'stepping_ratio': rec['stepping_s'] / off['stepping_s']})
-        mid = sorted(pairs, key=lambda p: p['ratio'])[len(pairs) // 2]
-        res['runs'] = {'pairs': pairs, 'without': mid['without'], 'with': mid['with'],
-                       'ratio': mid['ratio'], 'ratios': sorted(p['ratio'] for p in pairs),
-                       'stepping_ratios': sorted(p['stepping_ratio'] for p in pairs)}
+        pairs, r = alternate(lambda: run_phases(False), lambda: run_phases(True), 'total_s')
+        for p in pairs:
+            p['stepping_ratio'] = p['with']['stepping_s'] / p['without']['stepping_s']
+        res['runs'] = dict(r, pairs=pairs,
+                           stepping_ratios=sorted(p['stepping_ratio'] for p in pairs))
         sr = res['runs']['stepping_ratios']
-        log(f'[bench] scripts/run.sh with its bag against --no-bag: {mid["ratio"]:.2f} x '
+        log(f'[bench] scripts/run.sh with its bag against --no-bag: {r["ratio"]:.2f} x '
             f'the whole command (median of {len(pairs)}), stepping {sr[len(sr) // 2]:.2f} x '
             f'({min(sr):.2f} to {max(sr):.2f})')
 

@@ -68,7 +68,8 @@ def spin(executor, until: Optional[Future] = None, poll: float = 0.1,
         executor.spin_once(timeout_sec=poll)
 
 
-#: Wall time a node ending by itself gives its reliable readers to take what it sent (s).
+#: Wall time a node that ends (by itself, SIGINT or SIGTERM) gives its reliable readers to
+#: take what it sent (s).
 FLUSH_TIMEOUT = 1.0
 
 
