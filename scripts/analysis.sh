@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The paper's stability analysis and the studies beyond it (tools/analysis_cli.py
-# over the pure functions of triflex_sim.analysis):
+# over the pure functions of triflex_core.studies.analysis):
 #   scripts/analysis.sh [report] [--d1 30 --d2 10 --c 1 --theta 60]
 #       equilibria, Jacobians, eigenvalues
 #   scripts/analysis.sh map [--csv F --png F ...]   stability map over c and theta

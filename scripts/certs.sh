@@ -15,4 +15,4 @@ case "${1:-}" in
 esac
 # shellcheck source=lib/env.sh
 . "$(dirname "${BASH_SOURCE[0]}")/lib/env.sh"
-exec "$TRIFLEX_PY" "$TRIFLEX_ROOT/tools/certs.py" "$@"
+triflex_exec certs "$@"

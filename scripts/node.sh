@@ -10,7 +10,7 @@
 # ROLE is simulator, agent 1|2|3 (or agent1..agent3), monitor, or relay 1|2|3
 # (agent i's TwistStamped commands as a Twist on base_cmd_vel, for a robot base
 # that takes Twist: --remap base_cmd_vel:=/cmd_vel; docs/robots.md).  SCENARIO is
-# a name from ros_ws/src/triflex_sim/scenarios (default fig4_triangle) or a
+# a name from ros_ws/src/triflex_bringup/scenarios (default fig4_triangle) or a
 # parameter file, checked first as scripts/run.sh checks it (exit 2, nothing
 # started).  --network: local (default: this machine only, as scripts/run.sh),
 # lan (multicast discovery on the subnet, UDPv4 only: no shared memory),
@@ -70,4 +70,4 @@ fi
 # shellcheck source=lib/env.sh
 . "$(dirname "${BASH_SOURCE[0]}")/lib/env.sh"
 
-exec "$TRIFLEX_PY" "$TRIFLEX_ROOT/tools/node.py" "$@"
+triflex_exec node "$@"

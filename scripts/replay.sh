@@ -11,4 +11,4 @@ for arg in "$@"; do
 done
 # shellcheck source=lib/env.sh
 . "$(dirname "${BASH_SOURCE[0]}")/lib/env.sh"
-exec "$TRIFLEX_PY" "$TRIFLEX_ROOT/tools/replay.py" "$@"
+triflex_exec replay "$@"

@@ -9,9 +9,9 @@
 #   scripts/run.sh [SCENARIO] [--timeout SECONDS] [--out DIR] [--no-bag] [--markers]
 #                  [--live [PORT]]
 #
-# SCENARIO is a name from ros_ws/src/triflex_sim/scenarios (default
+# SCENARIO is a name from ros_ws/src/triflex_bringup/scenarios (default
 # fig4_triangle) or the path of a ROS 2 parameter YAML file; it is checked
-# first (tools/check_scenario.py), and nothing starts if it has a problem.
+# first (scripts/check.sh), and nothing starts if it has a problem.
 # --out DIR must be a new or empty folder: one folder holds one run.  Set
 # ROS_DOMAIN_ID to choose the domain; ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET
 # to be seen from other hosts.  While it runs, `ros2 topic echo /metrics`
@@ -30,6 +30,6 @@ done
 # shellcheck source=lib/env.sh
 . "$(dirname "${BASH_SOURCE[0]}")/lib/env.sh"
 
-# tools/run.py checks the inputs, then starts, watches and stops the nodes; the
+# The installed run command (triflex_bringup.run) checks the inputs, then starts, watches and stops the nodes; the
 # working directory stays the caller's, so a relative SCENARIO path works.
-exec "$TRIFLEX_PY" "$TRIFLEX_ROOT/tools/run.py" "$@"
+triflex_exec run "$@"

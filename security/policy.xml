@@ -11,7 +11,7 @@
      /clock and reads the commands.  The monitor reads ground_truth,
      diagnostics and /clock, and writes metrics.  Every node keeps what rclpy
      itself uses: /rosout, /parameter_events, and its own parameter services
-     (tools/run.py and the tests change parameters through them).
+     (triflex_bringup/run.py and the tests change parameters through them).
      Topic names are relative to the node's namespace, "/" here. -->
 <policy version="0.2.0">
   <enclaves>

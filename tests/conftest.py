@@ -7,14 +7,10 @@ localhost.
 """
 
 import os
-import pathlib
-import sys
 
 import pytest
 
-ROOT = pathlib.Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))       # the top-level ``tools`` package (not installed by colcon)
-SCENARIOS = ROOT / 'ros_ws' / 'src' / 'triflex_sim' / 'scenarios'
+from tools.paths import ROOT, SCENARIOS
 
 try:
     import rclpy  # noqa: F401
@@ -30,7 +26,7 @@ def ros_context():
     """A fresh, initialised rclpy Context on a free domain; shut down after."""
     from rclpy.context import Context
 
-    from triflex_agents.domain import free_domain_id
+    from triflex_ros.domain import free_domain_id
 
     context = Context()
     rclpy.init(context=context, domain_id=free_domain_id())

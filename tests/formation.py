@@ -10,9 +10,9 @@ import time
 from rclpy.parameter import Parameter
 
 from triflex_agents.agent_node import AgentNode
-from triflex_agents.runner import make_executor
-from triflex_sim.monitor_node import MonitorNode
-from triflex_sim.sim_node import SimulatorNode
+from triflex_ros.runner import make_executor
+from triflex_sim.nodes.monitor_node import MonitorNode
+from triflex_sim.nodes.sim_node import SimulatorNode
 
 
 def _params(values):
@@ -30,7 +30,7 @@ class Formation:
         self.sim = SimulatorNode(parameter_overrides=_params(simulator), **kw)
         self.agents = []
         for i in (1, 2, 3):
-            # the simulator's link QoS, as the launcher gives it (tools.launch.link_qos)
+            # the simulator's link QoS, as the launcher gives it (processes.link_qos)
             values = dict({'link_qos': self.sim.link_qos}, **(agents or {}), agent_id=i,
                           use_sim_time=True)
             if i == 2:

@@ -18,7 +18,7 @@ def listen(seconds: float) -> None:
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.context import Context
 
-    from triflex_agents.interface import DIAGNOSTICS, DIAGNOSTICS_QOS
+    from triflex_ros.interface import DIAGNOSTICS, DIAGNOSTICS_QOS
 
     def heard(msg):
         for status in msg.status:

@@ -1,4 +1,4 @@
-"""The paper's stability analysis as code (triflex_sim.analysis), checked
+"""The paper's stability analysis as code (triflex_core.studies.analysis), checked
 against its closed forms, against numerical linearisations, and against
 the errata listed in docs/paper.md.  Pure NumPy: no ROS graph."""
 
@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from triflex_agents.control import FormationGains, formation_velocity
-from triflex_sim import analysis as an
-from triflex_sim.metrics import batch_metrics
-from triflex_sim.reference import integrate_batch, simulate
+from triflex_core.control import FormationGains, formation_velocity
+from triflex_core.studies import analysis as an
+from triflex_core.metrics import batch_metrics
+from triflex_core.reference import integrate_batch, simulate
 
 D = [(30.0, 10.0), (10.0, 10.0), (5.0, 40.0)]
 

@@ -1,4 +1,4 @@
-"""The animation of a run (triflex_sim.animation, scripts/plot.sh --animate)."""
+"""The animation of a run (triflex_sim.viz.animation, scripts/plot.sh --animate)."""
 
 import shutil
 
@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from triflex_sim.animation import animate_run, frame_indices
-from triflex_sim.metrics import COLUMNS, formation_metrics
-from triflex_sim.plotting import main as plot_main
+from triflex_sim.viz.animation import animate_run, frame_indices
+from triflex_core.metrics import COLUMNS, formation_metrics
+from triflex_sim.viz.plotting import main as plot_main
 
 
 def _csv(path, n=60):

@@ -14,13 +14,13 @@ import time
 import pytest
 import yaml
 
-from tools import launch
+from triflex_bringup import processes as launch
 from tools.paths import ROOT, SCENARIOS
-from tools.run import wait_for_recorder
-from triflex_agents.domain import free_domain_id
-from triflex_agents.interface import AGENTS, TOPIC_TYPES, cmd_vel_topic, range_bearing_topic
-from triflex_sim import bag
-from triflex_sim.csvlog import read_rows
+from triflex_bringup.run import wait_for_recorder
+from triflex_ros.domain import free_domain_id
+from triflex_ros.interface import AGENTS, TOPIC_TYPES, cmd_vel_topic, range_bearing_topic
+from triflex_sim.io import bag
+from triflex_core.csvlog import read_rows
 
 pytestmark = pytest.mark.timeout(150)
 
@@ -49,7 +49,7 @@ class Listener:
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.qos import QoSProfile, ReliabilityPolicy
-        from triflex_agents.messages import message_class
+        from triflex_ros.messages import message_class
         self.ctx = Context()
         rclpy.init(context=self.ctx, domain_id=domain_id)
         self.node = rclpy.create_node('bag_test_listener', context=self.ctx)
@@ -94,7 +94,7 @@ def recorded(tmp_path_factory):
         for role in launch.ROLES:
             if role == 'monitor':
                 wait_for_recorder(graph, 60)
-            # as tools/run.py starts it
+            # as triflex_bringup/run.py starts it
             graph.start(role, {'wait_for_recorder': True} if role == 'monitor' else None)
         sim = graph.procs['simulator']
         assert listener.spin_until(lambda: sim.poll() is not None, 90), graph.tail('simulator')
@@ -272,7 +272,8 @@ def test_the_mcap_reader_reads_the_same_messages(recorded):
 
 
 def test_plot_draws_a_bag_with_the_csv_columns(recorded, tmp_path):
-    from triflex_sim.plotting import load_run, plot_run
+    from triflex_sim.io.runs import load_run
+    from triflex_sim.viz.plotting import plot_run
     run, _ = recorded
     rows = _rows(run)
     cols = load_run(str(run / 'bag'))
@@ -318,7 +319,7 @@ def test_replay_refuses_what_is_not_a_bag(tmp_path):
 
 
 def test_a_run_without_bag_starts_no_recorder():
-    from tools import run as runpy
+    from triflex_bringup import run as runpy
     assert runpy.default_extras() == ['recorder']
     assert 'bag' in runpy.RUN_FILES and 'recorder.log' in runpy.RUN_FILES
     p = runpy.EXTRA_ROLES[0]

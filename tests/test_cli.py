@@ -29,7 +29,7 @@ import yaml
 
 from scenarios import triangle_yaml
 from test_processes import last_t, wait_for
-from triflex_agents.domain import free_domain_id
+from triflex_ros.domain import free_domain_id
 
 ROS2 = shutil.which('ros2')
 if ROS2 is None:

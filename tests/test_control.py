@@ -1,4 +1,4 @@
-"""The control laws (triflex_agents.control) against the paper's claims.
+"""The control laws (triflex_core.control) against the paper's claims.
 
 Garcia de Marina, Sun, Cao, Anderson, IFAC 2017; equation names are the
 paper's labels.  No ROS graph here: pure mathematics.
@@ -9,9 +9,9 @@ import math
 import numpy as np
 import pytest
 
-from triflex_agents.control import (FormationGains, MeasurementError, ParameterError,
-                                    agent_command, formation_velocity, rotation)
-from triflex_sim.world import LocalFrame, World
+from triflex_core.control import (FormationGains, MeasurementError, ParameterError,
+                                  agent_command, formation_velocity, rotation)
+from triflex_core.world import LocalFrame, World
 
 RNG = np.random.default_rng(20170709)
 LAWS = [

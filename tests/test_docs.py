@@ -15,9 +15,9 @@ def test_parameters_md_is_generated_from_the_current_specs():
 
 
 def test_every_spec_appears_in_the_parameter_reference():
-    from triflex_agents.specs import RELAY_SPECS
-    from triflex_sim.recorder_specs import RECORDER_SPECS
-    from triflex_sim.specs import NODE_SPECS
+    from triflex_core.specs.agent import RELAY_SPECS
+    from triflex_core.specs.recorder import RECORDER_SPECS
+    from triflex_core.specs.simulator import NODE_SPECS
     text = (ROOT / 'docs' / 'parameters.md').read_text(encoding='utf-8')
     for node, specs in [*NODE_SPECS.items(), ('recorder', RECORDER_SPECS),
                         ('relay', RELAY_SPECS)]:
@@ -58,3 +58,37 @@ def test_nothing_points_outside_the_repository():
             if needle in text:
                 hits.append(f'{rel}: {needle}')
     assert not hits, hits
+
+
+def _code_map():
+    """The modules the code map of docs/architecture.md lists: ``{folder: [module, ...]}``,
+    a folder being a package's module folder or ``tools`` (each table's first cells)."""
+    text = (ROOT / 'docs' / 'architecture.md').read_text(encoding='utf-8')
+    section = text.split('\n## The code\n', 1)[1].split('\n## ', 1)[0]
+    listed, folder = {}, None
+    for line in section.splitlines():
+        where = re.match(r'^`((?:ros_ws/src/\w+/\w+|tools))/`', line)
+        if where:
+            folder = where.group(1)
+            listed.setdefault(folder, [])
+        elif line.startswith('| `') and folder is not None:
+            listed[folder].append(line.split('`')[1])
+    return listed
+
+
+def test_the_code_map_lists_every_module_once_and_none_that_is_gone():
+    listed = _code_map()
+    packages = sorted(p.name for p in (ROOT / 'ros_ws' / 'src').iterdir()
+                      if (p / 'package.xml').is_file())
+    assert sorted(f.split('/')[2] for f in listed if f != 'tools') == packages
+    for folder, modules in listed.items():
+        assert len(modules) == len(set(modules)), (folder, modules)
+        base = ROOT / folder
+        if folder == 'tools':       # a sub-package (benchmark/) counts as one entry
+            have = {p.name + ('/' if p.is_dir() else '') for p in base.iterdir()
+                    if p.suffix == '.py' and p.name != '__init__.py'
+                    or (p / '__init__.py').is_file()}
+        else:
+            have = {str(p.relative_to(base)) for p in base.rglob('*.py')
+                    if p.name != '__init__.py'}
+        assert set(modules) == have, (folder, sorted(set(modules) ^ have))

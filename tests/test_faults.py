@@ -14,13 +14,13 @@ from rclpy.parameter_client import AsyncParameterClient
 from sensor_msgs.msg import JointState
 
 from triflex_agents.agent_node import AgentNode
-from triflex_agents.interface import LINK_QOS, STOP_STAMP_NS, cmd_vel_topic, range_bearing_topic
-from triflex_agents.control import FormationGains
-from triflex_agents.messages import encode_range_bearing, ns_to_stamp, stamp_to_ns
-from triflex_agents.runner import make_executor
-from triflex_sim import analysis
-from triflex_sim.metrics import batch_metrics
-from triflex_sim.reference import simulate
+from triflex_ros.interface import LINK_QOS, STOP_STAMP_NS, cmd_vel_topic, range_bearing_topic
+from triflex_core.control import FormationGains
+from triflex_ros.messages import encode_range_bearing, ns_to_stamp, stamp_to_ns
+from triflex_ros.runner import make_executor
+from triflex_core.studies import analysis
+from triflex_core.metrics import batch_metrics
+from triflex_core.reference import simulate
 
 from test_formation import read_csv
 
@@ -207,7 +207,7 @@ def test_an_agent_on_other_links_than_the_simulators_is_told_so(ros_context):
     reach the simulator (a reliable reader, a best-effort writer), and both ends log it."""
     import rclpy
 
-    from triflex_agents.interface import link_event_callbacks
+    from triflex_ros.interface import link_event_callbacks
 
     class Said:
         def __init__(self):

@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from triflex_sim.metrics import COLUMNS
+from triflex_core.metrics import COLUMNS
 
 pytestmark = pytest.mark.timeout(120)
 

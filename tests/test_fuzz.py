@@ -23,12 +23,12 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
 from triflex_agents.agent_node import AgentNode
-from triflex_agents.control import (LAWS, NEIGHBOURS, FormationGains, MeasurementError,
-                                    agent_command)
-from triflex_agents.interface import (LINK_QOS, bearing_channel, cmd_vel_topic,
-                                      range_bearing_names, range_bearing_topic, range_channel)
-from triflex_agents.messages import decode_range_bearing, ns_to_stamp, stamp_to_ns
-from triflex_sim.reference import simulate
+from triflex_core.control import (LAWS, NEIGHBOURS, FormationGains, MeasurementError,
+                                  agent_command)
+from triflex_ros.interface import (LINK_QOS, bearing_channel, cmd_vel_topic,
+                                   range_bearing_names, range_bearing_topic, range_channel)
+from triflex_ros.messages import decode_range_bearing, ns_to_stamp, stamp_to_ns
+from triflex_core.reference import simulate
 
 from test_formation import read_csv
 

@@ -4,7 +4,7 @@ The hosts are those of :mod:`netns` (root only; the tests skip with the reason
 elsewhere): ``10.231.<run>.<n>/24`` on a bridge of the test's own.  Each node is
 started as a user starts it on a robot, ``scripts/node.sh ROLE SCENARIO
 --network lan|peers`` (``ip netns exec <host>`` in front, through
-:meth:`tools.launch.Graph.spawn`), with Fast DDS on UDPv4 only: no shared memory,
+:meth:`triflex_bringup.processes.Graph.spawn`), with Fast DDS on UDPv4 only: no shared memory,
 which would join processes of one machine whatever their namespaces.
 
 The scenario is the shipped Fig. 4 (``fig4_triangle``) with the monitor's
@@ -24,7 +24,7 @@ import time
 import pytest
 
 import netns
-from tools.launch import Graph, environment
+from triflex_bringup.processes import Graph, environment
 
 REASON = netns.available()
 pytestmark = pytest.mark.timeout(90)
@@ -32,7 +32,7 @@ hosts_needed = pytest.mark.skipif(REASON is not None, reason=str(REASON))
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 NODE_SH = str(ROOT / 'scripts' / 'node.sh')
-PROBE = str(ROOT / 'tests' / 'netns.py')
+PROBE = str(ROOT / 'tools' / 'netns.py')
 #: One node per host: host n runs ROLES[n - 1].
 ROLES = (('simulator',), ('agent', '1'), ('agent', '2'), ('agent', '3'), ('monitor',))
 NAMES = ('simulator', 'agent1', 'agent2', 'agent3', 'monitor')

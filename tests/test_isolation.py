@@ -6,7 +6,7 @@ domain ``d``, a packet socket (AF_PACKET, ETH_P_ALL: every interface, both
 directions; root or CAP_NET_RAW) captures every UDP datagram whose source or
 destination port is one of the domain's RTPS ports, ``7400 + 250 d`` to
 ``7400 + 250 d + 249`` (DDSI-RTPS 9.6.1.1, default port mapping; see
-triflex_agents.domain).  A kernel filter passes only those, so unrelated
+triflex_ros.domain).  A kernel filter passes only those, so unrelated
 traffic on the machine neither counts nor fills the socket's buffer.
 
 Loopback must carry many of them (the capture works: some 1000 a second

@@ -1,4 +1,4 @@
-"""triflex_agents.kinematics against closed forms (no ROS graph).
+"""triflex_core.kinematics against closed forms (no ROS graph).
 
 The near-identity map of a unicycle, the speed limits (direction and curvature kept), the
 Euler step, its error against a point's step, and the axle-centre sensing bound.
@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from triflex_agents import kinematics as K
+from triflex_core import kinematics as K
 
 
 def test_controlled_point_is_l_ahead_of_the_axle_and_back():

@@ -1,4 +1,4 @@
-"""The launcher (tools/launch.py) with real processes: the five nodes
+"""The launcher (triflex_bringup/processes.py) with real processes: the five nodes
 started and found on their domain, an early death caught with its reason,
 stop() with SIGTERM then SIGKILL leaving nothing running, and the user's
 run command from another working directory."""
@@ -13,7 +13,8 @@ import pytest
 import yaml
 
 from test_processes import wait_for
-from tools import launch, paths
+from tools import paths as source
+from triflex_bringup import paths, processes as launch
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -52,7 +53,7 @@ def built(graph, role):
 def flexible_with(tmp_path, **sections):
     """The flexible scenario with ``{node: {parameter: value}}`` changed,
     written to ``tmp_path/<name>.yaml``."""
-    data = yaml.safe_load((paths.SCENARIOS / 'flexible.yaml').read_text())
+    data = yaml.safe_load((source.SCENARIOS / 'flexible.yaml').read_text())
     for node, params in sections.items():
         data.setdefault(f'/**/{node}', {'ros__parameters': {}})['ros__parameters'].update(params)
     path = tmp_path / 'changed.yaml'
@@ -61,12 +62,14 @@ def flexible_with(tmp_path, **sections):
 
 
 def test_paths_and_command_lines(tmp_path):
-    assert (paths.ROOT / 'scripts' / 'run.sh').is_file()
-    assert (paths.SCENARIOS / 'flexible.yaml').is_file()
-    lib = paths.INSTALL / 'triflex_agents' / 'lib'
-    assert paths.executable('agent3') == lib / 'triflex_agents' / 'agent'
+    assert (source.ROOT / 'scripts' / 'run.sh').is_file()
+    assert (source.SCENARIOS / 'flexible.yaml').is_file()
+    install = source.WORKSPACE / 'install'
+    assert paths.executable('agent3') == \
+        install / 'triflex_agents' / 'lib' / 'triflex_agents' / 'agent'
     assert paths.executable('monitor') == \
-        paths.INSTALL / 'triflex_sim' / 'lib' / 'triflex_sim' / 'monitor'
+        install / 'triflex_sim' / 'lib' / 'triflex_sim' / 'monitor'
+    assert paths.command('run') == install / 'triflex_bringup' / 'lib' / 'triflex_bringup' / 'run'
     with pytest.raises(ValueError, match='agentx'):
         paths.executable('agentx')
     argv = launch.node_command('agent2', ['s.yaml', 'o.yaml'])
@@ -77,12 +80,12 @@ def test_paths_and_command_lines(tmp_path):
         ['-p', 'use_sim_time:=true', '-p', 'output_dir:=/o']
     assert launch.node_command('agent2', 's.yaml', sim_time=False)[-2:] == \
         ['-p', 'use_sim_time:=false']               # robots without the simulator
-    assert launch.node_command('simulator', paths.SCENARIOS / 'x.yaml')[-2:] == \
-        ['--params-file', str(paths.SCENARIOS / 'x.yaml')]
+    assert launch.node_command('simulator', source.SCENARIOS / 'x.yaml')[-2:] == \
+        ['--params-file', str(source.SCENARIOS / 'x.yaml')]
     with pytest.raises(ValueError, match='agent<i>'):
         launch.node_command('agent', 's.yaml')
     # an agent gets the simulator's link QoS: its mode's, or its link_qos (a later file wins)
-    fig4 = paths.SCENARIOS / 'fig4_triangle.yaml'
+    fig4 = source.SCENARIOS / 'fig4_triangle.yaml'
     free = launch.write_overrides(tmp_path / 'free.yaml', 'simulator', {'mode': 'free'})
     pinned = launch.write_overrides(tmp_path / 'pin.yaml', 'simulator', {'link_qos': 'reliable'})
     for files, kind in (([fig4], 'reliable'), ([fig4, free], 'sensor_data'),
@@ -102,7 +105,7 @@ def test_a_graph_is_discovered_restarted_and_stopped_with_nothing_left(tmp_path)
     """All five nodes are seen on the graph's domain; a restarted agent logs
     to agent2-2.log and is seen again; SIGTERM stops every node cleanly
     (status 0, before the grace period ends) and no process is left."""
-    with launch.Graph(paths.SCENARIOS / 'flexible.yaml', tmp_path, params=SLOW,
+    with launch.Graph(source.SCENARIOS / 'flexible.yaml', tmp_path, params=SLOW,
                       grace=PATIENT, pids_file=tmp_path / 'pids') as graph:
         graph.start_all()
         t0 = time.monotonic()
@@ -138,7 +141,7 @@ def test_an_early_death_is_named_with_its_reason(tmp_path):
     """An agent refused at start (theta_deg = 200 is outside [-180, 180])
     exits 2; dead() names it, its log says why, and a discovery wait that
     needs it fails with that reason instead of waiting."""
-    with launch.Graph(paths.SCENARIOS / 'flexible.yaml', tmp_path, params=SLOW) as graph:
+    with launch.Graph(source.SCENARIOS / 'flexible.yaml', tmp_path, params=SLOW) as graph:
         graph.start('simulator')
         graph.start('agent2', params={'theta_deg': 200.0})
         assert wait_for(lambda: graph.dead(), 60), graph.log('agent2')
@@ -156,7 +159,7 @@ def test_an_early_death_is_named_with_its_reason(tmp_path):
 def test_stop_sends_term_then_kill_after_the_grace_period(tmp_path):
     """One child ends on SIGTERM at once; one that ignores SIGTERM is killed
     when the grace period (1 s) is over; both are reaped."""
-    graph = launch.Graph(paths.SCENARIOS / 'flexible.yaml', tmp_path, grace=1.0)
+    graph = launch.Graph(source.SCENARIOS / 'flexible.yaml', tmp_path, grace=1.0)
     try:
         polite = graph.spawn('polite', [sys.executable, '-c', 'import time; time.sleep(60)'])
         stubborn = graph.spawn('stubborn', [sys.executable, '-c', STUBBORN])
@@ -173,12 +176,12 @@ def test_stop_sends_term_then_kill_after_the_grace_period(tmp_path):
 
 
 def test_the_run_command_from_another_folder_with_a_relative_scenario(tmp_path):
-    """``python tools/run.py`` imports tools from the repository root
+    """The installed run command (``ros2 run triflex_bringup run``) works from any folder
     and reads a scenario path relative to the working directory."""
     scenario = flexible_with(tmp_path)
     env = dict(os.environ)
     env.pop('ROS_DOMAIN_ID', None)
-    proc = subprocess.run([sys.executable, str(paths.ROOT / 'tools' / 'run.py'),
+    proc = subprocess.run([sys.executable, str(paths.command('run')),
                            scenario.name, '--out', 'here', '--timeout', '90'],
                           cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                           text=True, timeout=110)
@@ -193,7 +196,7 @@ def test_the_run_command_from_another_folder_with_a_relative_scenario(tmp_path):
 def test_the_run_command_reports_an_early_death_and_a_timeout(tmp_path):
     env = dict(os.environ)
     env.pop('ROS_DOMAIN_ID', None)
-    cmd = [sys.executable, str(paths.ROOT / 'tools' / 'run.py')]
+    cmd = [sys.executable, str(paths.command('run'))]
     # free-running at 0.05x real time: agent3 killed once it is up, while the run goes on
     # (a refused parameter no longer gets this far: tests/test_run_checks.py)
     slow = flexible_with(tmp_path, simulator={'mode': 'free', 'rate_hz': 5.0})

@@ -1,6 +1,6 @@
-"""Speed limits and unicycles in the batch studies (triflex_sim.limits), pure NumPy.
+"""Speed limits and unicycles in the batch studies (triflex_core.studies.limits), pure NumPy.
 
-The batch kernel is held equal to the scalar functions of triflex_agents.kinematics (the
+The batch kernel is held equal to the scalar functions of triflex_core.kinematics (the
 ones the agents and the simulator run) composed with the world law formation_velocity; the
 closed forms of the travelling mode under a speed limit (docs/limits.md) are checked on the
 law and on runs; the studies run on a few samples (the 1000-start study is
@@ -12,13 +12,13 @@ import math
 import numpy as np
 import pytest
 
-from triflex_agents import kinematics as kin
-from triflex_agents.control import FormationGains, formation_velocity
-from triflex_sim import limits as lim
-from triflex_sim.analysis import random_initial_positions
-from triflex_sim.metrics import batch_metrics, wrap_deg
-from triflex_sim.reference import integrate_batch, simulate_robots
-from triflex_sim.world import RobotModel
+from triflex_core import kinematics as kin
+from triflex_core.control import FormationGains, formation_velocity
+from triflex_core.studies import limits as lim
+from triflex_core.studies.analysis import random_initial_positions
+from triflex_core.metrics import batch_metrics, wrap_deg
+from triflex_core.reference import integrate_batch, simulate_robots
+from triflex_core.world import RobotModel
 
 FIG4 = FormationGains(law='triangle', c=1.0, theta=math.radians(60.0))
 FIG3 = FormationGains(law='biased', mu1=-1.0, mu2=1.0)

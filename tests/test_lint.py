@@ -16,7 +16,10 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.timeout(180)
 
 
-@pytest.mark.parametrize('package', ['triflex_agents', 'triflex_sim'])
+PACKAGES = ('triflex_core', 'triflex_ros', 'triflex_agents', 'triflex_sim', 'triflex_bringup')
+
+
+@pytest.mark.parametrize('package', PACKAGES)
 def test_package_linters_pass_as_colcon_test_runs_them(package):
     where = ROOT / 'ros_ws' / 'src' / package
     proc = subprocess.run([sys.executable, '-m', 'pytest', '-q', '-p', 'no:cacheprovider', 'test'],
@@ -50,13 +53,13 @@ class Block(importlib.abc.MetaPathFinder):
         if name.split('.')[0] in BLOCKED:
             raise ModuleNotFoundError(f'{name} is a ros2 CLI package', name=name)
 sys.meta_path.insert(0, Block())
-import triflex_agents, triflex_sim
-names = [m.name for p in (triflex_agents, triflex_sim)
+packages = [importlib.import_module(p) for p in sys.argv[2].split(',')]
+names = [m.name for p in packages
          for m in pkgutil.walk_packages(p.__path__, p.__name__ + '.')]
 for name in names:
     importlib.import_module(name)
-from triflex_agents.interface import TOPIC_TYPES
-from triflex_agents.messages import message_class
+from triflex_ros.interface import TOPIC_TYPES
+from triflex_ros.messages import message_class
 for t in list(TOPIC_TYPES.values()) + ['visualization_msgs/msg/MarkerArray',
                                         'std_msgs/msg/String', 'rcl_interfaces/msg/Log']:
     message_class(t)
@@ -65,7 +68,7 @@ print(len(names), 'modules')
 
 
 def test_the_code_needs_no_package_that_only_the_ros2_cli_brings():
-    """No source file imports one (the nodes, tools, tests), and every module of both packages
+    """No source file imports one (the nodes, tools, tests), and every module of every package
     imports, and every message type the nodes look up by name resolves, with those modules
     made unimportable in a fresh interpreter."""
     pattern = re.compile(r'^\s*(?:from|import)\s+(' + '|'.join(CLI_ONLY) + r')\b', re.M)
@@ -74,7 +77,37 @@ def test_the_code_needs_no_package_that_only_the_ros2_cli_brings():
              for path in sorted((ROOT / where).rglob('*.py'))
              for m in pattern.finditer(path.read_text(encoding='utf-8'))]
     assert found == []
-    proc = subprocess.run([sys.executable, '-c', _BLOCKED_IMPORTS, ','.join(CLI_ONLY)],
+    proc = subprocess.run([sys.executable, '-c', _BLOCKED_IMPORTS, ','.join(CLI_ONLY),
+                           ','.join(PACKAGES)],
                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=120)
     assert proc.returncode == 0, proc.stdout[-4000:]
     assert int(proc.stdout.split()[-2]) >= 20, proc.stdout
+
+
+_CORE_WITHOUT_ROS = '''
+import importlib, importlib.abc, pkgutil, sys
+ROS = ('rclpy', 'rcl_interfaces', 'rosidl', 'rmw', 'ament_index_python', 'launch',
+       'builtin_interfaces',
+       'triflex_ros', 'triflex_agents', 'triflex_sim', 'triflex_bringup')
+class Block(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path=None, target=None):
+        top = name.split('.')[0]
+        if top.startswith(ROS) or top.endswith('_msgs'):
+            raise ModuleNotFoundError(f'{name} is ROS', name=name)
+sys.meta_path.insert(0, Block())
+import triflex_core
+names = [m.name for m in pkgutil.walk_packages(triflex_core.__path__, 'triflex_core.')]
+for name in names:
+    importlib.import_module(name)
+print(len(names), 'modules')
+'''
+
+
+def test_the_core_imports_no_ros_at_all():
+    """Every module of triflex_core imports in a fresh interpreter where rclpy, every message
+    package, the ament index, launch and the other triflex packages cannot be imported: the
+    core is plain Python (numpy, scipy, PyYAML)."""
+    proc = subprocess.run([sys.executable, '-c', _CORE_WITHOUT_ROS], stdout=subprocess.PIPE,
+                          stderr=subprocess.STDOUT, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stdout[-4000:]
+    assert int(proc.stdout.split()[-2]) >= 17, proc.stdout

@@ -8,7 +8,7 @@ import time
 
 import pytest
 
-from triflex_sim.live import SEPARATOR, Throttle, live_topics, ros2msg_definition
+from triflex_sim.viz.live import SEPARATOR, Throttle, live_topics, ros2msg_definition
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -88,8 +88,8 @@ def test_a_client_gets_the_channels_and_the_data_of_a_running_formation(formatio
     from websockets.exceptions import InvalidStatus
     from websockets.sync.client import connect
 
-    from triflex_sim.live_node import LiveNode
-    from triflex_sim.markers_node import MarkersNode
+    from triflex_sim.nodes.live_node import LiveNode
+    from triflex_sim.nodes.markers_node import MarkersNode
 
     f = formation('fig4_triangle')
     markers = MarkersNode(context=f.context, parameter_overrides=[

@@ -1,4 +1,4 @@
-"""The markers of a formation: the pure scene (triflex_sim.markers) and the markers node
+"""The markers of a formation: the pure scene (triflex_sim.viz.markers) and the markers node
 publishing it as a MarkerArray over real DDS."""
 
 import math
@@ -6,9 +6,10 @@ import time
 
 import pytest
 
-from triflex_sim.markers import (AGENT_RGBA, MARKER_IDS, Trail, build_scene, error_colour,
-                                 is_identity, target_triangle, yaw_of)
-from triflex_sim.metrics import formation_metrics, third_side
+from triflex_sim.viz.style import AGENT_RGBA
+from triflex_sim.viz.markers import (MARKER_IDS, Trail, build_scene, error_colour,
+                                     is_identity, target_triangle, yaw_of)
+from triflex_core.metrics import formation_metrics, third_side
 
 START = [(-20.0, 10.0), (0.0, 0.0), (5.0, 12.0)]       # fig4_triangle's initial positions
 
@@ -121,8 +122,8 @@ def test_the_markers_node_publishes_the_scene_in_world_with_stable_ids(ros_conte
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from visualization_msgs.msg import MarkerArray
 
-    from triflex_agents.runner import make_executor
-    from triflex_sim.markers_node import MarkersNode
+    from triflex_ros.runner import make_executor
+    from triflex_sim.nodes.markers_node import MarkersNode
 
     node = MarkersNode(context=ros_context, parameter_overrides=[
         Parameter('rate_hz', value=50.0), Parameter('trail_length', value=5),

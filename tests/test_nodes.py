@@ -9,11 +9,11 @@ import time
 import pytest
 from rclpy.parameter import Parameter
 
-from tools.paths import executable
+from triflex_bringup.paths import executable
 from triflex_agents.agent_node import AgentNode
-from triflex_agents.params import StartupError
-from triflex_sim.monitor_node import MonitorNode
-from triflex_sim.sim_node import SimulatorNode
+from triflex_ros.params import StartupError
+from triflex_sim.nodes.monitor_node import MonitorNode
+from triflex_sim.nodes.sim_node import SimulatorNode
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -98,7 +98,7 @@ def test_sigterm_while_a_node_is_being_built_stops_it_without_a_traceback(tmp_pa
     creates its endpoints: the process ends with status 0, never with a traceback and
     status 1 (what rclpy's "context is invalid" error gave before runner.run_node
     treated it as the stop it is)."""
-    from triflex_agents.domain import domain_in_use, free_domain_id
+    from triflex_ros.domain import domain_in_use, free_domain_id
     domain = free_domain_id()
     env = dict(os.environ, ROS_LOG_DIR=str(tmp_path), ROS_DOMAIN_ID=str(domain))
     proc = subprocess.Popen([str(executable('agent')), '--ros-args', '-p', 'agent_id:=2'],

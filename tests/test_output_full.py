@@ -2,7 +2,7 @@
 cannot be created or written at all (issue 11, item 4).
 
 The monitor cuts its CSV back to the last whole row, says once what failed, writes its
-summary in the room it kept (triflex_sim/csvlog.py), and ends with status 3; the launcher
+summary in the room it kept (triflex_core/csvlog.py), and ends with status 3; the launcher
 stops the other nodes and scripts/run.sh exits 3 with the reason on one line.  A folder
 that cannot be created or written is refused at the monitor's start (status 2).
 
@@ -26,10 +26,10 @@ import time
 import pytest
 import yaml
 
-from tools import launch, run
+from triflex_bringup import processes as launch, run
 from tools.paths import ROOT
-from triflex_sim.csvlog import OUTPUT_FAILED, LineFile, Reserve
-from triflex_sim.metrics import COLUMNS
+from triflex_core.csvlog import OUTPUT_FAILED, LineFile, Reserve
+from triflex_core.metrics import COLUMNS
 
 pytestmark = pytest.mark.timeout(180)
 
@@ -241,7 +241,7 @@ def test_the_monitor_refuses_a_read_only_folder_at_once(tmp_path):
 
 WRITER = textwrap.dedent('''
     import json, sys
-    from triflex_sim.csvlog import LineFile
+    from triflex_core.csvlog import LineFile
     f = LineFile(sys.argv[1], header='t,x')
     written = ['t,x']
     try:
@@ -296,7 +296,7 @@ def test_line_file_never_overwrites_and_leaves_nothing_when_the_header_fails(tmp
     with pytest.raises(ValueError):
         LineFile(str(tmp_path / 'x.csv')).write_line('two\nlines')
 
-    code = ('import sys\nfrom triflex_sim.csvlog import LineFile, write_whole\n'
+    code = ('import sys\nfrom triflex_core.csvlog import LineFile, write_whole\n'
             'try:\n    LineFile(sys.argv[1], header="h" * 5000)\n'
             'except OSError as exc:\n    print(exc.errno)\n'
             'try:\n    write_whole(sys.argv[2], "y" * 5000)\n'

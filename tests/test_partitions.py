@@ -27,7 +27,7 @@ import netns
 from scenarios import triangle_yaml
 from test_hosts import base_env, probe_env, start_formation, wait_monitor
 from test_processes import csv_rows, wait_for
-from tools.launch import Graph
+from triflex_bringup.processes import Graph
 
 REASON = netns.available()
 pytestmark = [pytest.mark.timeout(90),

@@ -5,10 +5,10 @@ import math
 
 import numpy as np
 
-from triflex_agents.control import FormationGains
-from triflex_sim import plotting
-from triflex_sim.metrics import COLUMNS, formation_metrics
-from triflex_sim.reference import simulate
+from triflex_core.control import FormationGains
+from triflex_sim.viz import plotting
+from triflex_core.metrics import COLUMNS, formation_metrics
+from triflex_core.reference import simulate
 
 
 def write_csv(path, traj, dt, d1=30.0, d2=10.0):

@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 from scenarios import FREE_TRIANGLE
-from tools import launch
+from triflex_bringup import processes as launch
 from tools.paths import ROOT
-from triflex_sim.metrics import COLUMNS
+from triflex_core.metrics import COLUMNS
 
 pytestmark = pytest.mark.timeout(180)
 

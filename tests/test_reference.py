@@ -1,7 +1,7 @@
 """The distributed run equals the centralised reference model.
 
 Five real nodes in one process over DDS, lockstep, each agent in its own
-random rotated and translated frame; the reference (triflex_sim.reference)
+random rotated and translated frame; the reference (triflex_core.reference)
 integrates the same laws in world coordinates with the same Euler step.
 Every CSV row (positions written exactly, with repr) must match the
 reference's state at that step to 1e-9 m.
@@ -12,8 +12,8 @@ import math
 import numpy as np
 import pytest
 
-from triflex_sim import scenario
-from triflex_sim.reference import simulate
+from triflex_core import scenario
+from triflex_core.reference import simulate
 
 from conftest import SCENARIOS
 from test_formation import read_csv

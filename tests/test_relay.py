@@ -1,4 +1,4 @@
-"""The relay to a base that takes an unstamped Twist (triflex_agents.relay, relay_node).
+"""The relay to a base that takes an unstamped Twist (triflex_core.relay, relay_node).
 
 Its logic against exact sequences (no ROS), then the node on real rclpy over real DDS: an
 agent's stamped commands in, the same twists out as ``Twist`` to a subscriber standing for the
@@ -12,10 +12,10 @@ import time
 import pytest
 from rclpy.parameter import Parameter
 
-from tools import launch
-from tools.node import role_name
-from triflex_agents.params import StartupError
-from triflex_agents.relay import ZERO, Relay
+from triflex_bringup import processes as launch
+from triflex_bringup.node import role_name
+from triflex_ros.params import StartupError
+from triflex_core.relay import ZERO, Relay
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -46,9 +46,9 @@ def test_the_relay_node_passes_twists_on_drops_non_finite_and_stops_a_silent_age
         ros_context):
     from geometry_msgs.msg import Twist, TwistStamped
 
-    from triflex_agents.interface import link_qos
+    from triflex_ros.interface import link_qos
     from triflex_agents.relay_node import BASE_CMD_VEL, RelayNode
-    from triflex_agents.runner import make_executor
+    from triflex_ros.runner import make_executor
     relay = RelayNode('relay2', context=ros_context,
                       parameter_overrides=[Parameter('agent_id', value=2),
                                            Parameter('timeout', value=0.3)])

@@ -1,9 +1,9 @@
 """Robots, not points (issue 9): unicycle agents and robots, axle-centre sensing, speed limits.
 
 Five real nodes in one process over DDS, lockstep, as in tests/test_reference.py.  The
-references are triflex_sim.reference.simulate_robots (the same unicycle model and Euler
+references are triflex_core.reference.simulate_robots (the same unicycle model and Euler
 step, in world coordinates) and simulate (the paper's single integrators); the bounds are
-triflex_agents.kinematics' (derived in docs/robots.md).
+triflex_core.kinematics' (derived in docs/robots.md).
 """
 
 import csv
@@ -16,16 +16,16 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from scenarios import triangle_yaml
-from triflex_agents import kinematics as K
-from triflex_agents.control import formation_velocity
+from triflex_core import kinematics as K
+from triflex_core.control import formation_velocity
 from triflex_agents.agent_node import AgentNode
-from triflex_agents.interface import LINK_QOS, cmd_vel_topic
-from triflex_agents.params import StartupError
-from triflex_sim import scenario
-from triflex_sim.metrics import batch_metrics
-from triflex_sim.reference import simulate, simulate_robots
-from triflex_sim.sim_node import SimulatorNode
-from triflex_sim.world import LocalFrame, RobotModel, World, random_headings
+from triflex_ros.interface import LINK_QOS, cmd_vel_topic
+from triflex_ros.params import StartupError
+from triflex_core import scenario
+from triflex_core.metrics import batch_metrics
+from triflex_core.reference import simulate, simulate_robots
+from triflex_sim.nodes.sim_node import SimulatorNode
+from triflex_core.world import LocalFrame, RobotModel, World, random_headings
 
 from conftest import SCENARIOS
 

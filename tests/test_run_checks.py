@@ -17,7 +17,8 @@ import uuid
 
 import pytest
 
-from tools import paths, run
+from tools import paths
+from triflex_bringup import run
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.timeout(180)
@@ -82,8 +83,8 @@ def test_a_misspelt_parameter_is_one_line_and_nothing_starts(tmp_path):
     assert lines == [
         f"typo.yaml:{line}: agent2: unknown parameter 'theta_degs' (did you mean 'theta_deg'?): "
         'agent2 does not read it',
-        '[triflex] error: 1 problem in the scenario typo.yaml; nothing was started (python '
-        'tools/check_scenario.py FILE checks a file)'], lines
+        '[triflex] error: 1 problem in the scenario typo.yaml; nothing was started '
+        '(scripts/check.sh FILE checks a file)'], lines
     assert not out.exists() and f.read_text() == text
 
 
@@ -186,8 +187,8 @@ def test_any_file_of_a_run_marks_a_folder_as_taken(tmp_path, marker):
 
 
 def test_the_default_folder_is_always_a_new_one(tmp_path):
-    first = run._make_run_folder(tmp_path / 'flexible-1', given=False)
-    second = run._make_run_folder(tmp_path / 'flexible-1', given=False)
+    first = run.make_run_folder(tmp_path / 'flexible-1', given=False)
+    second = run.make_run_folder(tmp_path / 'flexible-1', given=False)
     assert first == tmp_path / 'flexible-1' and second == tmp_path / 'flexible-1-2'
 
 
@@ -220,9 +221,9 @@ def test_the_summary_names_every_csv_of_its_run(ros_context, tmp_path):
     from geometry_msgs.msg import Pose, PoseArray
     from rclpy.parameter import Parameter
 
-    from triflex_agents.interface import GROUND_TRUTH, TRUTH_QOS
-    from triflex_agents.runner import make_executor
-    from triflex_sim.monitor_node import MonitorNode
+    from triflex_ros.interface import GROUND_TRUTH, TRUTH_QOS
+    from triflex_ros.runner import make_executor
+    from triflex_sim.nodes.monitor_node import MonitorNode
 
     pub_node = rclpy.create_node('truth', context=ros_context)
     pub = pub_node.create_publisher(PoseArray, GROUND_TRUTH, TRUTH_QOS)

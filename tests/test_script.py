@@ -8,7 +8,7 @@ import subprocess
 
 import pytest
 
-from triflex_sim.metrics import COLUMNS
+from triflex_core.metrics import COLUMNS
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.timeout(120)

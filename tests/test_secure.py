@@ -1,6 +1,6 @@
 """A secure formation: Fast DDS TCPv4 with mutual TLS only (docs/security.md).
 
-The certificates are made by :mod:`tools.certs` (``scripts/certs.sh``): one CA
+The certificates are made by :mod:`triflex_bringup.certs` (``scripts/certs.sh``): one CA
 per formation, one key and certificate per host.  Across the namespace hosts
 of :mod:`netns` (root only; skipped elsewhere, with the reason), each node is
 started as a user starts it, ``scripts/node.sh ROLE SCENARIO --network secure
@@ -26,8 +26,8 @@ import pytest
 
 import netns
 from test_hosts import NAMES, ROLES, SAMPLES, base_env
-from tools import certs
-from tools.launch import Graph, environment
+from triflex_bringup import certs
+from triflex_bringup.processes import Graph, environment
 
 REASON = netns.available()
 pytestmark = pytest.mark.timeout(120)

@@ -1,7 +1,7 @@
 """Parameter specs as plain data: one check per parameter, the same everywhere.
 
-Pure Python, no ROS graph: the specs (triflex_agents.specs, triflex_sim.specs), their check,
-and agreement with the law's own domain (FormationGains).  The descriptors built from them on
+Pure Python, no ROS graph: the specs (triflex_core.specs.agent, .simulator), their check, and
+ agreement with the law's own domain (FormationGains).  The descriptors built from them on
 real nodes are tested in tests/test_nodes.py.
 """
 
@@ -11,9 +11,9 @@ import sys
 
 import pytest
 
-from triflex_agents.control import FormationGains, ParameterError
-from triflex_agents.specs import AGENT_SPECS, GAIN_NAMES, LIMIT_NAMES, by_name, gains_from
-from triflex_sim.specs import MONITOR_SPECS, NODE_SPECS, SIM_SPECS
+from triflex_core.control import FormationGains, ParameterError
+from triflex_core.specs.agent import AGENT_SPECS, GAIN_NAMES, LIMIT_NAMES, by_name, gains_from
+from triflex_core.specs.simulator import MONITOR_SPECS, NODE_SPECS, SIM_SPECS
 
 AGENT = by_name(AGENT_SPECS)
 MONITOR = by_name(MONITOR_SPECS)
@@ -104,7 +104,8 @@ def test_gains_from_the_defaults_is_the_default_law():
 
 
 def test_specs_and_scenario_import_without_rclpy():
-    code = ('import sys, triflex_agents.specs, triflex_sim.specs, triflex_sim.scenario; '
+    code = ('import sys, triflex_core.specs.agent, triflex_core.specs.simulator, '
+            'triflex_core.scenario; '
             'bad = [m for m in sys.modules if m.split(".")[0] in ("rclpy", "rcl_interfaces")]; '
             'assert not bad, bad')
     proc = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,

@@ -1,4 +1,4 @@
-"""The simulator's stepping decisions without DDS (triflex_sim.stepping), as exact sequences.
+"""The simulator's stepping decisions without DDS (triflex_core.stepping), as exact sequences.
 
 A small driver plays the node's part: it publishes each step, answers every message it is
 sent with a command that names the agent and the step the measurement was taken at, and
@@ -9,8 +9,8 @@ mode) are passed in by the test, so every figure below is exact.
 import numpy as np
 import pytest
 
-from triflex_agents.interface import STOP_STAMP_NS
-from triflex_sim.stepping import ZERO, Event, Stepper
+from triflex_ros.interface import STOP_STAMP_NS
+from triflex_core.stepping import ZERO, Event, Stepper
 
 AGENTS = (1, 2, 3)
 DT_NS = 10_000_000          # 0.01 s, in ns

@@ -14,11 +14,11 @@ import math
 import numpy as np
 import pytest
 
-from triflex_agents.control import FormationGains, agent_command, formation_velocity, wrap_angle
-from triflex_sim.analysis import random_initial_positions
-from triflex_sim.metrics import batch_metrics, formation_metrics, wrap_deg
-from triflex_sim.reference import integrate_batch
-from triflex_sim.world import SensorModel, World, random_frames
+from triflex_core.control import FormationGains, agent_command, formation_velocity, wrap_angle
+from triflex_core.studies.analysis import random_initial_positions
+from triflex_core.metrics import batch_metrics, formation_metrics, wrap_deg
+from triflex_core.reference import integrate_batch
+from triflex_core.world import SensorModel, World, random_frames
 
 LAWS = {
     'flexible': FormationGains(law='flexible'),

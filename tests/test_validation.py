@@ -1,4 +1,4 @@
-"""Scenario files checked before anything starts (triflex_sim.validate), and the checks fuzzed.
+"""Scenario files checked before anything starts (triflex_core.validate), and the checks fuzzed.
 
 Pure (no process, no DDS) but for the last tests, which compare the validator with what
 real rclpy nodes read and accept (one rclpy Context on a free domain, no traffic):
@@ -23,11 +23,11 @@ import yaml
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from triflex_agents.specs import AGENT_SPECS
-from triflex_sim import scenario
-from triflex_sim.specs import MONITOR_SPECS, NODE_SPECS, SIM_SPECS
-from triflex_sim.validate import (NODES, SECTIONS, Problem, format_problem, node_values, read,
-                                  read_text, scalar_value, validate, validate_text)
+from triflex_core.specs.agent import AGENT_SPECS
+from triflex_core import scenario
+from triflex_core.specs.simulator import MONITOR_SPECS, NODE_SPECS, SIM_SPECS
+from triflex_core.validate import (NODES, SECTIONS, Problem, format_problem, node_values, read,
+                                   read_text, scalar_value, validate, validate_text)
 
 from tools import paths
 
@@ -519,8 +519,8 @@ def _start_nodes(ctx, path, tmp_path):
     from rclpy.parameter import Parameter
 
     from triflex_agents.agent_node import AgentNode
-    from triflex_sim.monitor_node import MonitorNode
-    from triflex_sim.sim_node import SimulatorNode
+    from triflex_sim.nodes.monitor_node import MonitorNode
+    from triflex_sim.nodes.sim_node import SimulatorNode
     kw = dict(context=ctx, cli_args=['--ros-args', '--params-file', str(path)])
     sim_time = Parameter('use_sim_time', value=True)
     nodes = []

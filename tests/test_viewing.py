@@ -6,12 +6,14 @@ import math
 
 import yaml
 
-from tools import foxglove_layout, paths
-from tools.view import view_params
-from triflex_sim.markers import MARKER_IDS
-from triflex_sim.metrics import METRIC_NAMES
+from tools import foxglove_layout
+from tools import paths as source
+from triflex_bringup import paths
+from triflex_bringup.inputs import view_params
+from triflex_sim.viz.markers import MARKER_IDS
+from triflex_core.metrics import METRIC_NAMES
 
-CONFIG = paths.WORKSPACE / 'src' / 'triflex_sim' / 'config'
+CONFIG = source.SOURCES / 'triflex_bringup' / 'config'
 
 
 def test_the_rviz_config_shows_the_markers_in_world():
@@ -36,7 +38,7 @@ def test_the_foxglove_layout_is_current_and_plots_the_metrics():
 
 
 def test_both_files_are_installed_with_the_package():
-    share = paths.INSTALL / 'triflex_sim' / 'share' / 'triflex_sim' / 'config'
+    share = paths.CONFIG
     for name in ('triflex.rviz', 'triflex.foxglove.json'):
         assert (share / name).read_bytes() == (CONFIG / name).read_bytes()
 
@@ -46,12 +48,12 @@ def test_the_markers_get_the_scenarios_distances_and_target_angle():
         'markers': {'d1': 30.0, 'd2': 10.0, 'target_angle_deg': 60.0}}
     flexible = view_params(paths.SCENARIOS / 'flexible.yaml')['markers']
     assert 'target_angle_deg' not in flexible or not math.isnan(flexible['target_angle_deg'])
-    assert view_params(paths.ROOT / 'no-such-file.yaml') == {}
+    assert view_params(source.ROOT / 'no-such-file.yaml') == {}
 
 
 def test_docs_viewing_names_every_parameter_of_the_viewing_nodes():
-    from triflex_sim.view_specs import LIVE_SPECS, MARKERS_SPECS
-    text = (paths.ROOT / 'docs' / 'viewing.md').read_text(encoding='utf-8')
+    from triflex_core.specs.view import LIVE_SPECS, MARKERS_SPECS
+    text = (source.ROOT / 'docs' / 'viewing.md').read_text(encoding='utf-8')
     for spec in MARKERS_SPECS + LIVE_SPECS:
         assert f'`{spec.name}`' in text, spec.name
 
@@ -60,6 +62,6 @@ def test_view_sh_refuses_to_start_without_a_domain():
     import os
     import subprocess
     env = {k: v for k, v in os.environ.items() if k != 'ROS_DOMAIN_ID'}
-    proc = subprocess.run([str(paths.ROOT / 'scripts' / 'view.sh')], env=env, text=True,
+    proc = subprocess.run([str(source.ROOT / 'scripts' / 'view.sh')], env=env, text=True,
                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, timeout=120)
     assert proc.returncode == 2 and 'ROS_DOMAIN_ID' in proc.stdout

@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from triflex_sim.metrics import (ConvergenceTracker, formation_metrics, inter_angle_deg,
-                                 third_side)
-from triflex_sim.world import LINKS, LocalFrame, SensorModel, World, WorldError, random_frames
+from triflex_core.metrics import (ConvergenceTracker, formation_metrics, inter_angle_deg,
+                                  third_side)
+from triflex_core.world import LINKS, LocalFrame, SensorModel, World, WorldError, random_frames
 
 P = np.array([[-20.0, 10.0], [0.0, 0.0], [5.0, 12.0]])
 

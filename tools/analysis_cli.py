@@ -1,7 +1,7 @@
 """The command line of the paper's stability analysis (``scripts/analysis.sh``).
 
 ``python -m tools.analysis_cli [report|map|basin|drift] [options]`` prints what the pure
-functions of :mod:`triflex_sim.analysis` compute:
+functions of :mod:`triflex_core.studies.analysis` compute:
 
 * ``report`` (the default): the equilibria ``U_d``, ``U_u`` and ``U`` with their Jacobians
   (eqs. Je, Pl, Je2, a1-a3) and eigenvalues;
@@ -19,7 +19,7 @@ import sys
 
 import numpy as np
 
-from triflex_sim import analysis as an
+from triflex_core.studies import analysis as an
 
 __all__ = ['report', 'print_basin', 'main']
 
@@ -108,13 +108,13 @@ def _write_map(args) -> None:
           f'Hurwitz everywhere: {bool((rates > 0).all())}')
     print(f'CSV: {args.csv}')
     if args.png:
-        from triflex_sim.plotting import plot_stability_map
+        from triflex_sim.viz.plotting import plot_stability_map
         plot_stability_map(cs, thetas, rates, args.d1, args.d2, args.png)
         print(f'PNG: {args.png}')
 
 
 def print_basin(r) -> None:
-    """Print one result of :func:`triflex_sim.analysis.basin_studies`."""
+    """Print one result of :func:`triflex_core.studies.analysis.basin_studies`."""
     print(f"{r['name']}: {r['fraction'] * 100:.1f} % of {r['n']} starts (square of half-width "
           f"{r['box_m']:g} m, seed {r['seed']}) reach the target by t = {r['t_end']:g} s; "
           f"time to converge median {r['median_time']:.1f} s, "

@@ -1,6 +1,6 @@
 """Write the Foxglove layout of a triflex run (built with foxglove-sdk's layout types).
 
-    python tools/foxglove_layout.py            # rewrite ros_ws/src/triflex_sim/config/...
+    python tools/foxglove_layout.py            # rewrite ros_ws/src/triflex_bringup/config/...
     python tools/foxglove_layout.py --check    # exit 1 if the file is not current
 
 The layout (docs/viewing.md): a 3D panel with the markers (``/markers``, frame ``world``,
@@ -16,9 +16,9 @@ import pathlib
 import sys
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-OUT = ROOT / 'ros_ws' / 'src' / 'triflex_sim' / 'config' / 'triflex.foxglove.json'
+OUT = ROOT / 'ros_ws' / 'src' / 'triflex_bringup' / 'config' / 'triflex.foxglove.json'
 
-#: The channels of ``metrics`` (triflex_sim.metrics.METRIC_NAMES): index in ``position``.
+#: The channels of ``metrics`` (triflex_core.metrics.METRIC_NAMES): index in ``position``.
 E1, E2, ANGLE = 0, 1, 4
 
 

@@ -23,7 +23,7 @@ Used by ``tests/test_hosts.py``, ``tests/test_partitions.py`` (through
 cross-host section (:mod:`tools.benchmark.hosts`).
 
 Run as a script, ``python tools/netns.py probe SECONDS [NAME [EXPECT,...]]``
-(or ``python tests/netns.py ...``) prints (JSON) the names of the ROS nodes it
+prints (JSON) the names of the ROS nodes it
 saw on its domain within that time: the tests run it inside a namespace to see
 what reaches that host.
 """

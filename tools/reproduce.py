@@ -25,9 +25,11 @@ import numpy as np
 from tools import limits_study
 from tools.analysis_cli import START, print_basin
 from tools.paths import ROOT, RUNS, SCENARIOS
-from triflex_sim import analysis, scenario
-from triflex_sim.plotting import load_run, plot_drift, plot_run, plot_stability_map
-from triflex_sim.reference import simulate
+from triflex_core.studies import analysis
+from triflex_core import scenario
+from triflex_sim.io.runs import load_run
+from triflex_sim.viz.plotting import plot_drift, plot_run, plot_stability_map
+from triflex_core.reference import simulate
 
 __all__ = ['FIGURES', 'deviation_from_reference', 'run_scenario', 'main']
 

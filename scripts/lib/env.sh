@@ -115,7 +115,7 @@ case "${TRIFLEX_NETWORK:-local}" in
                 export FASTRTPS_DEFAULT_PROFILES_FILE="$TRIFLEX_ROOT/scripts/lib/fastdds_$TRIFLEX_NETWORK.xml" ;;
         esac ;;
     secure)
-        # TCPv4 with mutual TLS only (docs/security.md): tools/node.py writes the
+        # TCPv4 with mutual TLS only (docs/security.md): triflex_bringup.node writes the
         # profile for the node's role.  LOCALHOST would make the RMW add shared
         # memory and UDP, which bypass TLS; OPENSSL_CONF makes the listening
         # side require a client certificate.
@@ -130,3 +130,12 @@ if [ "$ROS_AUTOMATIC_DISCOVERY_RANGE" = LOCALHOST ] && [ -z "${FASTRTPS_DEFAULT_
     export FASTRTPS_DEFAULT_PROFILES_FILE="$TRIFLEX_ROOT/scripts/lib/fastdds_localhost.xml"
 fi
 export PYTHONUNBUFFERED=1
+
+# Run one of the user's commands that triflex_bringup installs (run, node, replay, view,
+# check, certs: what `ros2 run triflex_bringup CMD` runs) with this environment's Python.
+triflex_exec() {
+    local cmd="$TRIFLEX_ROOT/ros_ws/install/triflex_bringup/lib/triflex_bringup/$1"
+    shift
+    [ -f "$cmd" ] || triflex_die "$cmd is not installed (colcon build of ros_ws)"
+    exec "$TRIFLEX_PY" "$cmd" "$@"
+}

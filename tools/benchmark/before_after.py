@@ -16,13 +16,12 @@ import sys
 import tempfile
 from typing import Dict
 
-from tools.paths import ROOT, SCENARIOS, WORKSPACE
+from tools.paths import ROOT, SCENARIOS
 
 __all__ = ['core_sections', 'before_and_after']
 
-#: The scenario of the lockstep figure and the package sources, relative to a checkout's root.
+#: The scenario of the lockstep figure, relative to a checkout's root.
 _SCENARIO = (SCENARIOS / 'fig4_triangle.yaml').relative_to(ROOT)
-_PACKAGES = [(WORKSPACE / 'src' / p).relative_to(ROOT) for p in ('triflex_agents', 'triflex_sim')]
 
 
 def core_sections(steps: int, round_trips: int, batch_n: int, scenario: str = '') -> Dict:
@@ -78,7 +77,8 @@ def before_and_after(rev: str, steps: int, round_trips: int, batch_n: int) -> Di
     subprocess.run(['git', '-C', str(ROOT), 'worktree', 'add', '--detach', tree, rev],
                    check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
-        old_path = os.pathsep.join(os.path.join(tree, p) for p in _PACKAGES)
+        src = os.path.join(tree, 'ros_ws', 'src')     # every package source of that revision
+        old_path = os.pathsep.join(os.path.join(src, p) for p in sorted(os.listdir(src)))
         sides = {'before': (old_path, os.path.join(tree, _SCENARIO)),
                  'after': ('', str(SCENARIOS / 'fig4_triangle.yaml'))}
         out = {'rev': rev, 'before': [], 'after': []}

@@ -2,8 +2,8 @@
 
 The before/after run (:mod:`tools.benchmark.before_after`) imports the packages of an older
 git revision with the current tools.  Those revisions may predate
-``triflex_agents.interface`` (the QoS profiles lived in the node modules) and
-``triflex_sim.timing``; the two functions here find each where the code on the path has it.
+``triflex_ros.interface`` (the QoS profiles lived in the node modules) and
+``triflex_core.timing``; the two functions here find each where the code on the path has it.
 """
 
 from __future__ import annotations
@@ -20,24 +20,24 @@ def qos():
     Returns
     -------
     (LINK_QOS, TRUTH_QOS) : tuple of rclpy.qos.QoSProfile
-        From ``triflex_agents.interface``, or, in revisions before it (such as
-        ``bb8c434``), from ``triflex_agents.agent_node`` and ``triflex_sim.sim_node``.
+        From ``triflex_ros.interface``, or, in revisions before it (such as
+        ``bb8c434``), from ``triflex_agents.agent_node`` and ``triflex_sim.nodes.sim_node``.
     """
     try:
-        from triflex_agents.interface import LINK_QOS, TRUTH_QOS
+        from triflex_ros.interface import LINK_QOS, TRUTH_QOS
     except ImportError:
         from triflex_agents.agent_node import LINK_QOS
-        from triflex_sim.sim_node import TRUTH_QOS
+        from triflex_sim.nodes.sim_node import TRUTH_QOS
     return LINK_QOS, TRUTH_QOS
 
 
 @functools.lru_cache(maxsize=None)
 def _timing():
     try:
-        from triflex_sim import timing
+        from triflex_core import timing
     except ImportError:       # an older revision on the path: this checkout's module
         from tools.paths import WORKSPACE
-        path = WORKSPACE / 'src' / 'triflex_sim' / 'triflex_sim' / 'timing.py'
+        path = WORKSPACE / 'src' / 'triflex_core' / 'triflex_core' / 'timing.py'
         spec = importlib.util.spec_from_file_location('_triflex_timing', path)
         timing = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(timing)
@@ -45,5 +45,5 @@ def _timing():
 
 
 def percentiles(values, scale: float = 1.0):
-    """``triflex_sim.timing.percentiles`` (count, p50, p99, max, mean of ``values * scale``)."""
+    """``triflex_core.timing.percentiles`` (count, p50, p99, max, mean of ``values * scale``)."""
     return _timing().percentiles(values, scale)

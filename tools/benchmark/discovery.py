@@ -68,7 +68,7 @@ def discovery(probes: int = 20) -> Dict:
     """
     from tools.benchmark.system import bench_scenario
     from tools.benchmark.transport import spawn_helper, stop_processes
-    from triflex_agents.domain import free_domain_id
+    from triflex_ros.domain import free_domain_id
     domain = free_domain_id()
     server = spawn_helper(['pong'], domain, 'events')
     try:

@@ -82,7 +82,7 @@ def serve_ping(n: int) -> int:
     from rclpy.context import Context
 
     from tools.benchmark.transport import _ping_client
-    from triflex_agents.runner import make_executor
+    from triflex_ros.runner import make_executor
     ctx = Context()
     rclpy.init(context=ctx)
     try:
@@ -108,8 +108,8 @@ def pingpong_hosts(hosts, n: int, kind: str = 'events', timeout: float = 60.0) -
     RuntimeError
         If the ping did not end with its figures (its stderr in the message).
     """
-    from tools.launch import stop_processes
-    from triflex_agents.domain import free_domain_id
+    from triflex_bringup.processes import stop_processes
+    from triflex_ros.domain import free_domain_id
     env = dict(host_env(free_domain_id()), TRIFLEX_EXECUTOR=kind)
     cmd = [sys.executable, '-m', 'tools.benchmark']
     pong = subprocess.Popen(hosts.prefix_argv(2, [*cmd, 'pong']), env=env,
@@ -140,7 +140,7 @@ def lockstep_hosts(hosts, steps: int, timeout: Optional[float] = None) -> Dict:
         ``steps``, ``wall_s`` (s, the monitor's), ``steps_per_s`` (1/s), ``us_per_step`` (us).
     """
     from tools.benchmark.system import _summary, bench_scenario
-    from tools.launch import Graph
+    from triflex_bringup.processes import Graph
     with tempfile.TemporaryDirectory(prefix='triflex-bench-hosts-') as tmp:
         scenario = bench_scenario(tmp, steps, stats=False)
         out = os.path.join(tmp, 'run')

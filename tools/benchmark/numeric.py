@@ -34,9 +34,9 @@ def reference_and_batch(n_batch: int = 10000, horizon: float = 100.0, n_ivp: int
         ``rhs_evaluations``, ``batch_speedup``) and ``batch_speedup_vs_ivp`` (default
         tolerances).
     """
-    from triflex_agents.control import FormationGains, formation_velocity
-    from triflex_sim.analysis import random_initial_positions
-    from triflex_sim.reference import integrate_batch, simulate
+    from triflex_core.control import FormationGains, formation_velocity
+    from triflex_core.studies.analysis import random_initial_positions
+    from triflex_core.reference import integrate_batch, simulate
     g = FormationGains(law='triangle', c=1.0, theta=math.radians(60.0))
     dt = 0.01
     steps = int(round(horizon / dt))

@@ -17,14 +17,14 @@ from typing import Dict
 
 from tools.benchmark.transport import (answering_node, measurement_message, serve,
                                        spawn_helper, wait_matched)
-from tools.launch import stop_processes
+from triflex_bringup.processes import stop_processes
 
 __all__ = ['skeleton', 'skeleton_one_process', 'serve_skeleton']
 
 
 def _skeleton_agent(context, i: int):
     """A bare agent ``i``: answers each measurement with a command carrying its stamp."""
-    from triflex_agents.interface import cmd_vel_topic, range_bearing_topic
+    from triflex_ros.interface import cmd_vel_topic, range_bearing_topic
     return answering_node(context, f'skel_agent{i}', range_bearing_topic(i), cmd_vel_topic(i))
 
 
@@ -33,7 +33,7 @@ def _skeleton_monitor(context, state=None):
     import rclpy
     from geometry_msgs.msg import PoseArray
 
-    from triflex_agents.interface import GROUND_TRUTH, TRUTH_QOS
+    from triflex_ros.interface import GROUND_TRUTH, TRUTH_QOS
     mon = rclpy.create_node('skel_monitor', context=context)
     state = {} if state is None else state
     state.setdefault('seen', 0)
@@ -81,10 +81,10 @@ def skeleton(steps: int, kind: str = 'events', processes: bool = False,
     from rclpy.context import Context
     from sensor_msgs.msg import JointState
 
-    from triflex_agents.domain import free_domain_id
-    from triflex_agents.interface import (AGENTS, GROUND_TRUTH, LINK_QOS, TRUTH_QOS,
-                                          agent_name, cmd_vel_topic, range_bearing_topic)
-    from triflex_agents.runner import make_executor
+    from triflex_ros.domain import free_domain_id
+    from triflex_ros.interface import (AGENTS, GROUND_TRUTH, LINK_QOS, TRUTH_QOS,
+                                       agent_name, cmd_vel_topic, range_bearing_topic)
+    from triflex_ros.runner import make_executor
     domain = free_domain_id()
     children = []
     if processes:

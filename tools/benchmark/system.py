@@ -3,8 +3,8 @@
 * :func:`lockstep_one_process`: ``formations`` complete formations in this process (each in its
   own namespace, one executor), driven to the monitor's end;
 * :func:`lockstep_processes`, :func:`free_running`, :func:`memory`: the five nodes as processes
-  of their own (:class:`tools.launch.Graph`, as ``scripts/run.sh`` starts them) on a copy of
-  Fig. 4's scenario that runs a fixed number of steps (:func:`bench_scenario`).
+  of their own (:class:`triflex_bringup.processes.Graph`, as ``scripts/run.sh`` starts them)
+  on a copy of Fig. 4's scenario that runs a fixed number of steps (:func:`bench_scenario`).
 """
 
 from __future__ import annotations
@@ -107,10 +107,10 @@ def lockstep_one_process(steps: int, formations: int = 1, kind: str = 'events',
     from rclpy.parameter import Parameter
 
     from triflex_agents.agent_node import AgentNode
-    from triflex_agents.domain import free_domain_id
-    from triflex_agents.runner import make_executor
-    from triflex_sim.monitor_node import MonitorNode
-    from triflex_sim.sim_node import SimulatorNode
+    from triflex_ros.domain import free_domain_id
+    from triflex_ros.runner import make_executor
+    from triflex_sim.nodes.monitor_node import MonitorNode
+    from triflex_sim.nodes.sim_node import SimulatorNode
     with open(scenario, encoding='utf-8') as fh:
         max_time = _run_length(yaml.safe_load(fh), steps)
     ctx = Context()
@@ -126,7 +126,7 @@ def lockstep_one_process(steps: int, formations: int = 1, kind: str = 'events',
                 Parameter('publish_clock', value=(f == 0))], **kw))
             for i in (1, 2, 3):
                 # node names as scripts/run.sh gives them (interface.agent_name; spelt out
-                # here so that revisions before triflex_agents.interface run too)
+                # here so that revisions before triflex_ros.interface run too)
                 nodes.append(AgentNode(f'agent{i}', parameter_overrides=[
                     Parameter('agent_id', value=i), Parameter('use_sim_time', value=True)], **kw))
             mons.append(MonitorNode(parameter_overrides=[
@@ -158,7 +158,7 @@ def lockstep_one_process(steps: int, formations: int = 1, kind: str = 'events',
 
 def _graph(params_file: str, tmp: str):
     """The five nodes' processes on a free domain, logging in ``tmp``, output in ``tmp/run``."""
-    from tools.launch import Graph
+    from triflex_bringup.processes import Graph
     return Graph(params_file, tmp, out=os.path.join(tmp, 'run'))
 
 
@@ -195,15 +195,15 @@ def lockstep_processes(steps: int, recorder: bool = False) -> Dict:
 
     With ``recorder`` the recorder runs too, started as ``scripts/run.sh`` starts it (first,
     matched before the monitor starts), and the result has ``bag``: its messages, bytes and
-    the steps missing inside its topics (:func:`triflex_sim.bag.holes`).
+    the steps missing inside its topics (:func:`triflex_sim.io.bag.holes`).
 
     Returns
     -------
     dict
         ``steps``, ``wall_s`` (s, the monitor's), ``steps_per_s`` (1/s), ``us_per_step`` (us).
     """
-    from tools.launch import ROLES
-    from tools.run import wait_for_recorder
+    from triflex_bringup.processes import ROLES
+    from triflex_bringup.run import wait_for_recorder
     bag_info = None
     with tempfile.TemporaryDirectory(prefix='triflex-bench-') as tmp:
         graph = _graph(bench_scenario(tmp, steps), tmp)
@@ -221,7 +221,7 @@ def lockstep_processes(steps: int, recorder: bool = False) -> Dict:
         finally:
             graph.stop()
         if recorder:
-            from triflex_sim.bag import bag_info as info, holes
+            from triflex_sim.io.bag import bag_info as info, holes
             path = os.path.join(tmp, 'run', 'bag')
             i = info(path)
             bag_info = {'messages': i['messages'], 'bytes': i['bytes'],

@@ -21,12 +21,12 @@ from typing import Callable, Dict, List
 import numpy as np
 
 from tools.benchmark.compat import percentiles, qos
-from tools.launch import stop_processes
+from triflex_bringup.processes import stop_processes
 
 __all__ = ['EXECUTORS', 'measurement_message', 'answering_node', 'spawn_helper', 'wait_matched',
            'pingpong_one_process', 'pingpong_two_processes', 'serve', 'serve_pong']
 
-#: The executors measured (``triflex_agents.runner.make_executor`` kinds).
+#: The executors measured (``triflex_ros.runner.make_executor`` kinds).
 EXECUTORS = ('single', 'events')
 #: The ping-pong's own topics (relative).
 PING, PONG = 'bench/ping', 'bench/pong'
@@ -36,7 +36,7 @@ def measurement_message():
     """Agent 2's measurement message as the simulator fills it (two neighbours, m and rad)."""
     from sensor_msgs.msg import JointState
 
-    from triflex_agents.messages import encode_range_bearing
+    from triflex_ros.messages import encode_range_bearing
     msg = JointState()
     msg.header.frame_id = 'agent2'            # payload only: the size of the real message
     encode_range_bearing(msg, [(1, 30.0, 0.5), (3, 10.0, 2.0)])
@@ -150,8 +150,8 @@ def pingpong_one_process(kind: str, n: int) -> Dict:
     import rclpy
     from rclpy.context import Context
 
-    from triflex_agents.domain import free_domain_id
-    from triflex_agents.runner import make_executor
+    from triflex_ros.domain import free_domain_id
+    from triflex_ros.runner import make_executor
     ctx = Context()
     rclpy.init(context=ctx, domain_id=free_domain_id())
     try:
@@ -171,8 +171,8 @@ def pingpong_two_processes(kind: str, n: int) -> Dict:
     import rclpy
     from rclpy.context import Context
 
-    from triflex_agents.domain import free_domain_id
-    from triflex_agents.runner import make_executor
+    from triflex_ros.domain import free_domain_id
+    from triflex_ros.runner import make_executor
     domain = free_domain_id()
     server = spawn_helper(['pong'], domain, kind)
     ctx = Context()
@@ -191,7 +191,7 @@ def serve(make_node) -> int:
     """Body of a helper process: one bare node, spun until the process is terminated."""
     import rclpy
 
-    from triflex_agents.runner import make_executor, spin
+    from triflex_ros.runner import make_executor, spin
     rclpy.init()
     ex = make_executor()
     ex.add_node(make_node())

@@ -3,10 +3,12 @@
 <package format="3">
   <name>triflex_agents</name>
   <version>0.1.0</version>
-  <description>Agents of the flexible triangular formation controller (Garcia de Marina, Sun, Cao, Anderson, IFAC 2017): control laws in local frames and the agent node.</description>
+  <description>Agents of the flexible triangular formation controller (Garcia de Marina, Sun, Cao, Anderson, IFAC 2017): the agent node and the relay to a robot base (the laws are in triflex_core).</description>
   <maintainer email="triflex@example.com">triflex developers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>triflex_core</exec_depend>
+  <exec_depend>triflex_ros</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>

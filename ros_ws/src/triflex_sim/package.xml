@@ -7,7 +7,8 @@
   <maintainer email="triflex@example.com">triflex developers</maintainer>
   <license>Apache-2.0</license>
 
-  <exec_depend>triflex_agents</exec_depend>
+  <exec_depend>triflex_core</exec_depend>
+  <exec_depend>triflex_ros</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>

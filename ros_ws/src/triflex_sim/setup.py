@@ -1,5 +1,3 @@
-from glob import glob
-
 from setuptools import find_packages, setup
 
 package_name = 'triflex_sim'
@@ -11,9 +9,6 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-        ('share/' + package_name + '/scenarios', sorted(glob('scenarios/*.yaml'))),
-        ('share/' + package_name + '/config', ['config/triflex.rviz',
-                                               'config/triflex.foxglove.json']),
     ],
     install_requires=['setuptools'],
     tests_require=['pytest'],
@@ -21,15 +16,15 @@ setup(
     zip_safe=True,
     maintainer='triflex developers',
     maintainer_email='triflex@example.com',
-    description='Simulator and monitor for the triflex formation.',
+    description='The triflex simulator, monitor, recorder, markers and live nodes; bags; plots.',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'simulator = triflex_sim.sim_node:main',
-            'monitor = triflex_sim.monitor_node:main',
-            'recorder = triflex_sim.recorder_node:main',
-            'markers = triflex_sim.markers_node:main',
-            'live = triflex_sim.live_node:main',
+            'simulator = triflex_sim.nodes.sim_node:main',
+            'monitor = triflex_sim.nodes.monitor_node:main',
+            'recorder = triflex_sim.nodes.recorder_node:main',
+            'markers = triflex_sim.nodes.markers_node:main',
+            'live = triflex_sim.nodes.live_node:main',
         ],
     },
 )

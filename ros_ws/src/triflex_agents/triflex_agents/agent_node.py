@@ -8,11 +8,11 @@ it).  A ``holonomic`` agent (the default) publishes the law's velocity as
 ``twist.linear.x, y``; a ``unicycle`` agent (a differential-drive robot whose
 measurements are in its body frame) controls the point ``lookahead`` ahead of
 its axle and publishes ``v = u_x`` as ``twist.linear.x`` and
-``omega = u_y / lookahead`` as ``twist.angular.z`` (triflex_agents.kinematics,
+``omega = u_y / lookahead`` as ``twist.angular.z`` (triflex_core.kinematics,
 docs/robots.md).  ``max_speed`` and ``max_turn_rate`` limit the command before
 it goes out, keeping its direction (holonomic) or its curvature (unicycle).
 The node never sees ground truth or another agent's frame: the control law
-(triflex_agents.control) is evaluated on the message alone.
+(triflex_core.control) is evaluated on the message alone.
 
 Bad input never stops the node: a message with a non-finite value, a
 negative range, a missing or unexpected neighbour, or a stamp too far in the
@@ -26,7 +26,7 @@ from the first one on, and resumes with the next fresh one; its zero command is 
 never takes it for an answer.  Counters go out once a second on
 ``diagnostics`` (diagnostic_msgs/DiagnosticArray), and at once when the
 watchdog trips.  ``link_qos`` (``reliable`` or ``sensor_data``,
-triflex_agents.interface) is the QoS of both links; it must be the
+triflex_ros.interface) is the QoS of both links; it must be the
 simulator's.
 
 Topic names are relative, so ``-r __ns:=/f1`` moves a formation into a
@@ -45,17 +45,17 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from sensor_msgs.msg import JointState
 
-from triflex_agents.control import NEIGHBOURS, MeasurementError, ParameterError, agent_command
-from triflex_agents.interface import (DIAGNOSTICS, DIAGNOSTICS_QOS, STOP_STAMP_NS, cmd_vel_topic,
-                                      frame_name, link_event_callbacks, link_qos,
-                                      range_bearing_topic)
-from triflex_agents.kinematics import (UNICYCLE, saturate_twist_scalar,
-                                       saturate_velocity_scalar, unicycle_command_scalar)
-from triflex_agents.messages import (decode_range_bearing, diagnostics_message, ns_to_stamp,
-                                     stamp_to_ns)
-from triflex_agents.params import CheckedNode, StartupError, declare
-from triflex_agents.runner import FinalReport, run_node
-from triflex_agents.specs import AGENT_SPECS, GAIN_NAMES, LIMIT_NAMES, gains_from
+from triflex_core.control import NEIGHBOURS, MeasurementError, ParameterError, agent_command
+from triflex_ros.interface import (DIAGNOSTICS, DIAGNOSTICS_QOS, STOP_STAMP_NS, cmd_vel_topic,
+                                   frame_name, link_event_callbacks, link_qos,
+                                   range_bearing_topic)
+from triflex_core.kinematics import (UNICYCLE, saturate_twist_scalar,
+                                     saturate_velocity_scalar, unicycle_command_scalar)
+from triflex_ros.messages import (decode_range_bearing, diagnostics_message, ns_to_stamp,
+                                  stamp_to_ns)
+from triflex_ros.params import CheckedNode, StartupError, declare
+from triflex_ros.runner import FinalReport, run_node
+from triflex_core.specs.agent import AGENT_SPECS, GAIN_NAMES, LIMIT_NAMES, gains_from
 
 __all__ = ['AgentNode', 'main']
 

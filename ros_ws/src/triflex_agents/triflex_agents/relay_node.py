@@ -4,7 +4,7 @@ Subscribes to ``agent<id>/cmd_vel`` (geometry_msgs/TwistStamped, the agent's ``l
 and publishes each command's twist as ``base_cmd_vel`` (geometry_msgs/Twist, reliable, keep
 last 10, which a best-effort reader of the base takes as well).  Remap ``base_cmd_vel`` to the
 base's topic: ``scripts/node.sh relay 2 --remap base_cmd_vel:=/cmd_vel``.  What goes on and
-when a stop is sent is :class:`triflex_agents.relay.Relay`: a command with a non-finite number
+when a stop is sent is :class:`triflex_core.relay.Relay`: a command with a non-finite number
 is dropped and counted, and one zero twist goes out ``timeout`` seconds (steady time) after
 the last command that was not a stop, so a base does not keep driving an agent that died.
 Counters go out once a second on ``diagnostics``, and a last time as the node ends.
@@ -17,13 +17,13 @@ from geometry_msgs.msg import Twist, TwistStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.qos import QoSProfile
 
-from triflex_agents.interface import (DIAGNOSTICS, DIAGNOSTICS_QOS, cmd_vel_topic, frame_name,
-                                      link_event_callbacks, link_qos)
-from triflex_agents.messages import diagnostics_message
-from triflex_agents.params import CheckedNode, declare
-from triflex_agents.relay import Relay
-from triflex_agents.runner import FinalReport, run_node
-from triflex_agents.specs import RELAY_SPECS
+from triflex_ros.interface import (DIAGNOSTICS, DIAGNOSTICS_QOS, cmd_vel_topic, frame_name,
+                                   link_event_callbacks, link_qos)
+from triflex_ros.messages import diagnostics_message
+from triflex_ros.params import CheckedNode, declare
+from triflex_core.relay import Relay
+from triflex_ros.runner import FinalReport, run_node
+from triflex_core.specs.agent import RELAY_SPECS
 
 __all__ = ['BASE_CMD_VEL', 'RelayNode', 'main']
 
@@ -36,7 +36,7 @@ class RelayNode(FinalReport, CheckedNode):
 
     Attributes
     ----------
-    relay : triflex_agents.relay.Relay
+    relay : triflex_core.relay.Relay
         The decisions and their counters.
     """
 

@@ -1,0 +1,280 @@
+"""One triflex node in the foreground: ``scripts/node.sh ROLE [SCENARIO] [options]``.
+
+For a formation whose nodes run on several machines (one line on each,
+docs/hosts.md): ROLE is ``simulator``, ``agent 1|2|3`` (or ``agent1``..
+``agent3``) or ``monitor``.  Before anything starts, the inputs are checked as
+``scripts/run.sh`` checks them (:func:`triflex_bringup.run.check_inputs`: the ROS
+variables, the scenario file against the nodes' parameter specs, the
+monitor's run folder); each problem is one line on stderr, exit status 2.
+
+Then it prints what the node joins (ROS domain, discovery range, static peers,
+Fast DDS profile and its transports) and runs the node (the command line of
+:func:`triflex_bringup.processes.node_command`) as its child, in a process group of its own,
+until the node ends by itself (its status is returned: the monitor ends at
+convergence or ``max_time``) or this process gets SIGINT (Ctrl-C) or SIGTERM:
+the signal is passed to the node once, SIGKILL follows after
+:data:`triflex_bringup.processes.GRACE` seconds, and the exit status is 130.  The node is
+also sent SIGTERM if this process dies (``PR_SET_PDEATHSIG``).
+
+The network set-up (``--network``) is chosen by ``scripts/lib/env.sh`` before
+this runs (``TRIFLEX_NETWORK``); this module only reports it.
+"""
+
+from __future__ import annotations
+
+import atexit
+import ctypes
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import List, Optional, Sequence, Tuple
+
+from triflex_bringup.cli import Parser, say
+from triflex_bringup import certs, paths, processes, run
+
+__all__ = ['CLOCKS', 'NETWORKS', 'INTERRUPTED', 'role_name', 'transports', 'joined', 'run_node',
+           'option_problem', 'node_environment', 'main']
+
+#: The clocks an agent or the monitor can run on (``--clock``).
+CLOCKS = ('sim', 'wall')
+#: The network set-ups of scripts/lib/env.sh (``--network``, ``TRIFLEX_NETWORK``).
+NETWORKS = ('local', 'lan', 'peers', 'secure')
+#: Exit status after SIGINT or SIGTERM (128 + SIGINT, as ``scripts/run.sh``).
+INTERRUPTED = 130
+_PR_SET_PDEATHSIG = 1
+
+
+def role_name(role: str, index: Optional[str] = None) -> str:
+    """The node's role from ``ROLE [INDEX]``: ``agent 2`` and ``agent2`` are ``agent2``;
+    ``relay 2`` (agent 2's commands to a base that takes a ``Twist``) is ``relay2``.
+
+    Raises
+    ------
+    ValueError
+        If it names no node of a formation (agents are 1, 2, 3) or relay.
+    """
+    if role in ('agent', 'relay') and index is not None:
+        role = f'{role}{index}'
+    elif index is not None:
+        raise ValueError(f'only an agent or a relay takes a number, got {role} {index}')
+    if role not in processes.ROLES and role not in ('relay1', 'relay2', 'relay3'):
+        raise ValueError(f"no role '{role}': roles are simulator, agent 1|2|3 (or agent1..agent3)"
+                         ', monitor, relay 1|2|3')
+    return role
+
+
+def transports(profile: str) -> str:
+    """The transports a Fast DDS XML profile declares, as one phrase ('UDPv4,
+    no shared memory'); the RMW's defaults when no profile is given."""
+    if not profile:
+        return "Fast DDS's defaults (shared memory and UDPv4)"
+    try:
+        text = Path(profile).read_text(encoding='utf-8')
+    except OSError as exc:
+        return f'(profile unreadable: {exc.strerror})'
+    kinds = sorted(set(re.findall(r'<type>\s*(\w+)\s*</type>', text)))
+    builtin = not re.search(r'<useBuiltinTransports>\s*false', text)
+    where = re.findall(r'<interfaceWhiteList>(.*?)</interfaceWhiteList>', text, re.S)
+    addrs = sorted(set(a for w in where for a in re.findall(r'<address>\s*([^<\s]+)', w)))
+    phrase = ', '.join(kinds) or 'none of its own'
+    if builtin:
+        phrase += ' and the built-in ones'
+    if 'SHM' not in kinds and not builtin:
+        phrase += ', no shared memory'
+    if addrs:
+        phrase += ' (UDP bound to ' + ', '.join(addrs) + ')'
+    return phrase
+
+
+def joined(role: str, env=None) -> List[str]:
+    """The lines saying what the node ``role`` joins, from ``env`` (default: this
+    process's environment)."""
+    env = os.environ if env is None else env
+    profile = env.get('FASTRTPS_DEFAULT_PROFILES_FILE', '')
+    shown = profile
+    root = env.get('TRIFLEX_ROOT')
+    try:        # shown relative to the checkout where the triflex scripts set things up
+        shown = str(Path(profile).resolve().relative_to(root)) if profile and root else profile
+    except ValueError:
+        pass
+    return [
+        f"[triflex] {role}: network {env.get('TRIFLEX_NETWORK') or 'local'}, ROS_DOMAIN_ID="
+        f"{env.get('ROS_DOMAIN_ID', '')}, ROS_AUTOMATIC_DISCOVERY_RANGE="
+        f"{env.get('ROS_AUTOMATIC_DISCOVERY_RANGE', '') or '(unset)'}",
+        f"[triflex] {role}: ROS_STATIC_PEERS={env.get('ROS_STATIC_PEERS', '') or '(none)'}",
+        f"[triflex] {role}: transports {transports(profile)}; profile "
+        f"{shown or '(none)'}; RMW {env.get('RMW_IMPLEMENTATION', '') or '(default)'}",
+    ]
+
+
+def _die_with_parent() -> None:          # in the child, before exec
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+    except (OSError, AttributeError):
+        pass
+
+
+def run_node(role: str, scenario: str = 'fig4_triangle', out=None, remaps=(),
+             clock: str = 'sim') -> int:
+    """Check the inputs, say what ``role`` joins and run it in the foreground;
+    the exit status (see the module's text: the node's own, 2 refused, 130
+    interrupted).  ``remaps`` are ROS remapping rules ``FROM:=TO`` given to the node
+    (``--remap agent2/cmd_vel:=/cmd_vel`` drives a robot base: docs/robots.md).
+    ``clock`` is the clock of an agent or the monitor: ``sim`` (the simulator's
+    ``/clock``) or ``wall`` (real robots, whose drivers stamp in wall time:
+    docs/deployment.md)."""
+    problem = option_problem(role, out, remaps, clock)
+    if problem:
+        say(f'[triflex] error: {problem}', err=True)
+        return 2
+    checked = run.check_inputs(scenario, 1.0, out)
+    if isinstance(checked, int):
+        return checked
+    name, yaml = checked
+    made = node_environment(role)
+    if made is None:
+        return 2
+    env, secure = made
+    run_dir = None
+    if role == 'monitor':
+        run_dir = run.claim_run_folder(name, yaml, out)
+        if run_dir is None:
+            return 2
+        env.setdefault('ROS_LOG_DIR', str(run_dir / 'ros_log'))
+        yaml = run_dir / 'scenario.yaml'
+    argv = processes.node_command(role, yaml, run_dir, sim_time=clock == 'sim')
+    for rule in remaps:
+        argv += ['-r', rule]
+    _announce(role, name, yaml, env, secure, clock, run_dir)
+    return _foreground(role, argv, env)
+
+
+def option_problem(role: str, out, remaps: Sequence[str], clock: str) -> Optional[str]:
+    """Why the options of ``role`` cannot go together (one line), or None."""
+    bad = [r for r in remaps if ':=' not in r or r.startswith(':=') or r.endswith(':=')]
+    if bad:
+        return f'--remap takes FROM:=TO (a ROS remapping), got {bad[0]!r}'
+    if clock not in CLOCKS:
+        return f"--clock takes {' or '.join(CLOCKS)}, got {clock!r}"
+    if clock != 'sim' and paths.kind(role) not in processes.SIM_TIME_KINDS:
+        return (f'--clock is for an agent or the monitor; {role} runs on wall and steady time '
+                'whatever it is given')
+    if out is not None and role != 'monitor':
+        return f"--out is the monitor's folder; {role} writes no run"
+    return None
+
+
+def node_environment(role: str) -> Optional[Tuple[dict, List[str]]]:
+    """The environment of the node ``role`` and the lines saying what its secure set-up
+    joins: this process's environment, on ``ROS_DOMAIN_ID`` (ROS's own default 0 if unset),
+    with the secure set-up of ``role`` when the network is ``secure`` (its Fast DDS profile
+    written to a folder removed at exit); None (and each problem on stderr) when the secure
+    set-up is refused."""
+    env = dict(os.environ)
+    env['ROS_DOMAIN_ID'] = env.get('ROS_DOMAIN_ID') or '0'
+    if env.get('TRIFLEX_NETWORK') != 'secure':     # mutual TLS only (docs/security.md)
+        return env, []
+    changes, lines, problems = certs.secure_env(role, env)
+    for line in problems:
+        say(f'[triflex] error: {line}', err=True)
+    if problems:
+        return None
+    folder = tempfile.mkdtemp(prefix='triflex-secure-')
+    atexit.register(shutil.rmtree, folder, True)
+    profile = Path(folder) / f'fastdds_secure_{role}.xml'
+    profile.write_text(changes.pop('profile_xml'), encoding='utf-8')
+    env.update(changes, FASTRTPS_DEFAULT_PROFILES_FILE=str(profile))
+    return env, lines
+
+
+def _announce(role: str, name: str, yaml: Path, env: dict, secure: Sequence[str], clock: str,
+              run_dir: Optional[Path]) -> None:
+    """What the node joins: scenario, network (and ``secure``'s lines), clock, run folder."""
+    say(f'[triflex] {role}: scenario {name} ({yaml})')
+    for line in joined(role, env) + list(secure):
+        say(line)
+    if paths.kind(role) in processes.SIM_TIME_KINDS:
+        say(f'[triflex] {role}: clock ' + ("the simulator's /clock (use_sim_time)"
+                                           if clock == 'sim' else
+                                           "this machine's wall clock (no simulator)"))
+    if run_dir is not None:
+        say(f'[triflex] {role}: run folder {run_dir}')
+
+
+def _foreground(role: str, argv: Sequence[str], env: dict) -> int:
+    """Run ``argv`` as the child until it ends; SIGINT or SIGTERM passed on to it once
+    (SIGKILL after the grace period): its exit status, or 130 when interrupted."""
+    got: List[int] = []
+    handlers = {s: signal.signal(s, lambda signum, _frame: got.append(signum))
+                for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        try:
+            child = subprocess.Popen(argv, env=env, stdin=subprocess.DEVNULL,
+                                     process_group=0, preexec_fn=_die_with_parent)
+        except OSError as exc:
+            say(f'[triflex] error: cannot start {role}: {exc} (is ros_ws built?)', err=True)
+            return 1
+        sent = False
+        deadline = None
+        while child.poll() is None:
+            if got and not sent:
+                child.send_signal(got[0])     # the node's group is its own: once, from here
+                sent, deadline = True, time.monotonic() + processes.GRACE
+            if deadline is not None and time.monotonic() >= deadline:
+                child.kill()
+            try:
+                child.wait(timeout=processes.POLL)
+            except subprocess.TimeoutExpired:
+                pass
+        status = child.returncode
+    finally:
+        for s, h in handlers.items():
+            signal.signal(s, h)
+    if got:
+        say(f"[triflex] {role}: stopped ({signal.Signals(got[0]).name}; the node's "
+            f'status {status})', err=True)
+        return INTERRUPTED
+    return status if status >= 0 else 128 - status
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """``ros2 run triflex_bringup node ROLE [INDEX] [SCENARIO] [--out DIR]`` (see the module)."""
+    parser = Parser(prog='scripts/node.sh', description='Run one triflex node.')
+    parser.add_argument('role', help='simulator, agent, agent1..agent3, monitor or relay')
+    parser.add_argument('rest', nargs='*', metavar='[INDEX] [SCENARIO]',
+                        help='the agent number (after "agent" or "relay"), then the scenario')
+    parser.add_argument('--out', help="the monitor's run folder (new or empty)")
+    parser.add_argument('--remap', action='append', default=[], metavar='FROM:=TO',
+                        help='a ROS remapping for the node, e.g. agent2/cmd_vel:=/cmd_vel '
+                             '(repeatable; docs/robots.md)')
+    parser.add_argument('--clock', default='sim',
+                        help="an agent's or the monitor's clock: sim (the simulator's /clock, "
+                             "the default) or wall (real robots: docs/deployment.md)")
+    parser.add_argument('--network', choices=NETWORKS,
+                        help='set by scripts/node.sh before the environment (shown here only)')
+    parser.add_argument('--peers', help='set by scripts/node.sh (ROS_STATIC_PEERS)')
+    parser.add_argument('--domain', help='set by scripts/node.sh (ROS_DOMAIN_ID)')
+    parser.add_argument('--certs', help='set by scripts/node.sh (TRIFLEX_CERTS)')
+    parser.add_argument('--hub', help='set by scripts/node.sh (TRIFLEX_HUB)')
+    parser.add_argument('--listen', help='set by scripts/node.sh (TRIFLEX_LISTEN)')
+    args = parser.parse_intermixed_args(argv)
+    rest = list(args.rest)
+    index = rest.pop(0) if args.role in ('agent', 'relay') and rest else None
+    if len(rest) > 1:
+        parser.error(f'unexpected arguments: {" ".join(rest[1:])}')
+    try:
+        role = role_name(args.role, index)
+    except ValueError as exc:
+        parser.error(str(exc))
+    return run_node(role, rest[0] if rest else 'fig4_triangle', args.out, args.remap,
+                    args.clock)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
