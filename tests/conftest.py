@@ -7,6 +7,7 @@ localhost.
 """
 
 import os
+import sys
 
 import pytest
 
@@ -19,6 +20,51 @@ except ImportError as exc:  # pragma: no cover - only outside scripts/test.sh
     raise pytest.UsageError(f'run the tests with scripts/test.sh ({exc})')
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+
+#: The kinds of test (pytest.ini's markers), lightest first: every test has one, its
+#: function's own or else its module's (``pytestmark``).
+KINDS = ('pure', 'graph', 'processes', 'hosts')
+#: Fixtures that make a ROS graph in this process: not for a pure test.
+GRAPH_FIXTURES = {'ros_context', 'formation'}
+
+
+def kind_of(item) -> str:
+    """The kind of a collected test: its nearest kind marker, or '' if it has none."""
+    return next((m.name for m in item.iter_markers() if m.name in KINDS), '')
+
+
+def pytest_collection_modifyitems(config, items):
+    """Refuse a test without a kind, and a pure test that asks for a ROS graph."""
+    bad = [f'{item.nodeid}: no kind (mark it {", ".join(KINDS)}: pytest.ini)'
+           for item in items if not kind_of(item)]
+    for item in items:
+        graph = sorted(GRAPH_FIXTURES & set(item.fixturenames))
+        if graph and kind_of(item) == 'pure':
+            bad.append(f'{item.nodeid}: marked pure but uses {graph}')
+    if bad:
+        raise pytest.UsageError('\n'.join(bad))
+
+
+_PURE = {'test': None}
+
+
+def _no_process_in_a_pure_test(event, args):
+    if _PURE['test'] is not None and event in ('subprocess.Popen', 'os.posix_spawn', 'os.exec',
+                                               'os.fork'):
+        raise RuntimeError(f'{_PURE["test"]} is marked pure but starts a process ({event})')
+
+
+sys.addaudithook(_no_process_in_a_pure_test)
+
+
+@pytest.fixture(autouse=True)
+def _kind_holds(request):
+    """A pure test that starts a process fails: the kind is a promise ``-m pure`` keeps."""
+    _PURE['test'] = request.node.nodeid if kind_of(request.node) == 'pure' else None
+    try:
+        yield
+    finally:
+        _PURE['test'] = None
 
 
 @pytest.fixture

@@ -559,7 +559,7 @@ _SIM, _MON = 'simulator', 'monitor'
 
 
 def _distances_agree(m: _Merged) -> Iterator[Problem]:
-    """Every agent's and the monitor's ``d1`` agree, and ``d2``."""
+    """Check that every agent's and the monitor's ``d1`` agree, and ``d2``."""
     for name in ('d1', 'd2'):
         nodes = _AGENTS + (_MON,)
         if not all(m.ok(n, name) for n in nodes):
@@ -581,8 +581,11 @@ def _below(m: _Merged, name: str, span: float) -> List[str]:
 
 
 def _clock_within_max_future(m: _Merged) -> Iterator[Problem]:
-    """``clock_period`` (a whole number of steps ``dt``, at least one) is below every agent's
-    ``max_future`` that is on, when the simulator publishes ``/clock``."""
+    """Check that ``/clock`` goes out faster than the agents' ``max_future``.
+
+    ``clock_period`` (a whole number of steps ``dt``, at least one) is below every agent's
+    ``max_future`` that is on, when the simulator publishes ``/clock``.
+    """
     sim = _SIM
     if not (m.ok(sim, 'publish_clock', 'clock_period', 'dt') and m.get(sim, 'publish_clock')):
         return
@@ -601,8 +604,10 @@ def _clock_within_max_future(m: _Merged) -> Iterator[Problem]:
 
 
 def _clock_published(m: _Merged) -> Iterator[Problem]:
-    """In a run of ``scripts/run.sh``: ``publish_clock`` true unless no agent checks
-    ``max_future``."""
+    """Check that ``/clock`` is published in a run of ``scripts/run.sh``.
+
+    ``publish_clock`` true unless no agent checks ``max_future``.
+    """
     sim = _SIM
     if m.ok(sim, 'publish_clock') and not m.get(sim, 'publish_clock'):
         checking = [a for a in _AGENTS if m.ok(a, 'max_future') and m.get(a, 'max_future') > 0]
@@ -616,7 +621,7 @@ def _clock_published(m: _Merged) -> Iterator[Problem]:
 
 
 def _delay_within_max_age(m: _Merged) -> Iterator[Problem]:
-    """The delay ``delay_steps * dt`` is below every agent's ``max_age`` that is on."""
+    """Check that the delay ``delay_steps * dt`` is below every agent's ``max_age`` on."""
     sim = _SIM
     if not (m.ok(sim, 'delay_steps', 'dt') and m.get(sim, 'delay_steps') > 0):
         return
@@ -632,8 +637,11 @@ def _delay_within_max_age(m: _Merged) -> Iterator[Problem]:
 
 
 def _links_connect(m: _Merged) -> Iterator[Problem]:
-    """Lockstep on ``sensor_data`` links is refused, and every agent's ``link_qos`` given in
-    the file is the simulator's (``link_qos_of`` its ``mode`` and ``link_qos``)."""
+    """Check that the links' QoS let the agents and the simulator connect.
+
+    Lockstep on ``sensor_data`` links is refused, and every agent's ``link_qos`` given in
+    the file is the simulator's (``link_qos_of`` its ``mode`` and ``link_qos``).
+    """
     sim = _SIM
     if not m.ok(sim, 'mode', 'link_qos'):
         return
@@ -657,8 +665,11 @@ def _links_connect(m: _Merged) -> Iterator[Problem]:
 
 
 def _read_in_this_mode(m: _Merged) -> Iterator[Problem]:
-    """A value the simulator's ``mode`` or ``frame_mode`` does not read is not given
-    (``rate_hz`` in lockstep, ``frame_rotation_deg`` with random frames, ...)."""
+    """Check that no value is given that the simulator's mode does not read.
+
+    ``rate_hz`` in lockstep, ``frame_rotation_deg`` with random frames, ... (the
+    ``mode`` or ``frame_mode`` that reads each).
+    """
     sim = _SIM
     for name, (switch, wanted) in _MODE_ONLY.items():
         v = m.values[sim].get(name)
@@ -670,9 +681,12 @@ def _read_in_this_mode(m: _Merged) -> Iterator[Problem]:
 
 
 def _triangle_angle_reachable(m: _Merged) -> Iterator[Problem]:
-    """With agent 2's triangle law the monitor's ``expect_angle_deg`` is in (-180, 180)
-    and, for ``c > 0`` without range biases (Theorem 1: the angle ends at ``theta_deg``),
-    within ``tolerance_angle_deg`` of ``theta_deg``."""
+    """Check that the monitor expects an angle agent 2's triangle law can reach.
+
+    With the triangle law, ``expect_angle_deg`` is in (-180, 180) and, for ``c > 0``
+    without range biases (Theorem 1: the angle ends at ``theta_deg``), within
+    ``tolerance_angle_deg`` of ``theta_deg``.
+    """
     sim, mon = _SIM, _MON
     if not (m.ok('agent2', 'law', 'c', 'theta_deg') and m.ok(sim, 'range_bias')
             and m.ok(mon, 'expect_angle_deg', 'tolerance_angle_deg')
@@ -697,8 +711,11 @@ def _triangle_angle_reachable(m: _Merged) -> Iterator[Problem]:
 
 
 def _robots_agree(m: _Merged) -> Iterator[Problem]:
-    """Each agent's ``kinematics`` is the simulator's ``robot_models`` entry for it, and a
-    unicycle agent's ``lookahead`` its ``robot_lookahead`` (docs/robots.md)."""
+    """Check that each agent commands the robot the simulator gives it.
+
+    Each agent's ``kinematics`` is the simulator's ``robot_models`` entry for it, and a
+    unicycle agent's ``lookahead`` its ``robot_lookahead`` (docs/robots.md).
+    """
     sim = _SIM
     if not m.ok(sim, 'robot_models', 'robot_lookahead'):
         return
@@ -723,9 +740,11 @@ def _robots_agree(m: _Merged) -> Iterator[Problem]:
 
 
 def _unicycle_values_fit(m: _Merged) -> Iterator[Problem]:
-    """With a unicycle in the run the monitor's ``headings`` is on; without one, the
-    parameters only unicycles read (``initial_headings_deg``, ``heading_seed``,
-    ``sensed_point``) are not given."""
+    """Check the values only unicycles read against the robots of the run.
+
+    With a unicycle in the run the monitor's ``headings`` is on; without one,
+    ``initial_headings_deg``, ``heading_seed`` and ``sensed_point`` are not given.
+    """
     sim, mon = _SIM, _MON
     if not m.ok(sim, 'robot_models', 'robot_lookahead'):
         return
@@ -747,7 +766,7 @@ def _unicycle_values_fit(m: _Merged) -> Iterator[Problem]:
 
 
 def _monitor_exits(m: _Merged) -> Iterator[Problem]:
-    """In a run of ``scripts/run.sh``: ``exit_on_done`` true."""
+    """Check that the monitor ends a run of ``scripts/run.sh`` (``exit_on_done``)."""
     mon = _MON
     if m.ok(mon, 'exit_on_done') and not m.get(mon, 'exit_on_done'):
         yield Problem(_first_line(m.line(mon, 'exit_on_done')),
@@ -756,8 +775,10 @@ def _monitor_exits(m: _Merged) -> Iterator[Problem]:
 
 
 def _duration_covers_max_time(m: _Merged) -> Iterator[Problem]:
-    """In a run of ``scripts/run.sh``: ``duration`` 0 or at least the monitor's
-    ``max_time``."""
+    """Check that the simulator outlasts the monitor in a run of ``scripts/run.sh``.
+
+    ``duration`` 0 or at least the monitor's ``max_time``.
+    """
     sim, mon = _SIM, _MON
     if m.ok(sim, 'duration') and m.ok(mon, 'max_time'):
         duration, max_time = m.get(sim, 'duration'), m.get(mon, 'max_time')
@@ -788,10 +809,12 @@ CROSS_RULES: Tuple[Tuple[Callable[[_Merged], Iterator[Problem]], bool], ...] = (
 
 
 def cross_problems(pf: ParamFile, launcher: bool = True) -> List[Problem]:
-    """Check the rules across parameters and nodes a user can get wrong
-    (:data:`CROSS_RULES`, each one function whose text says what it checks); with
-    ``launcher`` false (nodes started by hand) the rules of a ``scripts/run.sh`` run are
-    left out."""
+    """Check the rules across parameters and nodes a user can get wrong.
+
+    The rules are :data:`CROSS_RULES`, each one function whose text says what it checks;
+    with ``launcher`` false (nodes started by hand) the rules of a ``scripts/run.sh`` run
+    are left out.
+    """
     m = _Merged(pf)
     return [p for rule, run_only in CROSS_RULES if launcher or not run_only for p in rule(m)]
 
