@@ -12,6 +12,8 @@ from triflex_core.studies import analysis as an
 from triflex_core.metrics import batch_metrics
 from triflex_core.reference import integrate_batch, simulate
 
+pytestmark = pytest.mark.pure
+
 D = [(30.0, 10.0), (10.0, 10.0), (5.0, 40.0)]
 
 

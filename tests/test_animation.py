@@ -10,6 +10,8 @@ from triflex_sim.viz.animation import animate_run, frame_indices
 from triflex_core.metrics import COLUMNS, formation_metrics
 from triflex_sim.viz.plotting import main as plot_main
 
+pytestmark = pytest.mark.pure
+
 
 def _csv(path, n=60):
     rows = []

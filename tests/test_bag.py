@@ -22,7 +22,7 @@ from triflex_ros.interface import AGENTS, TOPIC_TYPES, cmd_vel_topic, range_bear
 from triflex_sim.io import bag
 from triflex_core.csvlog import read_rows
 
-pytestmark = pytest.mark.timeout(150)
+pytestmark = [pytest.mark.processes, pytest.mark.timeout(150)]
 
 #: Steps the simulator runs (dt 0.01 s): the monitor, told to go on far longer, sees them all
 #: (STEPS + 1 samples: the state before each step and the last one).
@@ -185,6 +185,7 @@ def _diagnostics(store, name, hardware_id, message, values):
         header=header, status=[status]), 'diagnostic_msgs/msg/DiagnosticArray')
 
 
+@pytest.mark.pure
 def test_unrecorded_sees_what_was_lost_after_a_topics_last_recorded_message(tmp_path):
     """A bag written here (no DDS): ground truth of steps 0 to 7 with none missing inside,
     and the simulator's final report saying it sent 10; agent 1's final report says 5
@@ -318,6 +319,7 @@ def test_replay_refuses_what_is_not_a_bag(tmp_path):
     assert proc.returncode == 2 and 'is not a readable rosbag2 bag' in proc.stdout, proc.stdout
 
 
+@pytest.mark.pure
 def test_a_run_without_bag_starts_no_recorder():
     from triflex_bringup import run as runpy
     assert runpy.default_extras() == ['recorder']

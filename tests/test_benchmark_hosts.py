@@ -14,7 +14,7 @@ from tools.benchmark.transport import pingpong_two_processes
 from tools.netns import Hosts
 
 REASON = available()
-pytestmark = pytest.mark.timeout(90)
+pytestmark = [pytest.mark.pure, pytest.mark.timeout(90)]
 
 
 def test_the_report_says_why_the_section_was_not_measured():
@@ -73,6 +73,7 @@ def test_without_namespace_hosts_the_section_is_skipped_with_the_reason():
     assert cross_host(300, 200, 1, log=lambda _text: None) == {'skipped': REASON}
 
 
+@pytest.mark.hosts
 @pytest.mark.skipif(REASON is not None, reason=str(REASON))
 def test_round_trip_between_two_namespace_hosts_against_the_same_machine_one():
     # the section's first two figures; its third, the lockstep step with one scripts/node.sh

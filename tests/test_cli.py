@@ -37,7 +37,7 @@ if ROS2 is None:
                 allow_module_level=True)
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-pytestmark = pytest.mark.timeout(180)
+pytestmark = [pytest.mark.processes, pytest.mark.timeout(180)]
 
 #: Steps per wall second of the free-running simulator, Hz, and simulated time a step, s.
 RATE_HZ, DT = 100.0, 0.01

@@ -13,6 +13,8 @@ from triflex_core.control import (FormationGains, MeasurementError, ParameterErr
                                   agent_command, formation_velocity, rotation)
 from triflex_core.world import LocalFrame, World
 
+pytestmark = pytest.mark.pure
+
 RNG = np.random.default_rng(20170709)
 LAWS = [
     FormationGains(law='flexible'),

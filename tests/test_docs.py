@@ -1,10 +1,13 @@
 """The documentation stays true to the code: the generated parameter reference is current,
 and every relative link of the README and docs/ points at a file of the repository."""
 
+import pytest
 import pathlib
 import re
 
 from tools import gen_param_docs
+
+pytestmark = pytest.mark.pure
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 

@@ -24,7 +24,7 @@ from triflex_core.reference import simulate
 
 from test_formation import read_csv
 
-pytestmark = pytest.mark.timeout(150)
+pytestmark = [pytest.mark.graph, pytest.mark.timeout(150)]
 
 
 def spin_until(executor, predicate, timeout_sec):
@@ -276,6 +276,7 @@ def test_triangle_forms_with_thirty_percent_of_measurements_lost(formation):
     assert lost == pytest.approx(0.3, abs=0.02)
 
 
+@pytest.mark.pure
 def test_delay_margin_is_measured_not_guessed():
     """The delay the Fig. 4 loop tolerates at the default gains (c = 1,
     dt = 0.01 s).  Linear analysis: the fastest shape eigenvalue at U is

@@ -14,7 +14,7 @@ import pytest
 
 from triflex_core.metrics import COLUMNS
 
-pytestmark = pytest.mark.timeout(120)
+pytestmark = [pytest.mark.graph, pytest.mark.timeout(120)]
 
 
 def read_csv(path):

@@ -32,7 +32,7 @@ from triflex_core.reference import simulate
 
 from test_formation import read_csv
 
-pytestmark = pytest.mark.timeout(120)
+pytestmark = [pytest.mark.graph, pytest.mark.timeout(120)]
 
 #: The drop kinds MeasurementError documents.
 KINDS = frozenset({'non-finite', 'negative range', 'unexpected neighbour', 'missing neighbour',
@@ -163,6 +163,7 @@ PROPERTY = settings(max_examples=1500, derandomize=True, database=None, deadline
 
 # -- 1. the decoder ---------------------------------------------------------------------
 
+@pytest.mark.pure
 def test_decoder_uses_or_refuses_any_message():
     """Any names, any lengths, any float64 values and any stamp: the decoder returns
     exactly the mapping the oracle builds (finite values, ranges >= 0), with or without
@@ -213,6 +214,7 @@ def law_inputs(draw):
     return agent, m
 
 
+@pytest.mark.pure
 def test_law_gives_a_finite_command_or_refuses():
     """On any mapping the decoder can return (finite ranges >= 0 up to the largest float64,
     finite bearings, any neighbour ids) and any valid gains: a finite command, or

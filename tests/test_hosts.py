@@ -27,7 +27,7 @@ import netns
 from triflex_bringup.processes import Graph, environment
 
 REASON = netns.available()
-pytestmark = pytest.mark.timeout(90)
+pytestmark = [pytest.mark.hosts, pytest.mark.timeout(90)]
 hosts_needed = pytest.mark.skipif(REASON is not None, reason=str(REASON))
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -222,6 +222,7 @@ def test_with_the_peers_profile_only_listed_hosts_are_found_even_with_multicast(
     assert seen == [['probe2'], ['probe1'], []], seen
 
 
+@pytest.mark.processes
 def test_node_sh_refuses_bad_input_and_stops_on_sigint(scenario):
     env = dict(environment(base=base_env()))
     for argv, says in ((['agent', '4'], "no role 'agent4'"),

@@ -30,7 +30,7 @@ import pytest
 from scenarios import FREE_TRIANGLE
 from test_processes import Graph, last_t, wait_for
 
-pytestmark = pytest.mark.timeout(180)
+pytestmark = [pytest.mark.processes, pytest.mark.timeout(180)]
 
 ETH_P_ALL, ETH_P_IP, ETH_P_IPV6 = 0x0003, 0x0800, 0x86DD
 PACKET_OUTGOING = 4                  # linux/if_packet.h: sent by this host

@@ -11,6 +11,8 @@ import pytest
 
 from triflex_core import kinematics as K
 
+pytestmark = pytest.mark.pure
+
 
 def test_controlled_point_is_l_ahead_of_the_axle_and_back():
     a = np.array([[1.0, 2.0], [-3.0, 0.5]])

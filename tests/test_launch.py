@@ -16,7 +16,7 @@ from test_processes import wait_for
 from tools import paths as source
 from triflex_bringup import paths, processes as launch
 
-pytestmark = pytest.mark.timeout(120)
+pytestmark = [pytest.mark.processes, pytest.mark.timeout(120)]
 
 #: The free-running simulator at 5 Hz with dt = 0.01 s (0.05x real time):
 #: the flexible formation settles after 5.7 s of simulated time, about
@@ -61,6 +61,7 @@ def flexible_with(tmp_path, **sections):
     return path
 
 
+@pytest.mark.pure
 def test_paths_and_command_lines(tmp_path):
     assert (source.ROOT / 'scripts' / 'run.sh').is_file()
     assert (source.SCENARIOS / 'flexible.yaml').is_file()

@@ -20,6 +20,8 @@ from triflex_core.metrics import batch_metrics, wrap_deg
 from triflex_core.reference import integrate_batch, simulate_robots
 from triflex_core.world import RobotModel
 
+pytestmark = pytest.mark.pure
+
 FIG4 = FormationGains(law='triangle', c=1.0, theta=math.radians(60.0))
 FIG3 = FormationGains(law='biased', mu1=-1.0, mu2=1.0)
 LAWS = {'fig4': FIG4, 'fig3': FIG3, 'flexible': FormationGains(law='flexible'),

@@ -13,7 +13,7 @@ import pytest
 from ament_flake8.main import main_with_errors
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-pytestmark = pytest.mark.timeout(180)
+pytestmark = [pytest.mark.processes, pytest.mark.timeout(180)]
 
 
 PACKAGES = ('triflex_core', 'triflex_ros', 'triflex_agents', 'triflex_sim', 'triflex_bringup')

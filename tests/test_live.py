@@ -10,7 +10,7 @@ import pytest
 
 from triflex_sim.viz.live import SEPARATOR, Throttle, live_topics, ros2msg_definition
 
-pytestmark = pytest.mark.timeout(120)
+pytestmark = [pytest.mark.pure, pytest.mark.timeout(120)]
 
 #: The subprotocol of foxglove-sdk 0.30's server (its predecessor foxglove.websocket.v1 is
 #: refused with HTTP 400).
@@ -74,6 +74,7 @@ def _client(port, want, out, stop):
         out['channels'] = channels
 
 
+@pytest.mark.graph
 def test_a_client_gets_the_channels_and_the_data_of_a_running_formation(formation):
     """fig4_triangle runs in this process with the markers node and the live node (any
     free port); a WebSocket client sees the server's info and every topic advertised with

@@ -23,7 +23,7 @@ from scenarios import triangle_yaml
 from test_formation import read_csv
 from test_processes import Graph, csv_rows, last_t, wait_for
 
-pytestmark = pytest.mark.timeout(240)
+pytestmark = [pytest.mark.graph, pytest.mark.timeout(240)]
 
 DT = 0.01       # s, the scenarios' step
 
@@ -122,6 +122,7 @@ def graph(tmp_path):
         g.close()
 
 
+@pytest.mark.processes
 def test_killed_agent_in_lockstep_is_held_still_rejoins_after_restart_and_is_reported(graph):
     """Agent 2's process is killed (SIGKILL) at t ~ 1 s of a lockstep run with
     lockstep_timeout = 2 s: the run goes on with agent 2 exactly still, a new agent 2

@@ -11,6 +11,8 @@ from triflex_sim.viz.markers import (MARKER_IDS, Trail, build_scene, error_colou
                                      is_identity, target_triangle, yaw_of)
 from triflex_core.metrics import formation_metrics, third_side
 
+pytestmark = pytest.mark.pure
+
 START = [(-20.0, 10.0), (0.0, 0.0), (5.0, 12.0)]       # fig4_triangle's initial positions
 
 
@@ -112,6 +114,7 @@ def _pose_array(positions, t, orientation=None):
     return msg
 
 
+@pytest.mark.graph
 def test_the_markers_node_publishes_the_scene_in_world_with_stable_ids(ros_context):
     """Ground truth in, MarkerArray out over DDS: frame world, stamp of the newest sample,
     the same (ns, id) in every message, the link colour turning from red to green as e1

@@ -15,7 +15,7 @@ from triflex_ros.params import StartupError
 from triflex_sim.nodes.monitor_node import MonitorNode
 from triflex_sim.nodes.sim_node import SimulatorNode
 
-pytestmark = pytest.mark.timeout(120)
+pytestmark = [pytest.mark.graph, pytest.mark.timeout(120)]
 
 
 def test_agent_parameters_have_units_and_ranges(ros_context):
@@ -80,6 +80,7 @@ def test_simulator_and_monitor_refuse_bad_values(ros_context):
         MonitorNode(context=ros_context, parameter_overrides=[Parameter('d1', value=0.0)])
 
 
+@pytest.mark.processes
 def test_a_refused_node_process_exits_with_status_2_and_the_reason():
     agent = executable('agent')
     proc = subprocess.run([str(agent), '--ros-args', '-p', 'agent_id:=2',
@@ -90,6 +91,7 @@ def test_a_refused_node_process_exits_with_status_2_and_the_reason():
     assert 'theta_deg' in proc.stdout and '180' in proc.stdout
 
 
+@pytest.mark.processes
 @pytest.mark.parametrize('after_ms', [0, 5, 20])
 def test_sigterm_while_a_node_is_being_built_stops_it_without_a_traceback(tmp_path, after_ms):
     """SIGTERM may come while the node is still being built (a launcher stopping a graph

@@ -31,7 +31,7 @@ from tools.paths import ROOT
 from triflex_core.csvlog import OUTPUT_FAILED, LineFile, Reserve
 from triflex_core.metrics import COLUMNS
 
-pytestmark = pytest.mark.timeout(180)
+pytestmark = [pytest.mark.processes, pytest.mark.timeout(180)]
 
 RUN_SH = ROOT / 'scripts' / 'run.sh'
 #: The tmpfs of the full-device run, bytes (the brief's 96 KiB).
@@ -312,6 +312,7 @@ def test_line_file_never_overwrites_and_leaves_nothing_when_the_header_fails(tmp
     assert not (tmp_path / 'summary.json.tmp').exists()
 
 
+@pytest.mark.pure
 def test_reserve_holds_its_space_until_released(tmp_path):
     r = Reserve(str(tmp_path / '.r'), 16384)
     st = os.stat(r.path)

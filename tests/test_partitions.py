@@ -30,7 +30,7 @@ from test_processes import csv_rows, wait_for
 from triflex_bringup.processes import Graph
 
 REASON = netns.available()
-pytestmark = [pytest.mark.timeout(90),
+pytestmark = [pytest.mark.hosts, pytest.mark.timeout(90),
               pytest.mark.skipif(REASON is not None, reason=str(REASON))]
 
 LISTEN = str(Path(__file__).resolve().parent / 'listen.py')

@@ -1,5 +1,6 @@
 """Pictures: a run's CSV to a PNG like the paper's Figs. 2-4, and the maps."""
 
+import pytest
 import csv
 import math
 
@@ -9,6 +10,8 @@ from triflex_core.control import FormationGains
 from triflex_sim.viz import plotting
 from triflex_core.metrics import COLUMNS, formation_metrics
 from triflex_core.reference import simulate
+
+pytestmark = pytest.mark.pure
 
 
 def write_csv(path, traj, dt, d1=30.0, d2=10.0):

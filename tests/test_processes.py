@@ -18,7 +18,7 @@ from triflex_bringup import processes as launch
 from tools.paths import ROOT
 from triflex_core.metrics import COLUMNS
 
-pytestmark = pytest.mark.timeout(180)
+pytestmark = [pytest.mark.processes, pytest.mark.timeout(180)]
 
 
 def wait_for(predicate, timeout_sec, poll=0.05):

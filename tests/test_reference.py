@@ -18,7 +18,7 @@ from triflex_core.reference import simulate
 from conftest import SCENARIOS
 from test_formation import read_csv
 
-pytestmark = pytest.mark.timeout(120)
+pytestmark = [pytest.mark.graph, pytest.mark.timeout(120)]
 
 CASES = {
     'flexible': ('flexible', {}),

@@ -17,9 +17,10 @@ from triflex_bringup.node import role_name
 from triflex_ros.params import StartupError
 from triflex_core.relay import ZERO, Relay
 
-pytestmark = pytest.mark.timeout(60)
+pytestmark = [pytest.mark.graph, pytest.mark.timeout(60)]
 
 
+@pytest.mark.pure
 def test_commands_go_on_unchanged_and_a_silence_after_motion_sends_one_stop():
     r = Relay(timeout=0.5)
     assert r.tick(10.0) is None                         # nothing passed on yet: no stop
@@ -95,6 +96,7 @@ def test_the_relay_refuses_bad_start_up_values_naming_the_parameter(ros_context,
                   parameter_overrides=[Parameter(name, value=value)])
 
 
+@pytest.mark.pure
 def test_node_sh_starts_a_relay_with_its_agent_and_the_links_qos(tmp_path):
     assert role_name('relay', '2') == role_name('relay2') == 'relay2'
     with pytest.raises(ValueError, match='relay 1|2|3'):

@@ -29,7 +29,7 @@ from triflex_core.world import LocalFrame, RobotModel, World, random_headings
 
 from conftest import SCENARIOS
 
-pytestmark = pytest.mark.timeout(120)
+pytestmark = [pytest.mark.graph, pytest.mark.timeout(120)]
 
 L = 0.2           # look-ahead, m
 UNI = ['unicycle'] * 3
@@ -202,6 +202,7 @@ def test_unicycle_limits_every_step_and_physics_caps_a_faster_command(formation,
     assert w.max() > 0.99 * wmax                    # the limit was reached
 
 
+@pytest.mark.pure
 def test_world_physics_caps_commands_keeping_direction_and_curvature():
     """World.step with commands far above the limits: a holonomic robot moves dt * vmax
     along its command's direction, a unicycle turns and drives on the same curvature."""

@@ -21,7 +21,7 @@ from tools import paths
 from triflex_bringup import run
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-pytestmark = pytest.mark.timeout(180)
+pytestmark = [pytest.mark.processes, pytest.mark.timeout(180)]
 #: Wall seconds a refused run may take, the environment's set-up (scripts/lib/env.sh,
 #: which may rebuild ros_ws) included; a run that started nodes takes seconds more.
 QUICK = 60.0
@@ -175,6 +175,7 @@ def test_a_folder_holding_a_run_is_refused_and_left_as_it_was(tmp_path):
 
 # -- the checks themselves (pure) ---------------------------------------------------------
 
+@pytest.mark.pure
 @pytest.mark.parametrize('marker', ['summary.json', 'metrics.csv', 'metrics-3.csv', 'pids',
                                     'scenario.yaml', 'formation.png', 'agent2.log', 'ros_log'])
 def test_any_file_of_a_run_marks_a_folder_as_taken(tmp_path, marker):
@@ -186,12 +187,14 @@ def test_any_file_of_a_run_marks_a_folder_as_taken(tmp_path, marker):
     assert run.run_folder_problem(tmp_path / 'new' / 'deeper') is None
 
 
+@pytest.mark.pure
 def test_the_default_folder_is_always_a_new_one(tmp_path):
     first = run.make_run_folder(tmp_path / 'flexible-1', given=False)
     second = run.make_run_folder(tmp_path / 'flexible-1', given=False)
     assert first == tmp_path / 'flexible-1' and second == tmp_path / 'flexible-1-2'
 
 
+@pytest.mark.pure
 @pytest.mark.parametrize('domain, ok, note', [
     ('', True, False), ('0', True, False), ('101', True, False), ('102', True, True),
     ('232', True, True), ('233', False, False), ('007', False, False), (' 5', False, False),
@@ -205,6 +208,7 @@ def test_domain_ids_from_0_to_232_and_a_note_above_101(domain, ok, note):
     assert 7400 + 250 * 232 + 11 + 2 * 62 < 65536 <= 7400 + 250 * 233    # the ports, as said
 
 
+@pytest.mark.pure
 def test_the_rmw_implementations_of_this_environment():
     have = run.available_rmw()
     assert have is not None and 'rmw_fastrtps_cpp' in have, have
@@ -214,6 +218,7 @@ def test_the_rmw_implementations_of_this_environment():
     assert run.environment_problems({'RMW_IMPLEMENTATION': 'rmw_x'}) == ([], [])
 
 
+@pytest.mark.graph
 def test_the_summary_names_every_csv_of_its_run(ros_context, tmp_path):
     """A monitor restarted in one run folder writes metrics-1.csv; its summary names that
     file as its own and lists both (in-process: two monitors in turn, one sample each)."""

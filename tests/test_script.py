@@ -11,7 +11,7 @@ import pytest
 from triflex_core.metrics import COLUMNS
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-pytestmark = pytest.mark.timeout(120)
+pytestmark = [pytest.mark.processes, pytest.mark.timeout(120)]
 
 
 def alive(pid):

@@ -30,7 +30,7 @@ from triflex_bringup import certs
 from triflex_bringup.processes import Graph, environment
 
 REASON = netns.available()
-pytestmark = pytest.mark.timeout(120)
+pytestmark = [pytest.mark.hosts, pytest.mark.timeout(120)]
 hosts_needed = pytest.mark.skipif(REASON is not None, reason=str(REASON))
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -57,6 +57,7 @@ def pki(tmp_path_factory):
     return {'ca': ca, 'other': other / 'intruder', 'self': selfie}
 
 
+@pytest.mark.pure
 def test_certificates_are_checked_before_a_node_may_use_them(pki):
     ca = pki['ca']
     assert certs.check_host(ca / 'host1') == []
@@ -90,6 +91,7 @@ def test_certificates_are_checked_before_a_node_may_use_them(pki):
     assert not hub.getElementsByTagName('initialPeersList')
 
 
+@pytest.mark.processes
 def test_node_sh_refuses_a_secure_node_without_fit_certificates(pki, scenario):
     env = dict(environment(base=base_env()))
     for argv, says in (

@@ -15,6 +15,8 @@ from triflex_core.control import FormationGains, ParameterError
 from triflex_core.specs.agent import AGENT_SPECS, GAIN_NAMES, LIMIT_NAMES, by_name, gains_from
 from triflex_core.specs.simulator import MONITOR_SPECS, NODE_SPECS, SIM_SPECS
 
+pytestmark = pytest.mark.pure
+
 AGENT = by_name(AGENT_SPECS)
 MONITOR = by_name(MONITOR_SPECS)
 
@@ -103,6 +105,7 @@ def test_gains_from_the_defaults_is_the_default_law():
     assert gains_from({s.name: s.default for s in AGENT_SPECS}) == FormationGains()
 
 
+@pytest.mark.processes
 def test_specs_and_scenario_import_without_rclpy():
     code = ('import sys, triflex_core.specs.agent, triflex_core.specs.simulator, '
             'triflex_core.scenario; '

@@ -12,6 +12,8 @@ import pytest
 from triflex_ros.interface import STOP_STAMP_NS
 from triflex_core.stepping import ZERO, Event, Stepper
 
+pytestmark = pytest.mark.pure
+
 AGENTS = (1, 2, 3)
 DT_NS = 10_000_000          # 0.01 s, in ns
 

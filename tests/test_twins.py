@@ -20,6 +20,8 @@ from triflex_core.metrics import batch_metrics, formation_metrics, wrap_deg
 from triflex_core.reference import integrate_batch
 from triflex_core.world import SensorModel, World, random_frames
 
+pytestmark = pytest.mark.pure
+
 LAWS = {
     'flexible': FormationGains(law='flexible'),
     'biased': FormationGains(law='biased', mu1=0.3, mu2=-0.7),

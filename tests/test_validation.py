@@ -31,6 +31,8 @@ from triflex_core.validate import (NODES, SECTIONS, Problem, format_problem, nod
 
 from tools import paths
 
+pytestmark = pytest.mark.pure
+
 SHIPPED = sorted(paths.SCENARIOS.glob('*.yaml'))
 #: Example counts: the whole file runs in a few seconds (derandomised: the same examples
 #: every run; TRIFLEX_FUZZ_EXAMPLES=n with n > 0 draws n fresh ones per test instead).
@@ -544,6 +546,7 @@ def _same(a, b):
     return a == b or (a != a and b != b)
 
 
+@pytest.mark.graph
 def test_a_scenario_that_validates_is_one_the_nodes_accept(ros_context, tmp_path):
     """Random scenarios of valid values, made to meet the rules across parameters; each
     that validates is started as the launcher starts it, in this process: no node refuses
@@ -577,6 +580,7 @@ RCL_SCALARS = st.text(alphabet='0123456789xXeEpP.+-_aAbBfFnNiItTyYoO~', min_size
                       max_size=8).filter(lambda t: t[0] not in '-~' or len(t) > 1)
 
 
+@pytest.mark.graph
 def test_values_are_typed_as_rcl_types_them(ros_context, tmp_path):
     """Random scalars, each read by rcl (a node's parameter overrides from the file) and by
     the validator: the same type and value."""

@@ -2,6 +2,7 @@
 the nodes publish; scripts/run.sh and scripts/view.sh give the markers node the scenario's
 values."""
 
+import pytest
 import math
 
 import yaml
@@ -12,6 +13,8 @@ from triflex_bringup import paths
 from triflex_bringup.inputs import view_params
 from triflex_sim.viz.markers import MARKER_IDS
 from triflex_core.metrics import METRIC_NAMES
+
+pytestmark = pytest.mark.pure
 
 CONFIG = source.SOURCES / 'triflex_bringup' / 'config'
 
@@ -58,6 +61,7 @@ def test_docs_viewing_names_every_parameter_of_the_viewing_nodes():
         assert f'`{spec.name}`' in text, spec.name
 
 
+@pytest.mark.processes
 def test_view_sh_refuses_to_start_without_a_domain():
     import os
     import subprocess

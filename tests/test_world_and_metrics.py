@@ -9,6 +9,8 @@ from triflex_core.metrics import (ConvergenceTracker, formation_metrics, inter_a
                                   third_side)
 from triflex_core.world import LINKS, LocalFrame, SensorModel, World, WorldError, random_frames
 
+pytestmark = pytest.mark.pure
+
 P = np.array([[-20.0, 10.0], [0.0, 0.0], [5.0, 12.0]])
 
 
