@@ -86,8 +86,11 @@ class Formation:
     # -- starting ----------------------------------------------------------------------
 
     def node(self, role):
-        """The Node action of ``role`` with the command line of ``scripts/run.sh``, and the
-        handlers that log its output to ``<role>.log`` and note its exit."""
+        """Return the Node action of ``role`` and its event handlers.
+
+        The action has the command line of ``scripts/run.sh``; the handlers log its output
+        to ``<role>.log`` and note its exit.
+        """
         files = [self.out / 'scenario.yaml']
         if self.params.get(role):
             files.append(processes.write_overrides(self.out / f'{role}.params.yaml', role,
@@ -115,15 +118,21 @@ class Formation:
         return [RegisterEventHandler(h) for h in handlers] + [action]
 
     def first_actions(self):
-        """The recorder alone when the run has one (the rest follow its lines), else every
-        node in start order."""
+        """Return the actions that start the run.
+
+        The recorder alone when the run has one (the rest follow its lines), else every
+        node in start order.
+        """
         if 'recorder' in self.roles:
             return self.node('recorder')
         return [a for role in self.roles for a in self.node(role)]
 
     def recorder_said(self, event):
-        """Start the formation once the recorder records, and the monitor and the viewers
-        once it has matched every publisher of :data:`run.RECORDED_FIRST`."""
+        """Start the rest of the run as the recorder's lines tell.
+
+        Start the formation once the recorder records, and the monitor and the viewers
+        once it has matched every publisher of :data:`run.RECORDED_FIRST`.
+        """
         text = event.text.decode('utf-8', 'replace')
         actions = []
         if 'recording to ' in text and 'simulator' not in self.nodes:
@@ -140,8 +149,11 @@ class Formation:
     # -- stopping ----------------------------------------------------------------------
 
     def exited(self, role, event):
-        """Note ``role``'s exit; stop the rest in ``scripts/run.sh``'s order once the
-        monitor ends (or a node dies early), and report once every node has ended."""
+        """Note ``role``'s exit, and stop and report the run when it is time.
+
+        Stop the rest in ``scripts/run.sh``'s order once the monitor ends (or a node dies
+        early), and report once every node has ended.
+        """
         self.codes[role] = event.returncode
         actions = []
         if not self.stopping and not self.interrupted:
@@ -175,7 +187,7 @@ class Formation:
             self.wall = time.monotonic() - self.started_at
 
     def report(self):
-        """The summary of :func:`triflex_bringup.run.report_run`, once."""
+        """Print the summary of :func:`triflex_bringup.run.report_run`, once."""
         if self.reported:
             return
         self.reported = True

@@ -14,8 +14,11 @@ def say(text: str, err: bool = False) -> None:
 
 
 class Parser(argparse.ArgumentParser):
-    """An argument parser whose refusal is one line on stderr, exit status 2, naming the
-    command's ``--help`` (its ``prog``: ``scripts/run.sh`` ...)."""
+    """Parse a command's arguments, refusing bad ones in one line on stderr.
+
+    An argument parser whose refusal is one line on stderr, exit status 2, naming the
+    command's ``--help`` (its ``prog``: ``scripts/run.sh`` ...).
+    """
 
     def error(self, message):
         self.exit(2, f'[triflex] error: {message} ({self.prog} --help lists the options)\n')

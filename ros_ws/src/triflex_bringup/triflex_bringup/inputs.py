@@ -20,13 +20,16 @@ __all__ = ['scenario_names', 'find_scenario', 'VIEW_ROLES', 'view_params', 'LIVE
 
 
 def scenario_names() -> List[str]:
-    """The scenarios shipped in :data:`triflex_bringup.paths.SCENARIOS`, sorted."""
+    """Return the scenarios shipped in :data:`triflex_bringup.paths.SCENARIOS`, sorted."""
     return sorted(p.stem for p in paths.SCENARIOS.glob('*.yaml'))
 
 
 def find_scenario(scenario: str) -> Optional[Tuple[str, Path]]:
-    """``(name, absolute path)`` of a scenario given by name or as the path of
-    a parameter file (relative to the working directory), or None."""
+    """Find a scenario by name or by the path of its parameter file.
+
+    Return ``(name, absolute path)`` of a scenario given by name or as the path of
+    a parameter file (relative to the working directory), or None.
+    """
     given = Path(scenario)
     if given.is_file():
         name = given.name[:-5] if given.name.endswith('.yaml') else given.name
@@ -42,9 +45,12 @@ VIEW_ROLES = ('markers', 'live')
 
 
 def view_params(scenario) -> Dict[str, Dict[str, object]]:
-    """``{'markers': {...}}``: the d1, d2 and target angle of a scenario file for the
+    """Read the markers node's parameters from a scenario file.
+
+    ``{'markers': {...}}``: the d1, d2 and target angle of a scenario file for the
     markers node (the monitor's values; ``target_angle_deg`` left out when NaN), as
-    :class:`triflex_bringup.processes.Graph` takes them; empty if the file cannot be read."""
+    :class:`triflex_bringup.processes.Graph` takes them; empty if the file cannot be read.
+    """
     from triflex_core.scenario import node_parameters
     try:
         monitor = node_parameters(str(scenario), 'monitor')

@@ -51,8 +51,10 @@ _PR_SET_PDEATHSIG = 1
 
 
 def role_name(role: str, index: Optional[str] = None) -> str:
-    """The node's role from ``ROLE [INDEX]``: ``agent 2`` and ``agent2`` are ``agent2``;
-    ``relay 2`` (agent 2's commands to a base that takes a ``Twist``) is ``relay2``.
+    """Return the node's role from ``ROLE [INDEX]``.
+
+    ``agent 2`` and ``agent2`` are ``agent2``; ``relay 2`` (agent 2's commands to a base that
+    takes a ``Twist``) is ``relay2``.
 
     Raises
     ------
@@ -70,8 +72,11 @@ def role_name(role: str, index: Optional[str] = None) -> str:
 
 
 def transports(profile: str) -> str:
-    """The transports a Fast DDS XML profile declares, as one phrase ('UDPv4,
-    no shared memory'); the RMW's defaults when no profile is given."""
+    """Describe the transports a Fast DDS XML profile declares, as one phrase.
+
+    The phrase is like 'UDPv4, no shared memory'; the RMW's defaults when no profile is
+    given.
+    """
     if not profile:
         return "Fast DDS's defaults (shared memory and UDPv4)"
     try:
@@ -93,8 +98,10 @@ def transports(profile: str) -> str:
 
 
 def joined(role: str, env=None) -> List[str]:
-    """The lines saying what the node ``role`` joins, from ``env`` (default: this
-    process's environment)."""
+    """Return the lines saying what the node ``role`` joins.
+
+    They are read from ``env`` (default: this process's environment).
+    """
     env = os.environ if env is None else env
     profile = env.get('FASTRTPS_DEFAULT_PROFILES_FILE', '')
     shown = profile
@@ -122,13 +129,15 @@ def _die_with_parent() -> None:          # in the child, before exec
 
 def run_node(role: str, scenario: str = 'fig4_triangle', out=None, remaps=(),
              clock: str = 'sim') -> int:
-    """Check the inputs, say what ``role`` joins and run it in the foreground;
-    the exit status (see the module's text: the node's own, 2 refused, 130
+    """Check the inputs, say what ``role`` joins and run it in the foreground.
+
+    Return the exit status (see the module's text: the node's own, 2 refused, 130
     interrupted).  ``remaps`` are ROS remapping rules ``FROM:=TO`` given to the node
     (``--remap agent2/cmd_vel:=/cmd_vel`` drives a robot base: docs/robots.md).
     ``clock`` is the clock of an agent or the monitor: ``sim`` (the simulator's
     ``/clock``) or ``wall`` (real robots, whose drivers stamp in wall time:
-    docs/deployment.md)."""
+    docs/deployment.md).
+    """
     problem = option_problem(role, out, remaps, clock)
     if problem:
         say(f'[triflex] error: {problem}', err=True)
@@ -171,11 +180,13 @@ def option_problem(role: str, out, remaps: Sequence[str], clock: str) -> Optiona
 
 
 def node_environment(role: str) -> Optional[Tuple[dict, List[str]]]:
-    """The environment of the node ``role`` and the lines saying what its secure set-up
-    joins: this process's environment, on ``ROS_DOMAIN_ID`` (ROS's own default 0 if unset),
+    """Return the environment of the node ``role`` and the lines on its secure set-up.
+
+    The environment is this process's, on ``ROS_DOMAIN_ID`` (ROS's own default 0 if unset),
     with the secure set-up of ``role`` when the network is ``secure`` (its Fast DDS profile
-    written to a folder removed at exit); None (and each problem on stderr) when the secure
-    set-up is refused."""
+    written to a folder removed at exit); the lines say what that secure set-up joins.
+    Return None (and each problem on stderr) when the secure set-up is refused.
+    """
     env = dict(os.environ)
     env['ROS_DOMAIN_ID'] = env.get('ROS_DOMAIN_ID') or '0'
     if env.get('TRIFLEX_NETWORK') != 'secure':     # mutual TLS only (docs/security.md)
@@ -195,7 +206,7 @@ def node_environment(role: str) -> Optional[Tuple[dict, List[str]]]:
 
 def _announce(role: str, name: str, yaml: Path, env: dict, secure: Sequence[str], clock: str,
               run_dir: Optional[Path]) -> None:
-    """What the node joins: scenario, network (and ``secure``'s lines), clock, run folder."""
+    """Say what the node joins: scenario, network (and ``secure``'s lines), clock, run folder."""
     say(f'[triflex] {role}: scenario {name} ({yaml})')
     for line in joined(role, env) + list(secure):
         say(line)
@@ -208,8 +219,11 @@ def _announce(role: str, name: str, yaml: Path, env: dict, secure: Sequence[str]
 
 
 def _foreground(role: str, argv: Sequence[str], env: dict) -> int:
-    """Run ``argv`` as the child until it ends; SIGINT or SIGTERM passed on to it once
-    (SIGKILL after the grace period): its exit status, or 130 when interrupted."""
+    """Run ``argv`` as the child until it ends.
+
+    SIGINT or SIGTERM is passed on to it once (SIGKILL after the grace period).  Return its
+    exit status, or 130 when interrupted.
+    """
     got: List[int] = []
     handlers = {s: signal.signal(s, lambda signum, _frame: got.append(signum))
                 for s in (signal.SIGINT, signal.SIGTERM)}

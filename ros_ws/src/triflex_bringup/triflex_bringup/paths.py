@@ -28,7 +28,7 @@ LAUNCH = SHARE / 'launch'
 
 
 def runs_folder() -> Path:
-    """The default parent of a run's folder (``scripts/run.sh`` without ``--out``).
+    """Return the default parent of a run's folder (``scripts/run.sh`` without ``--out``).
 
     ``$TRIFLEX_ROOT/runs`` when the triflex scripts set up the environment (the checkout's
     ``runs/``), else ``runs`` in the working directory.
@@ -50,8 +50,9 @@ EXECUTABLES: Dict[str, Tuple[str, str]] = {
 
 
 def kind(role: str) -> str:
-    """The kind of node a role is: ``agent`` for ``agent1``..., ``relay`` for ``relay1``...,
-    else the role.
+    """Return the kind of node a role is.
+
+    ``agent`` for ``agent1``..., ``relay`` for ``relay1``..., else the role.
 
     Raises
     ------
@@ -66,8 +67,10 @@ def kind(role: str) -> str:
 
 
 def executable(role: str) -> Path:
-    """The installed executable of ``role`` (``simulator``, ``agent``,
-    ``agent<i>``, ``monitor``...): ``<prefix>/lib/<pkg>/<exe>``, as ``ros2 run`` finds it.
+    """Return the installed executable of a role's node.
+
+    The executable of ``role`` (``simulator``, ``agent``, ``agent<i>``, ``monitor``...):
+    ``<prefix>/lib/<pkg>/<exe>``, as ``ros2 run`` finds it.
 
     Raises
     ------
@@ -79,6 +82,9 @@ def executable(role: str) -> Path:
 
 
 def command(name: str) -> Path:
-    """The installed user command ``name`` of triflex_bringup (``run``, ``node``, ``replay``,
-    ``view``, ``check``, ``certs``): what ``ros2 run triflex_bringup <name>`` runs."""
+    """Return the installed user command ``name`` of triflex_bringup.
+
+    The command (``run``, ``node``, ``replay``, ``view``, ``check``, ``certs``) is what
+    ``ros2 run triflex_bringup <name>`` runs.
+    """
     return Path(get_package_prefix('triflex_bringup')) / 'lib' / 'triflex_bringup' / name

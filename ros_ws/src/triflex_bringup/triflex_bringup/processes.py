@@ -47,8 +47,9 @@ class LaunchError(RuntimeError):
 
 
 def node_command(role: str, params_files, output_dir=None, sim_time: bool = True) -> List[str]:
-    """The command line starting ``role`` with the parameter file(s)
-    ``params_files`` (one path or a sequence: a later file wins).
+    """Return the command line starting ``role`` with the parameter file(s) ``params_files``.
+
+    ``params_files`` is one path or a sequence (a later file wins).
 
     The node is named after its role (``-r __node:=<role>``); an agent or a relay gets
     ``agent_id`` from its role (``agent2``, ``relay2``), and with the recorder the link QoS
@@ -80,10 +81,13 @@ def node_command(role: str, params_files, output_dir=None, sim_time: bool = True
 
 
 def link_qos(params_files) -> Optional[str]:
-    """The link QoS (``reliable`` or ``sensor_data``) the simulator of these parameter files
-    uses, from its ``mode`` and ``link_qos`` (triflex_core.specs.agent.link_qos_of; a later file
-    wins), which every agent must use too; None if the files do not tell (unreadable, or a
-    value the checks refuse: the nodes then refuse it themselves)."""
+    """Return the link QoS the simulator of these parameter files uses.
+
+    The link QoS (``reliable`` or ``sensor_data``) comes from the simulator's ``mode`` and
+    ``link_qos`` (triflex_core.specs.agent.link_qos_of; a later file wins), and every agent
+    must use it too; None if the files do not tell (unreadable, or a value the checks
+    refuse: the nodes then refuse it themselves).
+    """
     from triflex_core.specs.agent import link_qos_of
     from triflex_core.scenario import node_parameters
     sim = {}
@@ -96,8 +100,9 @@ def link_qos(params_files) -> Optional[str]:
 
 
 def write_overrides(path, role: str, params: Mapping[str, object]) -> Path:
-    """Write ``params`` as a parameter file for the node ``role`` (section
-    ``/**/<role>``); returns ``path``.
+    """Write ``params`` as a parameter file for the node ``role``; return ``path``.
+
+    The file's section is ``/**/<role>``.
 
     Given after the scenario's file, it overrides it.  (A ``-p name:=value``
     on the command line would not: rcl takes it as a wildcard assignment,
@@ -112,9 +117,10 @@ def write_overrides(path, role: str, params: Mapping[str, object]) -> Path:
 
 def environment(domain_id=None, ros_log_dir=None,
                 base: Optional[Mapping[str, str]] = None) -> Dict[str, str]:
-    """The environment of a run: ``base`` (default: this process's) with
-    ``ROS_DOMAIN_ID`` (a free one, :func:`triflex_ros.domain.free_domain_id`,
-    unless given) and ``ROS_LOG_DIR`` (if given).
+    """Return the environment of a run.
+
+    It is ``base`` (default: this process's) with ``ROS_DOMAIN_ID`` (a free one,
+    :func:`triflex_ros.domain.free_domain_id`, unless given) and ``ROS_LOG_DIR`` (if given).
 
     Raises
     ------
@@ -133,8 +139,11 @@ def environment(domain_id=None, ros_log_dir=None,
 
 def stop_processes(procs: Iterable[subprocess.Popen], grace: float = GRACE,
                    sig: int = signal.SIGTERM) -> None:
-    """Stop ``procs``: ``sig`` to each one still running, SIGKILL to any left
-    after ``grace`` wall seconds (one deadline for all), and reap them all."""
+    """Stop ``procs`` and reap them all.
+
+    Send ``sig`` to each one still running, then SIGKILL to any left after ``grace`` wall
+    seconds (one deadline for all).
+    """
     procs = list(procs)
     for p in procs:
         if p.poll() is None:
@@ -228,8 +237,10 @@ class Graph:
     # -- starting ----------------------------------------------------------------
 
     def spawn(self, name: str, argv: Sequence[str]) -> subprocess.Popen:
-        """Start ``argv`` as the process ``name`` of this graph: its
-        environment, its log file, stopped by :meth:`stop` like the nodes.
+        """Start ``argv`` as the process ``name`` of this graph.
+
+        The process gets the graph's environment and its own log file, and is stopped by
+        :meth:`stop` like the nodes.
 
         Raises
         ------
@@ -282,8 +293,9 @@ class Graph:
             self.start(role)
 
     def kill(self, name: str, sig: int = signal.SIGKILL, timeout: float = 10.0) -> int:
-        """Send ``sig`` to the process ``name`` and wait for it; its exit
-        status (negative: the signal that ended it).
+        """Send ``sig`` to the process ``name`` and wait for it.
+
+        Return its exit status (negative: the signal that ended it).
 
         Raises
         ------
@@ -298,8 +310,11 @@ class Graph:
 
     def restart(self, role: str, sig: int = signal.SIGTERM,
                 params: Optional[Mapping[str, object]] = None) -> subprocess.Popen:
-        """Stop ``role`` (``sig``, SIGKILL after the grace period) and start it
-        again; the new process logs to the next numbered file."""
+        """Stop ``role`` and start it again.
+
+        ``role`` is sent ``sig``, then SIGKILL after the grace period; the new process logs to
+        the next numbered file.
+        """
         p = self.procs[role]
         self._stopped.add(p.pid)
         stop_processes([p], self.grace, sig)
@@ -308,16 +323,16 @@ class Graph:
     # -- looking -----------------------------------------------------------------
 
     def log_path(self, name: str, n: Optional[int] = None) -> Path:
-        """The log of the ``n``-th start of ``name`` (default: the latest)."""
+        """Return the log of the ``n``-th start of ``name`` (default: the latest)."""
         n = n or self.starts.get(name, 1)
         return self.log_dir / (f'{name}.log' if n == 1 else f'{name}-{n}.log')
 
     def log(self, name: str, n: Optional[int] = None) -> str:
-        """The text of :meth:`log_path` (what the process printed so far)."""
+        """Return the text of :meth:`log_path` (what the process printed so far)."""
         return self.log_path(name, n).read_text(encoding='utf-8', errors='replace')
 
     def tail(self, name: str, lines: int = 20) -> str:
-        """The last ``lines`` lines of the latest log of ``name``."""
+        """Return the last ``lines`` lines of the latest log of ``name``."""
         try:
             return '\n'.join(self.log(name).splitlines()[-lines:])
         except FileNotFoundError:
@@ -328,9 +343,11 @@ class Graph:
         return [name for name, p in self.procs.items() if p.poll() is None]
 
     def dead(self) -> List[str]:
-        """Names whose latest process exited without the graph stopping it
-        (early deaths; a monitor that finished its run is listed too), in
-        start order.  Their exit status is ``procs[name].returncode``."""
+        """List the names whose latest process exited without the graph stopping it.
+
+        These are early deaths (a monitor that finished its run is listed too), in start
+        order.  Their exit status is ``procs[name].returncode``.
+        """
         return [name for name, p in self.procs.items()
                 if p.poll() is not None and p.pid not in self._stopped]
 
@@ -345,19 +362,21 @@ class Graph:
         return self.procs[name].wait(timeout=timeout)
 
     def summary(self) -> Optional[dict]:
-        """The monitor's ``summary.json`` in :attr:`out`, or None if not written."""
+        """Return the monitor's ``summary.json`` in :attr:`out`, or None if not written."""
         try:
             return json.loads((self.out / 'summary.json').read_text(encoding='utf-8'))
         except FileNotFoundError:
             return None
 
     def returncodes(self) -> Dict[str, Optional[int]]:
-        """The exit status of the latest process of each name (None: still running)."""
+        """Return the exit status of the latest process of each name (None: still running)."""
         return {name: p.poll() for name, p in self.procs.items()}
 
     def rss_kib(self) -> Dict[str, Dict[str, int]]:
-        """Resident memory of each running process, from /proc: ``{name:
-        {'rss': KiB now, 'hwm': KiB peak}}``."""
+        """Return the resident memory of each running process, from /proc.
+
+        The result is ``{name: {'rss': KiB now, 'hwm': KiB peak}}``.
+        """
         out = {}
         for name, p in self.procs.items():
             if p.poll() is None:
@@ -368,8 +387,10 @@ class Graph:
 
     def wait_for_discovery(self, timeout: float = 30.0,
                            roles: Optional[Iterable[str]] = None) -> List[str]:
-        """Wait until every running node of the graph (or ``roles``) is
-        visible on the graph's domain; the names seen, sorted.
+        """Wait until the graph's running nodes are discovered; return their names.
+
+        Every running node of the graph (or ``roles``) must be visible on the graph's domain;
+        the names seen are returned sorted.
 
         An observer node in an rclpy Context of its own, on
         :attr:`domain_id`, looks at the ROS graph (with this process's
@@ -416,10 +437,11 @@ class Graph:
 
     def stop(self, grace: Optional[float] = None,
              names: Optional[Iterable[str]] = None) -> Dict[str, Optional[int]]:
-        """Stop every process the graph started (or only the latest of each of
-        ``names``): SIGTERM, SIGKILL after ``grace`` wall seconds (default
-        :attr:`grace`), and reap them; the exit status of each name's latest
-        process (None: still running)."""
+        """Stop every process the graph started (or only the latest of each of ``names``).
+
+        Send SIGTERM, SIGKILL after ``grace`` wall seconds (default :attr:`grace`), and reap
+        them.  Return the exit status of each name's latest process (None: still running).
+        """
         procs = self._all if names is None else [self.procs[n] for n in names
                                                  if n in self.procs]
         self._stopped.update(p.pid for p in procs)

@@ -78,7 +78,7 @@ EXTRA_ROLES: Tuple[RunRole, ...] = (
 
 
 def default_extras() -> List[str]:
-    """The :data:`EXTRA_ROLES` a run starts when not told otherwise."""
+    """Return the :data:`EXTRA_ROLES` a run starts when not told otherwise."""
     return [r.name for r in EXTRA_ROLES if r.default]
 
 
@@ -133,7 +133,7 @@ RUN_FILES = ('summary.json', 'pids', 'scenario.yaml', 'formation.png', 'ros_log'
 
 
 def available_rmw(env: Optional[Mapping[str, str]] = None) -> Optional[List[str]]:
-    """The RMW implementations this environment has, sorted; None if it cannot tell.
+    """Return the RMW implementations this environment has, sorted; None if it cannot tell.
 
     An implementation is one listed in an ament index (``share/ament_index/
     resource_index/rmw_typesupport`` under a prefix of ``AMENT_PREFIX_PATH``) whose
@@ -230,8 +230,10 @@ def run_folder_problem(folder) -> Optional[str]:
 
 
 def make_run_folder(run_dir: Path, given: bool) -> Path:
-    """Create the run folder (a fresh one for the default) and claim it with the
-    scenario copy's name; OSError if it cannot."""
+    """Create the run folder (a fresh one for the default) and return it.
+
+    The folder is claimed with the scenario copy's name; OSError if it cannot be made.
+    """
     if given:
         run_dir.mkdir(parents=True, exist_ok=True)
         return run_dir
@@ -349,9 +351,12 @@ def run(scenario: str = 'fig4_triangle', timeout: float = 900.0, out=None,
 
 
 class _Interrupts(list):
-    """SIGINT and SIGTERM noted (the signal numbers, in order) instead of raised, while in
+    """The SIGINT and SIGTERM a ``with`` block gets, noted instead of raised.
+
+    SIGINT and SIGTERM are noted (the signal numbers, in order) instead of raised, while in
     a ``with`` block.  Ctrl-C reaches the whole process group: the nodes stop by
-    themselves, and the run notes it, stops what is left and says so."""
+    themselves, and the run notes it, stops what is left and says so.
+    """
 
     def __enter__(self) -> '_Interrupts':
         self._handlers = {s: signal.signal(s, lambda signum, _frame: self.append(signum))
@@ -364,8 +369,11 @@ class _Interrupts(list):
 
 
 def claim_run_folder(name: str, yaml: Path, out) -> Optional[Path]:
-    """Make the run's folder (``out``, else a fresh ``runs/<name>-<time>-<pid>``) and copy
-    the scenario into it; None (and the reason on stderr) when it cannot."""
+    """Make the run's folder and copy the scenario into it; return the folder.
+
+    The folder is ``out``, else a fresh ``runs/<name>-<time>-<pid>``.  Return None (and the
+    reason on stderr) when it cannot be made.
+    """
     stamp = time.strftime('%Y%m%d-%H%M%S')
     run_dir = Path(os.path.abspath(out if out else paths.runs_folder()
                                    / f'{name}-{stamp}-{os.getpid()}'))
@@ -384,8 +392,11 @@ def claim_run_folder(name: str, yaml: Path, out) -> Optional[Path]:
 
 def _run_graph(run_dir: Path, yaml: Path, roles: Sequence[RunRole],
                live_port: Optional[int]) -> Graph:
-    """The processes of a run in ``run_dir``, on this environment's ``ROS_DOMAIN_ID`` (else a
-    free one), with the viewing nodes' values from the scenario when they are started."""
+    """Return the processes of a run in ``run_dir``, a :class:`Graph`.
+
+    They run on this environment's ``ROS_DOMAIN_ID`` (else a free one), with the viewing
+    nodes' values from the scenario when they are started.
+    """
     params = view_params(yaml) if any(r.name in VIEW_ROLES for r in roles) else {}
     if live_port is not None:
         params['live'] = {'port': live_port}
@@ -396,7 +407,7 @@ def _run_graph(run_dir: Path, yaml: Path, roles: Sequence[RunRole],
 
 def _announce(name: str, yaml: Path, run_dir: Path, graph: Graph, roles: Sequence[RunRole],
               live_port: Optional[int]) -> None:
-    """The run's first lines: scenario, domain and discovery range, folder, live view."""
+    """Print the run's first lines: scenario, domain and discovery range, folder, live view."""
     say(f'[triflex] scenario {name} ({yaml})')
     say(f'[triflex] ROS_DOMAIN_ID={graph.domain_id} ROS_AUTOMATIC_DISCOVERY_RANGE='
         + graph.env.get('ROS_AUTOMATIC_DISCOVERY_RANGE', ''))
@@ -408,9 +419,12 @@ def _announce(name: str, yaml: Path, run_dir: Path, graph: Graph, roles: Sequenc
 
 
 def _start_run(graph: Graph, roles: Sequence[RunRole], interrupted: Sequence[int]) -> None:
-    """Start the ``first`` roles (the recorder) and see them on the graph, then the
+    """Start the recorder and the other ``first`` roles, then the formation and the rest.
+
+    The ``first`` roles (the recorder) are started and seen on the graph, then the
     formation and the other roles; none once interrupted.  LaunchError or TimeoutError
-    when a node dies or is not seen in time."""
+    when a node dies or is not seen in time.
+    """
     first = [r.name for r in roles if r.first]
     for role in first:
         graph.start(role)
@@ -431,8 +445,11 @@ def _start_run(graph: Graph, roles: Sequence[RunRole], interrupted: Sequence[int
 
 def _watch_run(graph: Graph, follow: _Follow, t0: float, timeout: float,
                interrupted: Sequence[int]) -> int:
-    """Stream the monitor's log until it ends (its status), another node dies (1),
-    ``timeout`` wall seconds pass from ``t0`` (monotonic; 1) or the run is interrupted (0)."""
+    """Stream the monitor's log until the run ends; return the run's status.
+
+    The log is streamed until the monitor ends (its status), another node dies (1),
+    ``timeout`` wall seconds pass from ``t0`` (monotonic; 1) or the run is interrupted (0).
+    """
     while not interrupted:
         follow.pump()
         monitor = graph.procs['monitor']
@@ -452,8 +469,10 @@ def _watch_run(graph: Graph, follow: _Follow, t0: float, timeout: float,
 
 
 def _stop_run(graph: Graph, roles: Sequence[RunRole]) -> None:
-    """Stop every node, the ``first`` roles (the recorder) last: they have all the others
-    sent."""
+    """Stop every node, the ``first`` roles (the recorder) last.
+
+    They stop last so that they have all the others sent.
+    """
     last = {r.name for r in roles if r.first}
     graph.stop(names=[n for n in graph.procs if n not in last])
     graph.stop()
@@ -461,8 +480,10 @@ def _stop_run(graph: Graph, roles: Sequence[RunRole]) -> None:
 
 def report_run(graph: Graph, run_dir: Path, status: int, own: Optional[int], wall: float,
                interrupted: bool) -> int:
-    """Print the summary, the bag's line and the picture's; the run's exit status:
-    ``status`` (the watch's), made 1 when the monitor wrote no summary and it was 0.
+    """Print the summary, the bag's line and the picture's; return the run's exit status.
+
+    The exit status is ``status`` (the watch's), made 1 when the monitor wrote no summary
+    and it was 0.
 
     ``graph`` is the run's processes once stopped: a :class:`Graph`, or what the launch
     file keeps of its processes (``out``, ``summary()``, ``returncodes()``, ``log(role)``,
@@ -504,9 +525,11 @@ RECORDED_FIRST = ('/ground_truth', '/clock') + tuple(
 
 def wait_for_recorder(graph: Graph, timeout: float, topics: Sequence[str] = RECORDED_FIRST
                       ) -> None:
-    """Wait until the recorder's log says it matched a publisher on each of ``topics``
-    (``matched <topic>: <n> publishers``); TimeoutError after ``timeout`` wall seconds,
-    LaunchError if the recorder or another node started exits first."""
+    """Wait until the recorder's log says it matched a publisher on each of ``topics``.
+
+    The log says ``matched <topic>: <n> publishers``.  TimeoutError after ``timeout`` wall
+    seconds, LaunchError if the recorder or another node started exits first.
+    """
     deadline = time.monotonic() + timeout
     want = set(topics)
     while True:
@@ -530,13 +553,16 @@ def wait_for_recorder(graph: Graph, timeout: float, topics: Sequence[str] = RECO
 
 
 def _print_bag(run_dir: Path, graph: Graph, summary: Optional[dict] = None) -> None:
-    """The bag's line of the summary: where, how many messages on how many topics, size;
-    and a warning naming each topic that lacks messages the run sent: steps missing inside
+    """Print the bag's line of the summary and warn about what the bag lacks.
+
+    The line says where the bag is, how many messages on how many topics, and its size.  A
+    warning names each topic that lacks messages the run sent: steps missing inside
     its recording (:func:`triflex_sim.io.bag.holes`), fewer messages than the node that sent
     them reported at its end (:func:`triflex_sim.io.bag.unrecorded`; so the end of a recording
-    too), fewer metrics than the monitor's samples; and a warning naming a simulator or an
+    too), fewer metrics than the monitor's samples; and a warning names a simulator or an
     agent that ended by itself or by the run's stop but whose final report is not in the bag
-    (what it sent last may be missing)."""
+    (what it sent last may be missing).
+    """
     from triflex_sim.io.bag import bag_info, final_reports, holes, is_bag, unrecorded
     path = run_dir / 'bag'
     if not is_bag(path):
@@ -580,8 +606,9 @@ def _print_bag(run_dir: Path, graph: Graph, summary: Optional[dict] = None) -> N
 
 def _monitor_failure(graph: Graph, status: Optional[int], summary: Optional[dict]
                      ) -> Optional[str]:
-    """Why the monitor ended with ``status`` (None: it did not end by itself), on one
-    line, or None if it ended normally.
+    """Return why the monitor ended with ``status``, in one line, or None if it ended normally.
+
+    ``status`` is None when the monitor did not end by itself.
 
     Its output could not be written (status 3,
     :data:`triflex_core.csvlog.OUTPUT_FAILED`): the summary's ``output_error``, else

@@ -29,8 +29,10 @@ def run_folder(path: str) -> str:
 
 def load_run(path: str, d1: Optional[float] = None,
              d2: Optional[float] = None) -> Dict[str, np.ndarray]:
-    """Return the columns of a monitor CSV as float arrays (:data:`triflex_core.metrics.
-    COLUMNS`, plus the headings of unicycles when the CSV has them).
+    """Return the columns of a monitor CSV as float arrays.
+
+    The columns are :data:`triflex_core.metrics.COLUMNS`, plus the headings of unicycles when
+    the CSV has them.
 
     ``path`` may also be a rosbag2 bag of the run (its folder or ``.mcap`` file): the same
     columns from its ground truth and metrics (:func:`triflex_sim.io.bag.bag_columns`; ``d1``,

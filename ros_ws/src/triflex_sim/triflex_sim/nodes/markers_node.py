@@ -71,8 +71,10 @@ def _marker(shape: Shape, stamp, frame: str) -> Marker:
 
 
 def to_marker_array(shapes: Iterable[Shape], stamp, frame: str = WORLD_FRAME) -> MarkerArray:
-    """Return the MarkerArray of ``shapes`` (:mod:`triflex_sim.viz.markers`) in ``frame``
-    at ``stamp``."""
+    """Return the MarkerArray of ``shapes`` in ``frame`` at ``stamp``.
+
+    ``shapes`` are those of :mod:`triflex_sim.viz.markers`.
+    """
     return MarkerArray(markers=[_marker(s, stamp, frame) for s in shapes])
 
 
