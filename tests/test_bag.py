@@ -1,4 +1,4 @@
-"""The recorder's bag, read back independently, and replayed (issue 10 items 1-3).
+"""The recorder's bag, read back independently, and replayed (docs/recording.md).
 
 One lockstep run of Fig. 4's scenario (five node processes and the recorder, real DDS) whose
 simulator stops after a fixed number of steps; once every node's counters are final, the

@@ -41,7 +41,7 @@ def test_agent_parameters_have_units_and_ranges(ros_context):
     ('agent_id', 4, 'agent_id'), ('d1', -3.0, 'd1'), ('d2', 0.0, 'd2'),
     ('theta_deg', 180.0, 'theta'), ('law', 'rigid', 'law'), ('c', math.inf, 'c'),
     ('mu1', 'big', 'mu1'),
-    # the robot's (issue 9): lookahead > 0, limits >= 0, all finite, a known kinematics
+    # the robot's (docs/robots.md): lookahead > 0, limits >= 0, all finite, a known kinematics
     ('lookahead', 0.0, 'lookahead'), ('lookahead', -0.1, 'lookahead'),
     ('lookahead', math.inf, 'lookahead'), ('lookahead', math.nan, 'lookahead'),
     ('max_speed', -1.0, 'max_speed'), ('max_speed', math.nan, 'max_speed'),

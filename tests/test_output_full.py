@@ -1,5 +1,5 @@
 """Output that cannot be written: a run folder that fills up, hits a file size limit, or
-cannot be created or written at all (issue 11, item 4).
+cannot be created or written at all (docs/faults.md).
 
 The monitor cuts its CSV back to the last whole row, says once what failed, writes its
 summary in the room it kept (triflex_core/csvlog.py), and ends with status 3; the launcher

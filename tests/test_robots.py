@@ -1,4 +1,4 @@
-"""Robots, not points (issue 9): unicycle agents and robots, axle-centre sensing, speed limits.
+"""Robots, not points: unicycle agents and robots, axle-centre sensing, speed limits.
 
 Five real nodes in one process over DDS, lockstep, as in tests/test_reference.py.  The
 references are triflex_core.reference.simulate_robots (the same unicycle model and Euler

@@ -1,11 +1,11 @@
 """Every input of ``scripts/run.sh`` checked before anything starts, and one run per folder.
 
-As a user runs it (``scripts/run.sh``, real processes): each mistake of issue 11 (a misspelt
-parameter, a file that is not YAML, ``ROS_DOMAIN_ID=abc`` and ``999``, a ``--out`` folder that
-holds a run) and the other refused inputs give one line each on stderr, exit status 2, and
-nothing started: no run folder, no ``pids``, no process left, in a few seconds.  A folder
-that held a run is left as it was.  Then the checks themselves (pure), and the monitor's
-summary naming every CSV of its run (in-process nodes).
+As a user runs it (``scripts/run.sh``, real processes): each mistake of docs/inputs.md (a
+misspelt parameter, a file that is not YAML, ``ROS_DOMAIN_ID=abc`` and ``999``, a ``--out``
+folder that holds a run) and the other refused inputs give one line each on stderr, exit
+status 2, and nothing started: no run folder, no ``pids``, no process left, in a few
+seconds.  A folder that held a run is left as it was.  Then the checks themselves (pure),
+and the monitor's summary naming every CSV of its run (in-process nodes).
 """
 
 import json
@@ -153,8 +153,8 @@ def test_every_problem_at_once(tmp_path):
 
 @pytest.mark.timeout(240)
 def test_a_folder_holding_a_run_is_refused_and_left_as_it_was(tmp_path):
-    """The issue's third mistake: a second run into the same --out folder used to add
-    metrics-1.csv and overwrite the summary, the picture, the scenario and the logs."""
+    """A second run into the same --out folder used to add metrics-1.csv and overwrite the
+    summary, the picture, the scenario and the logs: now it is refused."""
     out = tmp_path / 'run'
     env = dict(os.environ)
     env.pop('ROS_DOMAIN_ID', None)

@@ -8,7 +8,7 @@ the local x axis.  A velocity command ``u_i`` given in the local frame moves
 the agent at ``R_i^T u_i`` in the world (eq. pdyn1, ``p_i' = u_i`` in world
 terms).  Integration is explicit Euler with a fixed step.
 
-Robots (:class:`RobotModel`, issue "robots, not points"): an agent is a holonomic point (the
+Robots (:class:`RobotModel`, docs/robots.md): an agent is a holonomic point (the
 paper's) or a unicycle with a heading; a unicycle's position here is the point it controls,
 ``lookahead`` ahead of its axle centre (:mod:`triflex_core.kinematics`), its frame is its
 body frame (x forward along the heading, y left: ``R_i = R(-psi_i)``, turning with it), its
