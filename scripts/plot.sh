@@ -6,4 +6,4 @@
 set -euo pipefail
 # shellcheck source=lib/env.sh
 . "$(dirname "${BASH_SOURCE[0]}")/lib/env.sh"
-exec "$TRIFLEX_PY" -m triflex_sim.viz.plotting "$@"
+triflex_exec plot "$@"

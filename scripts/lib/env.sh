@@ -132,7 +132,7 @@ fi
 export PYTHONUNBUFFERED=1
 
 # Run one of the user's commands that triflex_bringup installs (run, node, replay, view,
-# check, certs: what `ros2 run triflex_bringup CMD` runs) with this environment's Python.
+# check, certs, plot: what `ros2 run triflex_bringup CMD` runs) with this environment's Python.
 triflex_exec() {
     local cmd="$TRIFLEX_ROOT/ros_ws/install/triflex_bringup/lib/triflex_bringup/$1"
     shift

@@ -31,6 +31,7 @@ setup(
             'view = triflex_bringup.view:main',
             'check = triflex_bringup.check:main',
             'certs = triflex_bringup.certs:main',
+            'plot = triflex_sim.viz.plotting:main',
         ],
     },
 )

@@ -84,7 +84,7 @@ def executable(role: str) -> Path:
 def command(name: str) -> Path:
     """Return the installed user command ``name`` of triflex_bringup.
 
-    The command (``run``, ``node``, ``replay``, ``view``, ``check``, ``certs``) is what
+    The command (``run``, ``node``, ``replay``, ``view``, ``check``, ``certs``, ``plot``) is what
     ``ros2 run triflex_bringup <name>`` runs.
     """
     return Path(get_package_prefix('triflex_bringup')) / 'lib' / 'triflex_bringup' / name
