@@ -294,20 +294,27 @@ def agent_command(agent_id: int, measurements: Mapping[int, Tuple[float, float]]
             f'got {sorted(measurements)}',
             'unexpected neighbour' if extra else 'missing neighbour')
     links = {j: link_from_range_bearing(*measurements[j]) for j in expected}
-    if agent_id == 1:
-        # z1 = p1 - p2 points from agent 2 to agent 1: minus the bearing to 2;
-        # u1 = -zh1 e1 = b e1.
-        (bx, by), r = links[2]
-        e1 = r - gains.d1
-        return (bx * e1, by * e1)
-    if agent_id == 3:
-        # z2 = p2 - p3 points from agent 3 to agent 2: the bearing to 2; u3 = zh2 e2.
-        (bx, by), r = links[2]
-        e2 = r - gains.d2
-        return (bx * e2, by * e2)
+    if agent_id == 2:
+        return _middle_command(links[1], links[3], gains)
+    # Agent 1: z1 = p1 - p2 points from agent 2 to agent 1, minus the bearing to 2, and
+    # u1 = -zh1 e1 = b e1.  Agent 3: z2 = p2 - p3 points from agent 3 to agent 2, the
+    # bearing to 2, and u3 = zh2 e2.
+    (bx, by), r = links[2]
+    e = r - (gains.d1 if agent_id == 1 else gains.d2)
+    return (bx * e, by * e)
+
+
+def _middle_command(link1, link3, gains):
+    """Return agent 2's command from its links to agents 1 and 3 (eqs. 3flex, 3flexmu, 3flexW3).
+
+    Raises
+    ------
+    MeasurementError
+        Kind ``non-finite``, if the command overflows.
+    """
     # At agent 2: z1 = p1 - p2 points to agent 1, z2 = p2 - p3 away from agent 3.
-    (x1, y1), r1 = links[1]
-    (b3x, b3y), r3 = links[3]
+    (x1, y1), r1 = link1
+    (b3x, b3y), r3 = link3
     x2, y2 = -b3x, -b3y
     e1, e2 = r1 - gains.d1, r3 - gains.d2
     ux, uy = x1 * e1 - x2 * e2, y1 * e1 - y2 * e2

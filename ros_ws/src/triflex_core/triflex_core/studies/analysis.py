@@ -318,13 +318,32 @@ def basin_study(gains: FormationGains, target, n: int = 1000, box: float = 50.0,
     p0 = random_initial_positions(n, box, seed)
     steps = int(round(t_end / dt))
     res = integrate_batch(p0, gains, dt, steps, target=target[:3], tol_m=tol_m, tol_deg=tol_deg)
+    ok = ~np.isnan(res.converge_time)
+    labels = _end_state_labels(res, gains, target, ok, t_end)
+    times = res.converge_time[ok]
+    return {
+        'law': gains.law, 'c': gains.c, 'mu1': gains.mu1, 'mu2': gains.mu2,
+        'theta_deg': math.degrees(gains.theta), 'n': n, 'box_m': box, 'seed': seed, 'dt': dt,
+        't_end': t_end, 'fraction': float(ok.mean()),
+        'end_states': _label_counts(labels),
+        'median_time': float(np.median(times)) if times.size else math.nan,
+        'p95_time': float(np.percentile(times, 95)) if times.size else math.nan,
+    }
+
+
+def _end_state_labels(res, gains: FormationGains, target, ok, t_end: float) -> List[str]:
+    """Name the end state of each formation of a batch run.
+
+    ``ok`` marks those that reached the target band; the others are approaching the
+    target, still changing shape, or settled elsewhere (collinear or triangle,
+    travelling or stationary, with their errors and angle).
+    """
     e1, e2, ang = batch_metrics(res.final, gains.d1, gains.d2)
     rel = np.linalg.norm(res.final_velocity - res.final_velocity.mean(axis=1, keepdims=True),
                          axis=(1, 2))
     speed = np.linalg.norm(res.final_velocity.mean(axis=1), axis=1)
-    ok = ~np.isnan(res.converge_time)
     labels = []
-    for i in range(n):
+    for i in range(len(ok)):
         a = float(wrap_deg(ang[i]))
         near = (abs(e1[i] - target[0]) < 0.1 and abs(e2[i] - target[1]) < 0.1
                 and (math.isnan(target[2]) or abs(float(wrap_deg(a - target[2]))) < 5.0))
@@ -339,18 +358,15 @@ def basin_study(gains: FormationGains, target, n: int = 1000, box: float = 50.0,
             moving = 'travelling' if speed[i] > 1e-3 else 'stationary'
             labels.append(f'{kind} {moving}: e1={e1[i]:+.2f} m e2={e2[i]:+.2f} m '
                           f'angle={round(a):+d} deg')
+    return labels
+
+
+def _label_counts(labels: Sequence[str]) -> Dict[str, int]:
+    """Count each label; the most frequent first, ties in order of first appearance."""
     counts: Dict[str, int] = {}
     for lab in labels:
         counts[lab] = counts.get(lab, 0) + 1
-    times = res.converge_time[ok]
-    return {
-        'law': gains.law, 'c': gains.c, 'mu1': gains.mu1, 'mu2': gains.mu2,
-        'theta_deg': math.degrees(gains.theta), 'n': n, 'box_m': box, 'seed': seed, 'dt': dt,
-        't_end': t_end, 'fraction': float(ok.mean()),
-        'end_states': dict(sorted(counts.items(), key=lambda kv: -kv[1])),
-        'median_time': float(np.median(times)) if times.size else math.nan,
-        'p95_time': float(np.percentile(times, 95)) if times.size else math.nan,
-    }
+    return dict(sorted(counts.items(), key=lambda kv: -kv[1]))
 
 
 def bias_drift_times(biases: Sequence[float], initial_positions, d1: float = 30.0,

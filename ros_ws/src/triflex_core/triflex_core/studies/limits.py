@@ -311,68 +311,109 @@ def integrate_limited(points0, gains: FormationGains, dt: float, steps: int, rob
     p0 = np.array(points0, dtype=float)
     if p0.ndim != 3 or p0.shape[1:] != (3, 2):
         raise LimitsError(f'points0 must have shape (N, 3, 2), got {p0.shape}')
-    n = p0.shape[0]
     psi0 = None if headings is None else np.array(headings, dtype=float)
     if robot.unicycle and psi0 is None:
         raise LimitsError('a unicycle batch needs initial headings (N, 3), rad')
-    final = p0.copy()
-    psi_final = psi0.copy() if robot.unicycle else None
-    since = np.full(n, np.nan)
-    done = np.zeros(n, bool)
-    alive = np.arange(n)
-    kernel = _LimitedKernel(p0, gains, dt, robot, psi0 if robot.unicycle else None)
-    hold_steps = None if hold is None else int(math.ceil(hold / dt - 1e-9))
+    batch = _LimitedBatch(p0, psi0, gains, dt, robot, target, tol_m, tol_deg, hold)
+    work = _advance(batch, steps, check_every)
+    return batch.result(steps, work)
+
+
+def _advance(batch: _LimitedBatch, steps: int, check_every: int) -> int:
+    """Step the live samples of ``batch`` up to ``steps`` times, checking the band.
+
+    Returns the formation-steps integrated.  The loop keeps the kernel and the live
+    indices in locals, refreshed only after a check (the only place they change).
+    """
+    tracking = batch.target is not None
+    if tracking:
+        batch.check(0)
+    kernel, alive = batch.kernel, batch.alive
     work = 0
-
-    def store(idx, sel=slice(None)):
-        final[idx] = kernel.positions()[sel]
-        if robot.unicycle:
-            psi_final[idx] = kernel.headings()[sel]
-
-    def check(k):
-        nonlocal kernel, alive
-        ok = in_band(kernel.positions(), gains, target, tol_m, tol_deg)
-        s = since[alive]
-        s[ok & np.isnan(s)] = k * dt
-        s[~ok] = np.nan
-        since[alive] = s
-        if hold_steps is None:
-            return
-        held = ok & (k * dt - s >= hold_steps * dt - 1e-9)
-        if held.any():
-            store(alive[held], held)
-            done[alive[held]] = True
-            keep = ~held
-            if keep.sum() == 0:
-                alive = alive[keep]
-                return
-            pts = kernel.positions()[keep]
-            psi = kernel.headings()[keep] if robot.unicycle else None
-            if robot.unicycle:
-                # restart from the axle centres exactly (q - l h would round differently)
-                axle = kernel.axle[:, keep]
-            kernel = _LimitedKernel(pts, gains, dt, robot, psi)
-            if robot.unicycle:
-                kernel.axle[...] = axle
-            alive = alive[keep]
-
-    if target is not None:
-        check(0)
     for k in range(1, steps + 1):
         if alive.size == 0:
             break
         kernel.step()
         work += alive.size
-        if target is not None and (k % check_every == 0 or k == steps):
-            check(k)
-    if alive.size:
-        store(alive)
-    since[~done & np.isnan(since)] = np.nan
-    vel = np.full_like(final, np.nan)
-    if not robot.unicycle:
-        vk = _LimitedKernel(final, gains, dt, robot)
-        vel = vk.velocities()
-    return LimitedResult(final, vel, psi_final, since, steps * dt, work)
+        if tracking and (k % check_every == 0 or k == steps):
+            batch.check(k)
+            kernel, alive = batch.kernel, batch.alive
+    return work
+
+
+class _LimitedBatch:
+    """The samples of :func:`integrate_limited`: the live ones' kernel and the retired's ends.
+
+    ``alive`` are the indices (into the N samples) the kernel still advances; ``final``
+    and ``psi_final`` hold each sample's end (points and unicycle headings), ``since``
+    the start of its current stretch in band (s, NaN out of band) and ``done`` whether
+    it was retired.
+    """
+
+    def __init__(self, p0: np.ndarray, psi0: Optional[np.ndarray], gains: FormationGains,
+                 dt: float, robot: Robot, target, tol_m: float, tol_deg: float,
+                 hold: Optional[float]):
+        n = p0.shape[0]
+        self.gains, self.dt, self.robot = gains, dt, robot
+        self.target, self.tol_m, self.tol_deg = target, tol_m, tol_deg
+        self.final = p0.copy()
+        self.psi_final = psi0.copy() if robot.unicycle else None
+        self.since = np.full(n, np.nan)
+        self.done = np.zeros(n, bool)
+        self.alive = np.arange(n)
+        self.kernel = _LimitedKernel(p0, gains, dt, robot, psi0 if robot.unicycle else None)
+        self.hold_steps = None if hold is None else int(math.ceil(hold / dt - 1e-9))
+
+    def store(self, idx, sel=slice(None)) -> None:
+        """Keep the kernel's samples ``sel`` as the ends of samples ``idx``."""
+        self.final[idx] = self.kernel.positions()[sel]
+        if self.robot.unicycle:
+            self.psi_final[idx] = self.kernel.headings()[sel]
+
+    def check(self, k: int) -> None:
+        """Update the stretches in band at step ``k``; retire the samples that held it."""
+        dt, alive = self.dt, self.alive
+        ok = in_band(self.kernel.positions(), self.gains, self.target, self.tol_m,
+                     self.tol_deg)
+        s = self.since[alive]
+        s[ok & np.isnan(s)] = k * dt
+        s[~ok] = np.nan
+        self.since[alive] = s
+        if self.hold_steps is None:
+            return
+        held = ok & (k * dt - s >= self.hold_steps * dt - 1e-9)
+        if held.any():
+            self.retire(held)
+
+    def retire(self, held: np.ndarray) -> None:
+        """Store and stop the live samples ``held``; the others go on in a new kernel."""
+        alive, robot = self.alive, self.robot
+        self.store(alive[held], held)
+        self.done[alive[held]] = True
+        keep = ~held
+        if keep.sum() == 0:
+            self.alive = alive[keep]
+            return
+        pts = self.kernel.positions()[keep]
+        psi = self.kernel.headings()[keep] if robot.unicycle else None
+        if robot.unicycle:
+            # restart from the axle centres exactly (q - l h would round differently)
+            axle = self.kernel.axle[:, keep]
+        self.kernel = _LimitedKernel(pts, self.gains, self.dt, robot, psi)
+        if robot.unicycle:
+            self.kernel.axle[...] = axle
+        self.alive = alive[keep]
+
+    def result(self, steps: int, work: int) -> LimitedResult:
+        """Store the live samples and return the :class:`LimitedResult` of the batch."""
+        if self.alive.size:
+            self.store(self.alive)
+        self.since[~self.done & np.isnan(self.since)] = np.nan
+        vel = np.full_like(self.final, np.nan)
+        if not self.robot.unicycle:
+            vk = _LimitedKernel(self.final, self.gains, self.dt, self.robot)
+            vel = vk.velocities()
+        return LimitedResult(self.final, vel, self.psi_final, self.since, steps * self.dt, work)
 
 
 def trajectory(points0, gains: FormationGains, dt: float, steps: int, robot: Robot,
@@ -620,41 +661,56 @@ def travelling_study(start, n: int = 1000, seed: int = 0, box: float = 50.0,
     for vmax in speeds:
         robot = Robot(max_speed=vmax)
         pred = saturated_travelling_set(c, vmax)
-        t, pts = trajectory(np.asarray(start, float)[None], gains, dt, steps, robot,
-                            record_every=record_every)
-        pts = pts[:, 0]
-        e1, e2, ang = batch_metrics(pts, d1, d2)
-        vel = np.diff(pts, axis=0) / np.diff(t)[:, None, None]
-        speed = np.linalg.norm(vel.mean(axis=1), axis=1)
-        dev = np.abs(180.0 - np.abs(wrap_deg(ang)))
-        # the slow mode alone: from 0.1 deg down to 1e-6 deg (above rounding)
-        good = (dev < 0.1) & (dev > 1e-6) & (t >= t[np.argmax(dev < 0.1)])
-        rate = float(-np.polyfit(t[good], np.log(dev[good]), 1)[0]) if good.sum() > 2 else math.nan
-        pr = travelling_angle_rate(d1, d2, c, vmax, e1[-1], e2[-1])
-        row = {'max_speed': vmax, 'predicted': pred, 't': t, 'points': pts,
-               'e1': e1, 'e2': e2, 'angle_deg': ang, 'speed': speed,
-               'final': (float(e1[-1]), float(e2[-1]), float(ang[-1]), float(speed[-1])),
-               'angle_rate': rate, 'predicted_rate': pr}
+        row = {'max_speed': vmax, 'predicted': pred}
+        row.update(_travelling_run(start, gains, c, dt, steps, robot, record_every))
         if n:
-            res = integrate_limited(p0, gains, dt, steps, robot)
-            f1, f2, fa = batch_metrics(res.final, d1, d2)
-            sp = np.linalg.norm(res.final_velocity, axis=2)
-            trav = ((np.abs(180.0 - np.abs(wrap_deg(fa))) < 0.5)
-                    & (np.abs(sp - pred['speed']) < 1e-3).all(axis=1))
-            inside = trav & _inside(pred, c, f1, f2)
-            row.update({'n': n, 'fraction_travelling': float(trav.mean()),
-                        'fraction_in_set': float(inside.mean()),
-                        'e_min': float(min(f1[trav].min(), f2[trav].min())) if trav.any()
-                        else math.nan,
-                        'e_max': float(max(f1[trav].max(), f2[trav].max())) if trav.any()
-                        else math.nan,
-                        'fraction_corner': float((trav & (np.abs(f1 - pred['vertices'][0][0])
-                                                          < 1e-3)
-                                                  & (np.abs(f2 - pred['vertices'][0][1])
-                                                     < 1e-3)).mean()),
-                        'final_errors': np.stack([f1, f2], axis=1)[trav]})
+            row['n'] = n
+            row.update(_travelling_starts(p0, gains, c, dt, steps, robot, pred))
         out.append(row)
     return out
+
+
+def _travelling_run(start, gains: FormationGains, c: float, dt: float, steps: int,
+                    robot: Robot, record_every: int) -> Dict:
+    """Run Fig. 3's law from ``start``: the run's part of a :func:`travelling_study` row."""
+    d1, d2, vmax = gains.d1, gains.d2, robot.max_speed
+    t, pts = trajectory(np.asarray(start, float)[None], gains, dt, steps, robot,
+                        record_every=record_every)
+    pts = pts[:, 0]
+    e1, e2, ang = batch_metrics(pts, d1, d2)
+    vel = np.diff(pts, axis=0) / np.diff(t)[:, None, None]
+    speed = np.linalg.norm(vel.mean(axis=1), axis=1)
+    pr = travelling_angle_rate(d1, d2, c, vmax, e1[-1], e2[-1])
+    return {'t': t, 'points': pts, 'e1': e1, 'e2': e2, 'angle_deg': ang, 'speed': speed,
+            'final': (float(e1[-1]), float(e2[-1]), float(ang[-1]), float(speed[-1])),
+            'angle_rate': _fitted_angle_rate(t, ang), 'predicted_rate': pr}
+
+
+def _fitted_angle_rate(t: np.ndarray, ang: np.ndarray) -> float:
+    """Fit the rate, 1/s, at which the angle ``ang`` (deg) approaches 180 deg (NaN: too few)."""
+    dev = np.abs(180.0 - np.abs(wrap_deg(ang)))
+    # the slow mode alone: from 0.1 deg down to 1e-6 deg (above rounding)
+    good = (dev < 0.1) & (dev > 1e-6) & (t >= t[np.argmax(dev < 0.1)])
+    return float(-np.polyfit(t[good], np.log(dev[good]), 1)[0]) if good.sum() > 2 else math.nan
+
+
+def _travelling_starts(p0: np.ndarray, gains: FormationGains, c: float, dt: float, steps: int,
+                       robot: Robot, pred: Dict) -> Dict:
+    """End states of the random starts ``p0`` against the predicted set ``pred``."""
+    res = integrate_limited(p0, gains, dt, steps, robot)
+    f1, f2, fa = batch_metrics(res.final, gains.d1, gains.d2)
+    sp = np.linalg.norm(res.final_velocity, axis=2)
+    trav = ((np.abs(180.0 - np.abs(wrap_deg(fa))) < 0.5)
+            & (np.abs(sp - pred['speed']) < 1e-3).all(axis=1))
+    inside = trav & _inside(pred, c, f1, f2)
+    corner = (trav & (np.abs(f1 - pred['vertices'][0][0]) < 1e-3)
+              & (np.abs(f2 - pred['vertices'][0][1]) < 1e-3))
+    return {'fraction_travelling': float(trav.mean()),
+            'fraction_in_set': float(inside.mean()),
+            'e_min': float(min(f1[trav].min(), f2[trav].min())) if trav.any() else math.nan,
+            'e_max': float(max(f1[trav].max(), f2[trav].max())) if trav.any() else math.nan,
+            'fraction_corner': float(corner.mean()),
+            'final_errors': np.stack([f1, f2], axis=1)[trav]}
 
 
 def _inside(pred, c, e1, e2, margin: float = 1e-3):
