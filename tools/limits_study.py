@@ -53,7 +53,27 @@ def plot(rows, travel, png_path: str) -> str:
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
     fig, axes = plt.subplots(2, 2, figsize=(12, 9), layout='constrained')
-    ax = axes[0, 0]
+    _plot_times(axes[0, 0], rows)
+    _plot_travelling_speed(axes[0, 1], travel)
+    _plot_travelling_errors(axes[1, 0], travel)
+    _plot_travelling_angle(axes[1, 1], travel)
+    os.makedirs(os.path.dirname(os.path.abspath(png_path)), exist_ok=True)
+    fig.savefig(png_path, dpi=100)
+    plt.close(fig)
+    return png_path
+
+
+#: Colours of the Fig. 3 runs, one per ``max_speed``.
+_TRAVEL_COLOURS = ('k', 'tab:orange', 'tab:purple')
+
+
+def _speed_label(r) -> str:
+    """Name a Fig. 3 run by its limit: ``no limit`` or ``max_speed 0.5 m/s``."""
+    return 'no limit' if not r['max_speed'] else f"max_speed {r['max_speed']:g} m/s"
+
+
+def _plot_times(ax, rows) -> None:
+    """Fig. 4's law: the fraction of starts in the band against time, one line a setting."""
     for r in rows:
         t = np.sort(r['times'])
         frac = np.arange(1, t.size + 1) / r['n']
@@ -66,11 +86,12 @@ def plot(rows, travel, png_path: str) -> str:
                  fontsize=10)
     ax.grid(True, which='both', alpha=0.3)
     ax.legend(fontsize=7, loc='upper left')
-    colours = ('k', 'tab:orange', 'tab:purple')
-    ax = axes[0, 1]
-    for r, col in zip(travel, colours):
-        lab = 'no limit' if not r['max_speed'] else f"max_speed {r['max_speed']:g} m/s"
-        ax.plot(r['t'][1:], r['speed'], color=col, label=lab)
+
+
+def _plot_travelling_speed(ax, travel) -> None:
+    """Fig. 3's law: the formation's speed against time, and the predicted speed."""
+    for r, col in zip(travel, _TRAVEL_COLOURS):
+        ax.plot(r['t'][1:], r['speed'], color=col, label=_speed_label(r))
         ax.axhline(r['predicted']['speed'], color=col, ls=':', lw=1)
     ax.set_xlabel('t [s]')
     ax.set_ylabel('formation speed [m/s]')
@@ -79,10 +100,13 @@ def plot(rows, travel, png_path: str) -> str:
                  'dotted: predicted travelling speed min(2|c|/3, max_speed)', fontsize=10)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
-    ax = axes[1, 0]
-    for r, col in zip(travel, colours):
+
+
+def _plot_travelling_errors(ax, travel) -> None:
+    """Fig. 3's law in the (e1, e2) plane: predicted sets, random starts' ends, the run."""
+    for r, col in zip(travel, _TRAVEL_COLOURS):
         v = np.array(r['predicted']['vertices'] + r['predicted']['vertices'][:1])
-        lab = 'no limit' if not r['max_speed'] else f"max_speed {r['max_speed']:g} m/s"
+        lab = _speed_label(r)
         if r['predicted']['saturated']:
             ax.fill(v[:, 0], v[:, 1], color=col, alpha=0.12)
             ax.plot(v[:, 0], v[:, 1], color=col, lw=1)
@@ -101,12 +125,14 @@ def plot(rows, travel, png_path: str) -> str:
     ax.grid(True, alpha=0.3)
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize=7, loc='upper right')
-    ax = axes[1, 1]
-    for r, col in zip(travel, colours):
+
+
+def _plot_travelling_angle(ax, travel) -> None:
+    """Fig. 3's law: how far the inter-angle is from 180 deg, with fitted and predicted rates."""
+    for r, col in zip(travel, _TRAVEL_COLOURS):
         dev = np.abs(180.0 - np.abs(wrap_deg(r['angle_deg'])))
-        lab = 'no limit' if not r['max_speed'] else f"max_speed {r['max_speed']:g} m/s"
         ax.semilogy(r['t'], np.maximum(dev, 1e-12), color=col,
-                    label=f"{lab}: fitted {r['angle_rate']:.4f} 1/s, "
+                    label=f"{_speed_label(r)}: fitted {r['angle_rate']:.4f} 1/s, "
                           f"predicted {r['predicted_rate']:.4f} 1/s")
     ax.set_ylim(1e-8, 200)
     ax.set_xlabel('t [s]')
@@ -114,10 +140,6 @@ def plot(rows, travel, png_path: str) -> str:
     ax.set_title('angle of the travelling formation: decay rate', fontsize=10)
     ax.grid(True, which='both', alpha=0.3)
     ax.legend(fontsize=7)
-    os.makedirs(os.path.dirname(os.path.abspath(png_path)), exist_ok=True)
-    fig.savefig(png_path, dpi=100)
-    plt.close(fig)
-    return png_path
 
 
 def _fmt_t(x):
@@ -126,11 +148,21 @@ def _fmt_t(x):
 
 def markdown(rows, travel, walls, robots_page: bool = True) -> str:
     """docs/limits.md; ``robots_page``: link the robots' page (robots.md beside it)."""
-    r0 = rows[0]
+    v_star = lim.stable_travelling_speed(D1, D2, K_FIG4)
+    md = _md_models(rows[0], robots_page)
+    md += _md_fig4_limits(rows, walls, v_star)
+    md += _md_fig3_derivation()
+    md += _md_fig3_runs(travel, walls)
+    md += _md_fig4_travelling(v_star)
+    md += _md_reproducing(walls)
+    return '\n'.join(md)
+
+
+def _md_models(r0, robots_page: bool) -> list:
+    """The title, where the page comes from, and the models, starts and target."""
     robots_link = ('  The robots, their parameters and how a unicycle runs the laws are in '
                    '[robots.md](robots.md).' if robots_page else '')
-    v_star = lim.stable_travelling_speed(D1, D2, K_FIG4)
-    md = [
+    return [
         '# What speed limits and unicycles do to the formation', '',
         f'Generated by `scripts/reproduce.sh` (`python -m tools.limits_study`) on '
         f'{time.strftime("%Y-%m-%d")}, with the batch kernel of '
@@ -159,7 +191,12 @@ def markdown(rows, travel, walls, robots_page: bool = True) -> str:
         '* **Reaches the target**: the controlled points in the monitor\'s band, '
         '`|e1|, |e2| <= 1 cm` (eq. ek) and the inter-angle within 0.1 deg of 60 deg, '
         f'held for {r0["hold_s"]:g} s (or to the horizon); the time is the start of that '
-        'stretch.  Without a limit this gives the basin study\'s figures.', '',
+        'stretch.  Without a limit this gives the basin study\'s figures.', '']
+
+
+def _md_fig4_limits(rows, walls, v_star: float) -> list:
+    """Fig. 4's law under each limit: the table of times and end states, and what it shows."""
+    md = [
         '## Fig. 4 (triangle law, c = 1 m/s, theta = 60 deg) with limits', '',
         f'Wall time {walls["fig4"]:.0f} s on a shared 2-core machine (samples that held '
         'the band stop being integrated).', '',
@@ -193,7 +230,13 @@ def markdown(rows, travel, walls, robots_page: bool = True) -> str:
         '(`|u_y| = pi l / dt` = 15.7 m/s: the robot flips back and forth, its point '
         'jumping by `2 l` and back) or by a whole turn (31.4 m/s: it does not move at all).  '
         'These are fixed points of the discrete map, not of the robot: a turn-rate limit '
-        'removes them (the last row, 20 rad/s, i.e. 0.2 rad per step).', '',
+        'removes them (the last row, 20 rad/s, i.e. 0.2 rad per step).', '']
+    return md
+
+
+def _md_fig3_derivation() -> list:
+    """Fig. 3's travelling mode under a speed limit, from the equations."""
+    return [
         "## Fig. 3 (biased law, mu2 = -mu1 = 1 m/s) with a speed limit", '',
         "Without a limit the formation travels at `2|c|/3` = 0.667 m/s with "
         "`e1 = e2 = -2c/3` = 2/3 m (set `U_u`; [paper.md](paper.md), erratum 1).  "
@@ -226,7 +269,12 @@ def markdown(rows, travel, walls, robots_page: bool = True) -> str:
         'eigenvalue `(|c|/3)(1/L1 + 1/L2)` of [paper.md](paper.md) (0.042 1/s); saturated '
         'at `e1 = e2` it is `3 vmax / (2|c|)` times that: the angle settles as much slower '
         'as the formation travels.  Near the far corners, where one `e_k > |c|`, '
-        '`lambda` can turn negative: those points are not stable.', '',
+        '`lambda` can turn negative: those points are not stable.', '']
+
+
+def _md_fig3_runs(travel, walls) -> list:
+    """Fig. 3's runs against the closed forms: the table and how to read it."""
+    md = [
         f'Checked on the run from the scenarios\' start (p1 = (-20, 10), p2 = (0, 0), '
         f'p3 = (5, 12) m, {travel[0]["t"][-1]:g} s) and on '
         f'{travel[0].get("n", 0)} random starts (the first of the basin study\'s; the '
@@ -236,24 +284,34 @@ def markdown(rows, travel, walls, robots_page: bool = True) -> str:
         'predicted (1/s) | random starts travelling | their e1, e2 in the set | '
         'at the corner | their e1, e2 range (m) |',
         '|---|---|---|---|---|---|---|---|---|---|']
-    for r in travel:
-        p = r['predicted']
-        vs = ', '.join(f'({a:.3g}, {b:.3g})' for a, b in p['vertices'])
-        setdesc = (f'the point {vs}' if not p['saturated'] else f'triangle {vs}')
-        f1, f2, _, sp = r['final']
-        vm = 'none' if not r['max_speed'] else f"{r['max_speed']:g}"
-        md.append(f"| {vm} | "
-                  f"{p['speed']:.3f} | {setdesc} | {f1:.4f}, {f2:.4f} | {sp:.4f} | "
-                  f"{r['angle_rate']:.4f} / {r['predicted_rate']:.4f} | "
-                  f"{r.get('fraction_travelling', math.nan) * 100:.1f} % | "
-                  f"{r.get('fraction_in_set', math.nan) * 100:.1f} % | "
-                  f"{r.get('fraction_corner', math.nan) * 100:.1f} % | "
-                  f"{r.get('e_min', math.nan):.3f} to {r.get('e_max', math.nan):.3f} |")
+    md += [_md_fig3_row(r) for r in travel]
     md += [
         '', 'Travelling: collinear within 0.5 deg and every agent at the predicted speed '
         'within 1 mm/s at the horizon; in the set: within 1 mm of it.  The fitted rate is '
         'taken while the angle is 0.1 to 1e-6 deg from 180.  The corner is '
-        '`(vmax, vmax)` (for no limit, `U_u` itself).', '',
+        '`(vmax, vmax)` (for no limit, `U_u` itself).', '']
+    return md
+
+
+def _md_fig3_row(r) -> str:
+    """One row of the Fig. 3 table: a ``max_speed``'s prediction, run and random starts."""
+    p = r['predicted']
+    vs = ', '.join(f'({a:.3g}, {b:.3g})' for a, b in p['vertices'])
+    setdesc = (f'the point {vs}' if not p['saturated'] else f'triangle {vs}')
+    f1, f2, _, sp = r['final']
+    vm = 'none' if not r['max_speed'] else f"{r['max_speed']:g}"
+    return (f"| {vm} | "
+            f"{p['speed']:.3f} | {setdesc} | {f1:.4f}, {f2:.4f} | {sp:.4f} | "
+            f"{r['angle_rate']:.4f} / {r['predicted_rate']:.4f} | "
+            f"{r.get('fraction_travelling', math.nan) * 100:.1f} % | "
+            f"{r.get('fraction_in_set', math.nan) * 100:.1f} % | "
+            f"{r.get('fraction_corner', math.nan) * 100:.1f} % | "
+            f"{r.get('e_min', math.nan):.3f} to {r.get('e_max', math.nan):.3f} |")
+
+
+def _md_fig4_travelling(v_star: float) -> list:
+    """Fig. 4's law: the collinear travelling state a speed limit makes stable."""
+    return [
         "## Fig. 4's law gets a stable travelling state under a limit", '',
         'The triangle law has the same collinear shape with agents 1 and 3 on one side: '
         'with `zh2 = -W(phi) zh1`, its rotation term is '
@@ -268,7 +326,12 @@ def markdown(rows, travel, walls, robots_page: bool = True) -> str:
         'd1 = 30 m, d2 = 10 m).  The starts of the table that do not reach the triangle at '
         '0.2 and 0.1 m/s end there: collinear, `e2 = -vmax`, `e1` close to '
         '`-(2k - 2 vmax)`, travelling at `vmax`.  At 0.5 and 1 m/s there is no such state.',
-        '', '![limits](figures/limits.png)', '',
+        '', '![limits](figures/limits.png)', '']
+
+
+def _md_reproducing(walls) -> list:
+    """How to make the page again, and what it costs."""
+    return [
         '## Reproducing', '',
         '```bash',
         'scripts/reproduce.sh                     # everything, this page included',
@@ -280,7 +343,6 @@ def markdown(rows, travel, walls, robots_page: bool = True) -> str:
         '`triflex_core.studies.limits.saturated_travelling_set`, `travelling_angle_rate` and '
         '`stable_travelling_speed`; `tests/test_limits_batch.py` checks them on the law '
         'and on runs, and runs both studies on a few starts.', '']
-    return '\n'.join(md)
 
 
 def write(out: str, n: int = 1000, travel_n: int = 200, t_end: float = 3000.0,
