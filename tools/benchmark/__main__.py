@@ -67,86 +67,126 @@ def run_all(args) -> Dict:
         return want is None or section in want
 
     _pingpong(res, args.round_trips)
+    _lockstep(res, args, on('lockstep'), on('processes'))
+    if on('recorder'):
+        _recorder(res, args)
+    if on('runs'):
+        _runs(res, args)
+    if on('discovery'):
+        _discovery(res, args)
+    _free(res, args, on('free'))
+    _numpy(res, args, on('numpy'))
+    _scale(res, args, on('scale'))
+    if args.before:
+        _before_after(res, args)
+    if on('hosts'):
+        res['hosts'] = cross_host(args.steps, args.round_trips, args.repeats, log)
+    if args.memory_steps and on('memory'):
+        _memory(res, args)
+    return res
 
-    # Each measurement below runs ``repeats`` times, each time right after a
-    # fresh round trip of the same kind (EventsExecutor, the fastest above);
-    # the round with the median ratio is reported, with the spread.
-    def rounds(label, measure, base_fn):
-        got = []
-        for _ in range(args.repeats):
-            base = base_fn('events', args.round_trips)['latency_us']['mean']
-            r = measure()
-            got.append((r['us_per_step'] / base, base, r))
-        got.sort(key=lambda g: g[0])
-        ratio, base, r = got[len(got) // 2]
-        r.update(round_trips_per_step=ratio, baseline_us=base,
-                 ratios=[g[0] for g in got], us_all=[g[2]['us_per_step'] for g in got])
-        log(f'[bench] {label}: {r["us_per_step"]:7.1f} us = {ratio:.2f} x a {base:.1f} us round '
-            f'trip (median of {len(got)}; ratios {min(r["ratios"]):.2f} to '
-            f'{max(r["ratios"]):.2f})')
-        return r
 
+def _rounds(args, label: str, measure, base_fn) -> Dict:
+    """``measure()`` ``args.repeats`` times, each right after a fresh round trip of its kind.
+
+    The round trip is ``base_fn`` with the EventsExecutor (the fastest of the ping-pong);
+    the round with the median ratio is returned, with the spread.
+    """
+    got = []
+    for _ in range(args.repeats):
+        base = base_fn('events', args.round_trips)['latency_us']['mean']
+        r = measure()
+        got.append((r['us_per_step'] / base, base, r))
+    got.sort(key=lambda g: g[0])
+    ratio, base, r = got[len(got) // 2]
+    r.update(round_trips_per_step=ratio, baseline_us=base,
+             ratios=[g[0] for g in got], us_all=[g[2]['us_per_step'] for g in got])
+    log(f'[bench] {label}: {r["us_per_step"]:7.1f} us = {ratio:.2f} x a {base:.1f} us round '
+        f'trip (median of {len(got)}; ratios {min(r["ratios"]):.2f} to '
+        f'{max(r["ratios"]):.2f})')
+    return r
+
+
+def _alternate(args, measure_off, measure_on, key: str):
+    """Measure ``args.repeats`` pairs, without then with; return the pairs and the median pair.
+
+    The median is by the ratio of ``key`` (with over without), and comes as ``without``,
+    ``with``, ``ratio`` and ``ratios`` (all the ratios, sorted).
+    """
+    pairs = []
+    for _ in range(args.repeats):
+        off, with_ = measure_off(), measure_on()
+        pairs.append({'without': off, 'with': with_, 'ratio': with_[key] / off[key]})
+    mid = sorted(pairs, key=lambda p: p['ratio'])[len(pairs) // 2]
+    return pairs, {'without': mid['without'], 'with': mid['with'], 'ratio': mid['ratio'],
+                   'ratios': sorted(p['ratio'] for p in pairs)}
+
+
+def _lockstep(res: Dict, args, one_process: bool, processes: bool) -> None:
+    """Sections ``lockstep`` (one process, each executor) and ``processes`` (five processes).
+
+    Each figure is a step of the full system and of the bare message pattern, in round trips.
+    """
     res['lockstep'] = {}
     res['skeleton'] = {}
-    for kind in (EXECUTORS if on('lockstep') else ()):
-        res['skeleton'][f'one_process/{kind}'] = rounds(
-            f'message pattern of a step alone, one process, {kind}',
+    for kind in (EXECUTORS if one_process else ()):
+        res['skeleton'][f'one_process/{kind}'] = _rounds(
+            args, f'message pattern of a step alone, one process, {kind}',
             lambda: skeleton_one_process(args.steps, kind), pingpong_one_process)
-        res['lockstep'][f'one_process/{kind}'] = rounds(
-            f'lockstep step, one process, {kind}',
+        res['lockstep'][f'one_process/{kind}'] = _rounds(
+            args, f'lockstep step, one process, {kind}',
             lambda: lockstep_one_process(args.steps, 1, kind), pingpong_one_process)
-    if on('processes'):
-        res['skeleton']['processes'] = rounds(
-            'message pattern of a step alone, five processes',
+    if processes:
+        res['skeleton']['processes'] = _rounds(
+            args, 'message pattern of a step alone, five processes',
             lambda: skeleton(args.steps, 'events', True), pingpong_two_processes)
-        res['lockstep']['processes'] = rounds(
-            'lockstep step, five processes', lambda: lockstep_processes(args.steps),
+        res['lockstep']['processes'] = _rounds(
+            args, 'lockstep step, five processes', lambda: lockstep_processes(args.steps),
             pingpong_two_processes)
 
-    def alternate(measure_off, measure_on, key):
-        """``repeats`` pairs, without then with; the pairs and the median pair by the ratio
-        of ``key`` (with over without), as ``without``, ``with``, ``ratio``, ``ratios``."""
-        pairs = []
-        for _ in range(args.repeats):
-            off, with_ = measure_off(), measure_on()
-            pairs.append({'without': off, 'with': with_, 'ratio': with_[key] / off[key]})
-        mid = sorted(pairs, key=lambda p: p['ratio'])[len(pairs) // 2]
-        return pairs, {'without': mid['without'], 'with': mid['with'], 'ratio': mid['ratio'],
-                       'ratios': sorted(p['ratio'] for p in pairs)}
 
-    if on('recorder'):
-        # The same lockstep run with and without the recorder, alternately, in this run.
-        _, r = alternate(lambda: lockstep_processes(args.steps),
-                         lambda: lockstep_processes(args.steps, recorder=True), 'us_per_step')
-        res['recorder'] = r
-        off, rec = r['without'], r['with']
-        log(f'[bench] lockstep step, five processes: {off["us_per_step"]:.1f} us without the '
-            f'recorder, {rec["us_per_step"]:.1f} us with it: {r["ratio"]:.2f} x (median of '
-            f'{len(r["ratios"])}; {min(r["ratios"]):.2f} to {max(r["ratios"]):.2f}); bag '
-            f'{rec["bag"]["messages"]} messages, steps missing {rec["bag"]["holes"] or "none"}')
+def _recorder(res: Dict, args) -> None:
+    """Section ``recorder``: the same lockstep run with and without the recorder, alternately."""
+    _, r = _alternate(args, lambda: lockstep_processes(args.steps),
+                      lambda: lockstep_processes(args.steps, recorder=True), 'us_per_step')
+    res['recorder'] = r
+    off, rec = r['without'], r['with']
+    log(f'[bench] lockstep step, five processes: {off["us_per_step"]:.1f} us without the '
+        f'recorder, {rec["us_per_step"]:.1f} us with it: {r["ratio"]:.2f} x (median of '
+        f'{len(r["ratios"])}; {min(r["ratios"]):.2f} to {max(r["ratios"]):.2f}); bag '
+        f'{rec["bag"]["messages"]} messages, steps missing {rec["bag"]["holes"] or "none"}')
 
-    if on('runs'):
-        # The user's command with and without its bag, alternately: where the time goes.
-        pairs, r = alternate(lambda: run_phases(False), lambda: run_phases(True), 'total_s')
-        for p in pairs:
-            p['stepping_ratio'] = p['with']['stepping_s'] / p['without']['stepping_s']
-        res['runs'] = dict(r, pairs=pairs,
-                           stepping_ratios=sorted(p['stepping_ratio'] for p in pairs))
-        sr = res['runs']['stepping_ratios']
-        log(f'[bench] scripts/run.sh with its bag against --no-bag: {r["ratio"]:.2f} x '
-            f'the whole command (median of {len(pairs)}), stepping {sr[len(sr) // 2]:.2f} x '
-            f'({min(sr):.2f} to {max(sr):.2f})')
 
-    if on('discovery'):
-        d = res['discovery'] = discovery(args.probes)
-        log(f'[bench] a newcomer finds /agent2/set_parameters of a running scripts/run.sh in '
-            f'p50 {d["run"]["p50_s"]:.2f} s, max {d["run"]["max_s"]:.2f} s '
-            f'({d["run"]["over_5s"]} of {d["run"]["probes"]} over 5 s); one bare node: p50 '
-            f'{d["baseline"]["p50_s"]:.2f} s; ratios {d["ratio_p50"]:.2f} and '
-            f'{d["ratio_max"]:.2f}')
+def _runs(res: Dict, args) -> None:
+    """Section ``runs``: the user's command with and without its bag, alternately.
 
+    Where the time goes: start, stepping and end of each run.
+    """
+    pairs, r = _alternate(args, lambda: run_phases(False), lambda: run_phases(True), 'total_s')
+    for p in pairs:
+        p['stepping_ratio'] = p['with']['stepping_s'] / p['without']['stepping_s']
+    res['runs'] = dict(r, pairs=pairs,
+                       stepping_ratios=sorted(p['stepping_ratio'] for p in pairs))
+    sr = res['runs']['stepping_ratios']
+    log(f'[bench] scripts/run.sh with its bag against --no-bag: {r["ratio"]:.2f} x '
+        f'the whole command (median of {len(pairs)}), stepping {sr[len(sr) // 2]:.2f} x '
+        f'({min(sr):.2f} to {max(sr):.2f})')
+
+
+def _discovery(res: Dict, args) -> None:
+    """Section ``discovery``: how long newcomers take to find a running node's service."""
+    d = res['discovery'] = discovery(args.probes)
+    log(f'[bench] a newcomer finds /agent2/set_parameters of a running scripts/run.sh in '
+        f'p50 {d["run"]["p50_s"]:.2f} s, max {d["run"]["max_s"]:.2f} s '
+        f'({d["run"]["over_5s"]} of {d["run"]["probes"]} over 5 s); one bare node: p50 '
+        f'{d["baseline"]["p50_s"]:.2f} s; ratios {d["ratio_p50"]:.2f} and '
+        f'{d["ratio_max"]:.2f}')
+
+
+def _free(res: Dict, args, wanted: bool) -> None:
+    """Section ``free``: free-running at 100 and 1000 Hz (empty when not ``wanted``)."""
     res['free'] = {}
-    for rate in ((100.0, 1000.0) if on('free') else ()):
+    for rate in ((100.0, 1000.0) if wanted else ()):
         r = free_running(rate, args.free_seconds)
         res['free'][f'{rate:g}'] = r
         per, jit, age = r['period_ms'], r['jitter_ms'], r['command_age_ms']
@@ -155,11 +195,17 @@ def run_all(args) -> Dict:
             f'jitter p50 {jit["p50"]:.3f} ms p99 {jit["p99"]:.3f} ms max {jit["max"]:.3f} ms; '
             f'command age p50 {age["p50"]:.3f} ms p99 {age["p99"]:.3f} ms')
 
+
+def _numpy(res: Dict, args, wanted: bool) -> None:
+    """Section ``numpy``: the reference model and the batch integrator (None when not ``wanted``).
+
+    The run with the median speed-up is kept, with the spread.
+    """
     r = None
-    if on('numpy'):
+    if wanted:
         runs = sorted((reference_and_batch(args.batch_n) for _ in range(args.repeats)),
                       key=lambda x: x['batch_speedup_vs_ivp'])
-        r = runs[len(runs) // 2]                 # the median speed-up, with the spread
+        r = runs[len(runs) // 2]
         r['speedups_default'] = [x['batch_speedup_vs_ivp'] for x in runs]
     res['numpy'] = r
     if r:
@@ -172,33 +218,36 @@ def run_all(args) -> Dict:
                 f'per formation ({v["rhs_evaluations"]:.0f} evaluations); batch speed-up '
                 f'{v["batch_speedup"]:.0f} x')
 
+
+def _scale(res: Dict, args, wanted: bool) -> None:
+    """Section ``scale``: 1, 4 and 16 formations in one graph (empty when not ``wanted``)."""
     res['scale'] = {}
-    for n in ((1, 4, 16) if on('scale') else ()):
-        res['scale'][str(n)] = rounds(
-            f'{n:2d} formations in one graph, per formation-step',
+    for n in ((1, 4, 16) if wanted else ()):
+        res['scale'][str(n)] = _rounds(
+            args, f'{n:2d} formations in one graph, per formation-step',
             lambda: lockstep_one_process(max(args.steps // n, 500), n, 'events'),
             pingpong_one_process)
 
-    if args.before:
-        r = before_and_after(args.before, args.steps, args.round_trips, args.batch_n)
-        res['before_after'] = r
-        for k in r['before']:
-            log(f'[bench] {k:24s}: before ({args.before}) {r["before"][k]:10.3f}, '
-                f'after {r["after"][k]:10.3f}')
 
-    if on('hosts'):
-        res['hosts'] = cross_host(args.steps, args.round_trips, args.repeats, log)
+def _before_after(res: Dict, args) -> None:
+    """Section ``before_after``: this code against the git revision ``args.before``."""
+    r = before_and_after(args.before, args.steps, args.round_trips, args.batch_n)
+    res['before_after'] = r
+    for k in r['before']:
+        log(f'[bench] {k:24s}: before ({args.before}) {r["before"][k]:10.3f}, '
+            f'after {r["after"][k]:10.3f}')
 
-    if args.memory_steps and on('memory'):
-        r = memory(args.memory_steps)
-        res['memory'] = r
-        first, last = r['trace'][0], r['trace'][-1]
-        for name in first['rss_kib']:
-            a, b = first['rss_kib'][name], last['rss_kib'][name]
-            log(f'[bench] memory {name:9s}: RSS {a["rss"] / 1024:.1f} MiB at step '
-                f'{first["rows"]} -> {b["rss"] / 1024:.1f} MiB at step {last["rows"]} '
-                f'(peak {b["hwm"] / 1024:.1f} MiB; {len(r["trace"])} samples)')
-    return res
+
+def _memory(res: Dict, args) -> None:
+    """Section ``memory``: each node's resident memory over ``args.memory_steps`` steps."""
+    r = memory(args.memory_steps)
+    res['memory'] = r
+    first, last = r['trace'][0], r['trace'][-1]
+    for name in first['rss_kib']:
+        a, b = first['rss_kib'][name], last['rss_kib'][name]
+        log(f'[bench] memory {name:9s}: RSS {a["rss"] / 1024:.1f} MiB at step '
+            f'{first["rows"]} -> {b["rss"] / 1024:.1f} MiB at step {last["rows"]} '
+            f'(peak {b["hwm"] / 1024:.1f} MiB; {len(r["trace"])} samples)')
 
 
 def parser() -> argparse.ArgumentParser:

@@ -77,19 +77,13 @@ def skeleton(steps: int, kind: str = 'events', processes: bool = False,
         ``us_per_step`` (us).
     """
     import rclpy
-    from geometry_msgs.msg import Pose, PoseArray, TwistStamped
     from rclpy.context import Context
-    from sensor_msgs.msg import JointState
 
     from triflex_ros.domain import free_domain_id
-    from triflex_ros.interface import (AGENTS, GROUND_TRUTH, LINK_QOS, TRUTH_QOS,
-                                       agent_name, cmd_vel_topic, range_bearing_topic)
+    from triflex_ros.interface import AGENTS
     from triflex_ros.runner import make_executor
     domain = free_domain_id()
-    children = []
-    if processes:
-        children = [spawn_helper(['skeleton', role], domain, kind)
-                    for role in [agent_name(i) for i in AGENTS] + ['monitor']]
+    children = _skeleton_processes(domain, kind) if processes else []
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain)
     nodes = []
@@ -97,38 +91,12 @@ def skeleton(steps: int, kind: str = 'events', processes: bool = False,
         ex = make_executor(ctx, kind)
         sim = rclpy.create_node('skel_sim', context=ctx)
         nodes.append(sim)
-        meas = [(sim.create_publisher(JointState, range_bearing_topic(i), LINK_QOS),
-                 measurement_message()) for i in AGENTS]
-        truth_pub = sim.create_publisher(PoseArray, GROUND_TRUTH, TRUTH_QOS)
-        truth = PoseArray(poses=[Pose() for _ in AGENTS])
-        state = {'k': 0, 'got': 0, 'seen': steps if processes else 0}
-
-        def publish_step():
-            state['k'] += 1
-            state['got'] = 0
-            for pub, msg in meas:
-                msg.header.stamp.sec = state['k']
-                pub.publish(msg)
-            truth.header.stamp.sec = state['k']
-            truth_pub.publish(truth)
-
-        def on_cmd(msg):
-            if msg.header.stamp.sec == state['k']:
-                state['got'] += 1
-                if state['got'] == len(AGENTS) and state['k'] < steps:
-                    publish_step()
-        for i in AGENTS:
-            sim.create_subscription(TwistStamped, cmd_vel_topic(i), on_cmd, LINK_QOS)
+        state, publish_step, matched = _skeleton_simulator(sim, steps, processes)
         if not processes:
             nodes += [_skeleton_agent(ctx, i) for i in AGENTS] + [_skeleton_monitor(ctx, state)]
         for n in nodes:
             ex.add_node(n)
         deadline = time.monotonic() + timeout
-
-        def matched():
-            return (truth_pub.get_subscription_count() > 0
-                    and all(p.get_subscription_count() > 0 for p, _ in meas)
-                    and all(sim.count_publishers(cmd_vel_topic(i)) > 0 for i in AGENTS))
         wait_matched(ex, matched, deadline)
         t0 = time.perf_counter()
         publish_step()
@@ -145,6 +113,61 @@ def skeleton(steps: int, kind: str = 'events', processes: bool = False,
             n.destroy_node()
         rclpy.try_shutdown(context=ctx)
         stop_processes(children)
+
+
+def _skeleton_processes(domain: int, kind: str) -> list:
+    """Start the bare agents and monitor as helper processes on ``domain``, executor ``kind``."""
+    from triflex_ros.interface import AGENTS, agent_name
+    return [spawn_helper(['skeleton', role], domain, kind)
+            for role in [agent_name(i) for i in AGENTS] + ['monitor']]
+
+
+def _skeleton_simulator(sim, steps: int, processes: bool):
+    """Give the node ``sim`` the bare simulator's publishers and subscriptions.
+
+    Returns
+    -------
+    state : dict
+        ``k`` (the step), ``got`` (its answers so far) and ``seen`` (ground truths the monitor
+        took; ``steps`` from the start when the monitor is another process).
+    publish_step : callable
+        Starts the next step: its three measurements and its ground truth.
+    matched : callable
+        Whether every publisher and subscription of ``sim`` has its peer.
+    """
+    from geometry_msgs.msg import Pose, PoseArray, TwistStamped
+    from sensor_msgs.msg import JointState
+
+    from triflex_ros.interface import (AGENTS, GROUND_TRUTH, LINK_QOS, TRUTH_QOS,
+                                       cmd_vel_topic, range_bearing_topic)
+    meas = [(sim.create_publisher(JointState, range_bearing_topic(i), LINK_QOS),
+             measurement_message()) for i in AGENTS]
+    truth_pub = sim.create_publisher(PoseArray, GROUND_TRUTH, TRUTH_QOS)
+    truth = PoseArray(poses=[Pose() for _ in AGENTS])
+    state = {'k': 0, 'got': 0, 'seen': steps if processes else 0}
+
+    def publish_step():
+        state['k'] += 1
+        state['got'] = 0
+        for pub, msg in meas:
+            msg.header.stamp.sec = state['k']
+            pub.publish(msg)
+        truth.header.stamp.sec = state['k']
+        truth_pub.publish(truth)
+
+    def on_cmd(msg):
+        if msg.header.stamp.sec == state['k']:
+            state['got'] += 1
+            if state['got'] == len(AGENTS) and state['k'] < steps:
+                publish_step()
+    for i in AGENTS:
+        sim.create_subscription(TwistStamped, cmd_vel_topic(i), on_cmd, LINK_QOS)
+
+    def matched():
+        return (truth_pub.get_subscription_count() > 0
+                and all(p.get_subscription_count() > 0 for p, _ in meas)
+                and all(sim.count_publishers(cmd_vel_topic(i)) > 0 for i in AGENTS))
+    return state, publish_step, matched
 
 
 def skeleton_one_process(steps: int, kind: str = 'events') -> Dict:

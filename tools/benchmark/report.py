@@ -40,6 +40,29 @@ def _mib(kib: float) -> str:
 def markdown(res: Dict) -> str:
     """The report of one run (``res`` as in ``benchmark.json``) as a markdown page."""
     one, two = res['baseline_us']['one_process'], res['baseline_us']['two_processes']
+    lines = _title(res)
+    lines += ['| measurement | figure | baseline | ratio |', '|---|---|---|---|']
+    lines += _pingpong_rows(res['pingpong'], one, two)
+    lines += _lockstep_rows(res)
+    lines += _recorder_rows(res.get('recorder'))
+    lines += _runs_rows(res.get('runs'))
+    lines += _discovery_rows(res.get('discovery'))
+    lines += _free_rows(res['free'])
+    lines += _numpy_rows(res['numpy'] or {})
+    lines += _scale_rows(res['scale'])
+    lines += _memory_rows(res)
+    lines += _hosts(res.get('hosts'))
+    lines += _before_after_rows(res)
+    lines += ['', 'Targets (ratios from this run):', '',
+              '| target | measured | met |', '|---|---|---|']
+    for text, value, ok in targets(res):
+        met = '—' if ok is None else 'yes' if ok else 'no'
+        lines.append(f'| {text} | {value} | {met} |')
+    return '\n'.join(lines) + '\n'
+
+
+def _title(res: Dict) -> List[str]:
+    """The run's date, machine and middleware, and a note for each section merged in later."""
     lines = [f'Benchmark of {res["date"]} on {res["machine"]} ({res["rmw"]}); '
              '`scripts/benchmark.sh` regenerates it.', '']
     for m in res.get('merged', []):
@@ -47,14 +70,27 @@ def markdown(res: Dict) -> str:
                         f'(`scripts/benchmark.sh --only {m["only"]} --merge`): `{m["only"]}`, '
                         'each ratio against the baselines of its own rounds; the rest is the '
                         'run above.']
-    lines += [
-             '| measurement | figure | baseline | ratio |', '|---|---|---|---|']
-    for key, r in res['pingpong'].items():
+    return lines
+
+
+def _pingpong_rows(pingpong: Dict, one: float, two: float) -> List[str]:
+    """The bare round trips, each against the baseline of its kind.
+
+    ``one`` and ``two`` are the one-process and two-process baselines, us.
+    """
+    lines = []
+    for key, r in pingpong.items():
         base = one if key.startswith('one') else two
         lat = r['latency_us']
         lines.append(f'| ping-pong {key} | {r["rt_per_s"]:.0f} round trips/s, p50 '
                      f'{lat["p50"]:.0f} us, p99 {lat["p99"]:.0f} us | {base:.0f} us | '
                      f'{lat["mean"] / base:.2f} |')
+    return lines
+
+
+def _lockstep_rows(res: Dict) -> List[str]:
+    """A step of the bare message pattern, then of the full system, in round trips."""
+    lines = []
     for key, r in res.get('skeleton', {}).items():
         lines.append(f'| message pattern of a step alone (bare rclpy), {key} | '
                      f'{r["steps_per_s"]:.0f} steps/s = {r["us_per_step"]:.0f} us | '
@@ -65,41 +101,67 @@ def markdown(res: Dict) -> str:
         lines.append(f'| lockstep step, {key} | {r["steps_per_s"]:.0f} steps/s = '
                      f'{r["us_per_step"]:.0f} us | {r["baseline_us"]:.0f} us {kind} round trip | '
                      f'{r["round_trips_per_step"]:.2f} round trips{_spread(r)} |')
-    rec = res.get('recorder')
-    if rec:
-        off, on, bag = rec['without'], rec['with'], rec['with'].get('bag', {})
-        missing = ', '.join(f'{t} {n}' for t, n in sorted((bag.get('holes') or {}).items()))
-        lines.append(f'| lockstep step, five processes, with the recorder (bag of '
-                     f'{bag.get("messages", 0)} messages, steps missing: {missing or "none"}) | '
-                     f'{on["us_per_step"]:.0f} us | {off["us_per_step"]:.0f} us without it, '
-                     f'same run | {rec["ratio"]:.2f}{_spread(rec)} |')
-    runs = res.get('runs')
-    if runs:
-        def phases(r):
-            return (f'start {r["start_s"]:.1f} s, stepping {r["stepping_s"]:.1f} s, end '
-                    f'{r["end_s"]:.1f} s: {r["total_s"]:.1f} s')
-        sr = runs['stepping_ratios']
-        lines.append(f'| `scripts/run.sh` ({runs["with"]["samples"]} samples) with its bag | '
-                     f'{phases(runs["with"])} | `--no-bag`: {phases(runs["without"])} | '
-                     f'{runs["ratio"]:.2f}{_spread(runs)}; stepping alone '
-                     f'{sr[len(sr) // 2]:.2f} ({min(sr):.2f} to {max(sr):.2f}) |')
-    d = res.get('discovery')
-    if d:
-        r, b = d['run'], d['baseline']
-        lines.append(f'| a newcomer finds `/agent2/set_parameters` of a running `scripts/run.sh` '
-                     f'(what `ros2 param set` waits for, 5 s at most), {r["probes"]} fresh '
-                     f'participants | p50 {r["p50_s"]:.2f} s, p90 {r["p90_s"]:.2f} s, max '
-                     f'{r["max_s"]:.2f} s; {r["over_5s"]} over 5 s | one bare node: p50 '
-                     f'{b["p50_s"]:.2f} s, max {b["max_s"]:.2f} s | p50 {d["ratio_p50"]:.2f}, '
-                     f'max {d["ratio_max"]:.2f} |')
-    for rate, r in res['free'].items():
+    return lines
+
+
+def _recorder_rows(rec: Optional[Dict]) -> List[str]:
+    """The lockstep step with the recorder against the same run without it."""
+    if not rec:
+        return []
+    off, on, bag = rec['without'], rec['with'], rec['with'].get('bag', {})
+    missing = ', '.join(f'{t} {n}' for t, n in sorted((bag.get('holes') or {}).items()))
+    return [f'| lockstep step, five processes, with the recorder (bag of '
+            f'{bag.get("messages", 0)} messages, steps missing: {missing or "none"}) | '
+            f'{on["us_per_step"]:.0f} us | {off["us_per_step"]:.0f} us without it, '
+            f'same run | {rec["ratio"]:.2f}{_spread(rec)} |']
+
+
+def _phases(r: Dict) -> str:
+    """Start, stepping and end of one ``scripts/run.sh``, and their total."""
+    return (f'start {r["start_s"]:.1f} s, stepping {r["stepping_s"]:.1f} s, end '
+            f'{r["end_s"]:.1f} s: {r["total_s"]:.1f} s')
+
+
+def _runs_rows(runs: Optional[Dict]) -> List[str]:
+    """``scripts/run.sh`` with its bag against ``--no-bag``, phase by phase."""
+    if not runs:
+        return []
+    sr = runs['stepping_ratios']
+    return [f'| `scripts/run.sh` ({runs["with"]["samples"]} samples) with its bag | '
+            f'{_phases(runs["with"])} | `--no-bag`: {_phases(runs["without"])} | '
+            f'{runs["ratio"]:.2f}{_spread(runs)}; stepping alone '
+            f'{sr[len(sr) // 2]:.2f} ({min(sr):.2f} to {max(sr):.2f}) |']
+
+
+def _discovery_rows(d: Optional[Dict]) -> List[str]:
+    """How long newcomers take to find a running agent's service, against one bare node."""
+    if not d:
+        return []
+    r, b = d['run'], d['baseline']
+    return [f'| a newcomer finds `/agent2/set_parameters` of a running `scripts/run.sh` '
+            f'(what `ros2 param set` waits for, 5 s at most), {r["probes"]} fresh '
+            f'participants | p50 {r["p50_s"]:.2f} s, p90 {r["p90_s"]:.2f} s, max '
+            f'{r["max_s"]:.2f} s; {r["over_5s"]} over 5 s | one bare node: p50 '
+            f'{b["p50_s"]:.2f} s, max {b["max_s"]:.2f} s | p50 {d["ratio_p50"]:.2f}, '
+            f'max {d["ratio_max"]:.2f} |']
+
+
+def _free_rows(free: Dict) -> List[str]:
+    """Each free-running rate: achieved rate, period, command age and jitter."""
+    lines = []
+    for rate, r in free.items():
         per, age, jit = r['period_ms'], r['command_age_ms'], r['jitter_ms']
         lines.append(f'| free-running {rate} Hz | achieved {r["rate_hz"]:.1f} Hz; period p50 '
                      f'{per["p50"]:.2f} / p99 {per["p99"]:.2f} / max {per["max"]:.2f} ms; '
                      f'command age p50 {age["p50"]:.2f} / p99 {age["p99"]:.2f} ms | '
                      f'{1e3 / float(rate):.2f} ms period | jitter p50 {jit["p50"]:.2f} / p99 '
                      f'{jit["p99"]:.2f} / max {jit["max"]:.2f} ms |')
-    r = res['numpy'] or {}
+    return lines
+
+
+def _numpy_rows(r: Dict) -> List[str]:
+    """The reference model's speed and the batch integrator against a solve_ivp loop."""
+    lines = []
     if r:
         lines.append(f'| reference model, one formation | {r["reference_steps_per_s"]:.0f} '
                      'steps/s | — | — |')
@@ -110,38 +172,49 @@ def markdown(res: Dict) -> str:
                      f'formation | solve_ivp loop ({name} tolerances, {v["rhs_evaluations"]:.0f} '
                      f'evaluations) {v["s_per_formation"] * 1e3:.1f} ms per formation | '
                      f'{v["batch_speedup"]:.0f} x faster |')
-    for n, r in res['scale'].items():
-        lines.append(f'| {n} formations in one graph | {r["us_per_step"]:.0f} us per '
-                     f'formation-step | {r["baseline_us"]:.0f} us round trip | '
-                     f'{r["round_trips_per_step"]:.2f} round trips{_spread(r)} |')
-    if 'memory' in res:
-        m = res['memory']
-        first, last = m['trace'][0], m['trace'][-1]
-        for name in first['rss_kib']:
-            a, b = first['rss_kib'][name]['rss'], last['rss_kib'][name]['rss']
-            lines.append(f'| memory of {name}, {m["steps"]} lockstep steps | RSS {_mib(a)} MiB '
-                         f'at step {first["rows"]} -> {_mib(b)} MiB at step {last["rows"]} | — | '
-                         f'{b / a:.3f} |')
-    lines += _hosts(res.get('hosts'))
-    if 'before_after' in res:
-        b = res['before_after']
-        lines += ['', 'Before and after (one process, EventsExecutor; before = git revision '
-                  f'`{b["rev"]}`, the faster of two alternating runs each):', '',
-                  '| figure | before | after |', '|---|---|---|']
-        names = {'round_trip_us': 'bare round trip, us (the baseline: unchanged code)',
-                 'lockstep_us_per_step': 'lockstep step, us',
-                 'lockstep_round_trips': 'lockstep step, round trips',
-                 'reference_steps_per_s': 'reference model, steps/s',
-                 'batch_ms_per_formation': 'batch integrator, ms per formation '
-                                           '(100 s at dt 0.01 s)'}
-        for k, label in names.items():
-            lines.append(f'| {label} | {b["before"][k]:.3f} | {b["after"][k]:.3f} |')
-    lines += ['', 'Targets (ratios from this run):', '',
-              '| target | measured | met |', '|---|---|---|']
-    for text, value, ok in targets(res):
-        met = '—' if ok is None else 'yes' if ok else 'no'
-        lines.append(f'| {text} | {value} | {met} |')
-    return '\n'.join(lines) + '\n'
+    return lines
+
+
+def _scale_rows(scale: Dict) -> List[str]:
+    """Several formations in one graph, per formation-step."""
+    return [f'| {n} formations in one graph | {r["us_per_step"]:.0f} us per '
+            f'formation-step | {r["baseline_us"]:.0f} us round trip | '
+            f'{r["round_trips_per_step"]:.2f} round trips{_spread(r)} |'
+            for n, r in scale.items()]
+
+
+def _memory_rows(res: Dict) -> List[str]:
+    """Each node's resident memory at the first and the last sample of the memory run, if any."""
+    if 'memory' not in res:
+        return []
+    m = res['memory']
+    first, last = m['trace'][0], m['trace'][-1]
+    lines = []
+    for name in first['rss_kib']:
+        a, b = first['rss_kib'][name]['rss'], last['rss_kib'][name]['rss']
+        lines.append(f'| memory of {name}, {m["steps"]} lockstep steps | RSS {_mib(a)} MiB '
+                     f'at step {first["rows"]} -> {_mib(b)} MiB at step {last["rows"]} | — | '
+                     f'{b / a:.3f} |')
+    return lines
+
+
+def _before_after_rows(res: Dict) -> List[str]:
+    """The table of this code against an older git revision, if that was measured."""
+    if 'before_after' not in res:
+        return []
+    b = res['before_after']
+    lines = ['', 'Before and after (one process, EventsExecutor; before = git revision '
+             f'`{b["rev"]}`, the faster of two alternating runs each):', '',
+             '| figure | before | after |', '|---|---|---|']
+    names = {'round_trip_us': 'bare round trip, us (the baseline: unchanged code)',
+             'lockstep_us_per_step': 'lockstep step, us',
+             'lockstep_round_trips': 'lockstep step, round trips',
+             'reference_steps_per_s': 'reference model, steps/s',
+             'batch_ms_per_formation': 'batch integrator, ms per formation '
+                                       '(100 s at dt 0.01 s)'}
+    for k, label in names.items():
+        lines.append(f'| {label} | {b["before"][k]:.3f} | {b["after"][k]:.3f} |')
+    return lines
 
 
 def _hosts(h: Optional[Dict]) -> List[str]:
@@ -171,7 +244,13 @@ def _hosts(h: Optional[Dict]) -> List[str]:
 
 
 def targets(res: Dict) -> List[Tuple[str, str, Optional[bool]]]:
-    """(target, measured, met) for the targets of the performance issue; met None: no target."""
+    """(target, measured, met) for each performance target; met None: no target.
+
+    The targets: a lockstep step of at most 4 one-process round trips in one process and 2
+    two-process round trips in five; at 100 Hz free-running, p99 jitter under 2 ms and p99
+    command age under 5 ms; a batch integrator at least 100 x faster per formation than a
+    solve_ivp loop; resident memory growing by under 1 MiB.
+    """
     out = []
     lock = res['lockstep']
     for key, where, limit, unit in (

@@ -104,13 +104,9 @@ def lockstep_one_process(steps: int, formations: int = 1, kind: str = 'events',
     """
     import rclpy
     from rclpy.context import Context
-    from rclpy.parameter import Parameter
 
-    from triflex_agents.agent_node import AgentNode
     from triflex_ros.domain import free_domain_id
     from triflex_ros.runner import make_executor
-    from triflex_sim.nodes.monitor_node import MonitorNode
-    from triflex_sim.nodes.sim_node import SimulatorNode
     with open(scenario, encoding='utf-8') as fh:
         max_time = _run_length(yaml.safe_load(fh), steps)
     ctx = Context()
@@ -118,35 +114,11 @@ def lockstep_one_process(steps: int, formations: int = 1, kind: str = 'events',
     nodes = []
     try:
         ex = make_executor(ctx, kind)
-        sims, mons = [], []
-        for f in range(formations):
-            kw = dict(context=ctx, namespace=f'/f{f}' if formations > 1 else '',
-                      cli_args=['--ros-args', '--params-file', scenario, '--log-level', 'warn'])
-            sims.append(SimulatorNode(parameter_overrides=[
-                Parameter('publish_clock', value=(f == 0))], **kw))
-            for i in (1, 2, 3):
-                # node names as scripts/run.sh gives them (interface.agent_name; spelt out
-                # here so that revisions before triflex_ros.interface run too)
-                nodes.append(AgentNode(f'agent{i}', parameter_overrides=[
-                    Parameter('agent_id', value=i), Parameter('use_sim_time', value=True)], **kw))
-            mons.append(MonitorNode(parameter_overrides=[
-                Parameter('max_time', value=max_time), Parameter('hold_time', value=1e6),
-                Parameter('log_period', value=0.0), Parameter('use_sim_time', value=True)],
-                **kw))
+        sims, mons = _formations(ctx, scenario, formations, max_time, nodes)
         nodes += sims + mons
         for n in nodes:
             ex.add_node(n)
-        while not all(s.started for s in sims):
-            ex.spin_once(timeout_sec=0.05)
-        t0 = time.perf_counter()
-        s0 = sum(s.step for s in sims)
-        pending = [m.done for m in mons]
-        while pending:                          # the driver loop costs one call a callback
-            ex.spin_once(timeout_sec=0.5)
-            if pending[0].done():
-                pending = [f for f in pending if not f.done()]
-        wall = time.perf_counter() - t0
-        total = sum(s.step for s in sims) - s0
+        wall, total = _drive_to_end(ex, sims, mons)
         ex.shutdown(timeout_sec=1.0)
         return {'formations': formations, 'executor': kind, 'steps': total, 'wall_s': wall,
                 'steps_per_s': total / wall, 'us_per_step': wall / total * 1e6}
@@ -154,6 +126,54 @@ def lockstep_one_process(steps: int, formations: int = 1, kind: str = 'events',
         for n in nodes:
             n.destroy_node()
         rclpy.try_shutdown(context=ctx)
+
+
+def _formations(ctx, scenario: str, formations: int, max_time: float, agents: list):
+    """Create the nodes of ``formations`` formations on ``ctx``, from the parameter file.
+
+    The agents are appended to ``agents`` as they are made; returns the simulators and the
+    monitors (ended at ``max_time``, simulated s).
+    """
+    from rclpy.parameter import Parameter
+
+    from triflex_agents.agent_node import AgentNode
+    from triflex_sim.nodes.monitor_node import MonitorNode
+    from triflex_sim.nodes.sim_node import SimulatorNode
+    sims, mons = [], []
+    for f in range(formations):
+        kw = dict(context=ctx, namespace=f'/f{f}' if formations > 1 else '',
+                  cli_args=['--ros-args', '--params-file', scenario, '--log-level', 'warn'])
+        sims.append(SimulatorNode(parameter_overrides=[
+            Parameter('publish_clock', value=(f == 0))], **kw))
+        for i in (1, 2, 3):
+            # node names as scripts/run.sh gives them (interface.agent_name; spelt out
+            # here so that revisions before triflex_ros.interface run too)
+            agents.append(AgentNode(f'agent{i}', parameter_overrides=[
+                Parameter('agent_id', value=i), Parameter('use_sim_time', value=True)], **kw))
+        mons.append(MonitorNode(parameter_overrides=[
+            Parameter('max_time', value=max_time), Parameter('hold_time', value=1e6),
+            Parameter('log_period', value=0.0), Parameter('use_sim_time', value=True)],
+            **kw))
+    return sims, mons
+
+
+def _drive_to_end(ex, sims, mons):
+    """Spin ``ex`` from the simulators' start until every monitor is done.
+
+    Returns the wall time of the stepping (s) and the steps the simulators made in it.
+    """
+    while not all(s.started for s in sims):
+        ex.spin_once(timeout_sec=0.05)
+    t0 = time.perf_counter()
+    s0 = sum(s.step for s in sims)
+    pending = [m.done for m in mons]
+    while pending:                          # the driver loop costs one call a callback
+        ex.spin_once(timeout_sec=0.5)
+        if pending[0].done():
+            pending = [f for f in pending if not f.done()]
+    wall = time.perf_counter() - t0
+    total = sum(s.step for s in sims) - s0
+    return wall, total
 
 
 def _graph(params_file: str, tmp: str):
