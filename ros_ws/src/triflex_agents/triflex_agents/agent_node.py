@@ -86,6 +86,16 @@ class AgentNode(FinalReport, CheckedNode):
     def __init__(self, node_name: str = 'agent', **kwargs):
         super().__init__(node_name, **kwargs)
         values = declare(self, AGENT_SPECS)
+        self._read_law(values)
+        self._init_counters()
+        self._init_freshness(values)
+        self._make_topics(values)
+        self._make_timers()
+        self._log_start(values)
+
+    # -- construction, in the order __init__ takes the steps ----------------------
+    def _read_law(self, values) -> None:
+        """Read the id, gains, kinematics and limits; check and apply their later changes."""
         self.agent_id = int(values['agent_id'])
         try:
             self.gains = gains_from(values)
@@ -99,6 +109,8 @@ class AgentNode(FinalReport, CheckedNode):
         self.add_on_set_parameters_callback(self._check_gains)
         self.add_post_set_parameters_callback(self._apply_gains)
 
+    def _init_counters(self) -> None:
+        """Start the counters of messages and commands at zero."""
         self.received = 0
         self.used = 0
         self.dropped = Counter()
@@ -106,6 +118,9 @@ class AgentNode(FinalReport, CheckedNode):
         self.commands_sent = 0
         self.stopped_by_watchdog = False
         self.watchdog_trips = 0
+
+    def _init_freshness(self, values) -> None:
+        """Read the stamp limits and the watchdog's timeout; make its clock and stop stamp."""
         self._watchdog_timeout = values['watchdog_timeout']
         self._max_age_ns = int(values['max_age'] * 1e9)
         self._max_future_ns = int(values['max_future'] * 1e9)
@@ -115,6 +130,9 @@ class AgentNode(FinalReport, CheckedNode):
         self._last_fresh_ns = None              # steady-clock time of the newest usable one
         self._stop_stamp = TwistStamped().header.stamp
         ns_to_stamp(STOP_STAMP_NS, self._stop_stamp)
+
+    def _make_topics(self, values) -> None:
+        """Make the links (commands out, measurements in) and the diagnostics publisher."""
         self._frame = frame_name(self.agent_id)
         self._neighbours = list(NEIGHBOURS[self.agent_id])
         self.link_qos = values['link_qos']
@@ -130,10 +148,16 @@ class AgentNode(FinalReport, CheckedNode):
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAGNOSTICS_QOS)
         self._cmd = TwistStamped()
         self._cmd.header.frame_id = self._frame
+
+    def _make_timers(self) -> None:
+        """Make the steady timers: the watchdog's (if ``watchdog_timeout``), diagnostics."""
         if self._watchdog_timeout > 0:
             self._watchdog = self.create_timer(min(self._watchdog_timeout / 4.0, 0.25),
                                                self._check_watchdog, clock=self._steady)
         self._diag_timer = self.create_timer(1.0, self._publish_diagnostics, clock=self._steady)
+
+    def _log_start(self, values) -> None:
+        """Log that the agent is up, with its law, gains, kinematics and limits."""
         self.get_logger().info(
             f'agent {self.agent_id} up: '
             f'law={self.gains.law if self.agent_id == 2 else "flexible"} '

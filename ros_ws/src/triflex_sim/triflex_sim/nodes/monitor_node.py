@@ -223,6 +223,10 @@ class MonitorNode(CheckedNode):
         return total
 
     def _handle(self, msg: PoseArray) -> None:
+        """Use one sample: its metrics, CSV row, publication, progress line and verdict.
+
+        The per-sample path, so its steps stay inline; the rare ones are methods.
+        """
         if self.summary is not None:
             return
         if len(msg.poses) != 3:
@@ -256,12 +260,7 @@ class MonitorNode(CheckedNode):
             try:
                 self._csv.write_line(','.join(map(repr, row)))
             except OSError as exc:
-                self._output_failed(
-                    self.csv_path, exc,
-                    f'in {os.path.dirname(self.csv_path)}; the {self.samples} rows before it '
-                    + ('are whole' if self._csv.intact else 'are kept, the last may be cut')
-                    + '; stopping the run')
-                self._finish(False, self.last.get('t', NAN))
+                self._row_failed(exc)
                 return
         self.samples += 1
         self._wall_last = time.monotonic()
@@ -277,13 +276,27 @@ class MonitorNode(CheckedNode):
             self._pub.publish(fill_named(self._msg, METRIC_NAMES, values))
 
         if self.params['log_period'] > 0 and t >= self._next_log:
-            self._next_log = t + self.params['log_period']
-            self.get_logger().info(
-                f't={t:8.2f} s  e1={m["e1"]:+.4f} m  e2={m["e2"]:+.4f} m  '
-                f'angle={m["angle_deg"]:+8.3f} deg  speed={m["speed"]:.4f} m/s')
+            self._log_progress(t, m)
         converged = self.tracker.update(t, m) if math.isfinite(speed) else False
         if converged or t >= self.params['max_time']:
             self._finish(converged, t)
+
+    # The two off the per-sample path: a row that could not be written, a progress line.
+    def _row_failed(self, exc: OSError) -> None:
+        """Log that the CSV row could not be written and end the run (as not converged)."""
+        self._output_failed(
+            self.csv_path, exc,
+            f'in {os.path.dirname(self.csv_path)}; the {self.samples} rows before it '
+            + ('are whole' if self._csv.intact else 'are kept, the last may be cut')
+            + '; stopping the run')
+        self._finish(False, self.last.get('t', NAN))
+
+    def _log_progress(self, t: float, m: dict) -> None:
+        """Log the metrics ``m`` at ``t``; the next line is due ``log_period`` later."""
+        self._next_log = t + self.params['log_period']
+        self.get_logger().info(
+            f't={t:8.2f} s  e1={m["e1"]:+.4f} m  e2={m["e2"]:+.4f} m  '
+            f'angle={m["angle_deg"]:+8.3f} deg  speed={m["speed"]:.4f} m/s')
 
     def _note_gap(self, prev_ns: int, t_ns: int) -> None:
         """Record the samples missing between two stamps, if any.

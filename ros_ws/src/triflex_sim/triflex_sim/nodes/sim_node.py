@@ -137,6 +137,18 @@ class SimulatorNode(FinalReport, CheckedNode):
     def __init__(self, node_name: str = SIMULATOR, **kwargs):
         super().__init__(node_name, **kwargs)
         values = declare(self, SIM_SPECS)      # every one read-only: the world exists from t = 0
+        self._build_world(values)
+        self._read_stepping(values)
+        self._init_counters(values)
+        self._make_messages()
+        self._make_links()
+        self._make_publishers(values)
+        self._make_timers(values)
+        self._log_start(values)
+
+    # -- construction, in the order __init__ takes the steps -----------------------
+    def _build_world(self, values) -> None:
+        """Build :attr:`world` (robots, frames, sensors) from the parameters."""
         try:
             robots, headings = _robots(values)
             self.world = World(
@@ -147,6 +159,9 @@ class SimulatorNode(FinalReport, CheckedNode):
                 robots=robots, headings=headings, sense=values['sensed_point'])
         except WorldError as exc:
             raise StartupError(str(exc)) from None
+
+    def _read_stepping(self, values) -> None:
+        """Read the mode, the links' QoS, the step and its policies; build :attr:`stepper`."""
         self.mode = values['mode']
         try:
             self.link_qos = link_qos_of(self.mode, values['link_qos'])
@@ -166,6 +181,8 @@ class SimulatorNode(FinalReport, CheckedNode):
             command_timeout_ns=int(values['command_timeout'] * 1e9),
             lockstep_timeout=self._lockstep_timeout)
 
+    def _init_counters(self, values) -> None:
+        """Start the step, the counters and (if ``stats_file``) the benchmark records."""
         self.step = 0
         self.sent = Counter()
         #: Ground-truth messages published.
@@ -177,6 +194,9 @@ class SimulatorNode(FinalReport, CheckedNode):
         self._step_times = Ring() if self._stats_file else None     # wall time of each step, s
         self._ages = Ring() if self._stats_file else None           # measurement sent -> answer, s
         self._sent_at = {}                                          # stamp_ns -> wall time sent
+
+    def _make_messages(self) -> None:
+        """Make the messages every step fills in again (measurements, ground truth, clock)."""
         self._meas_msgs = [JointState() for _ in AGENTS]
         for i, msg in zip(AGENTS, self._meas_msgs):
             msg.header.frame_id = frame_name(i)
@@ -186,6 +206,8 @@ class SimulatorNode(FinalReport, CheckedNode):
         self._unicycle = [r.unicycle for r in self.world.robots]
         self._clock_msg = ClockMsg()
 
+    def _make_links(self) -> None:
+        """Make each agent's links: its measurements' publisher, its commands' subscription."""
         qos, log, kind = link_qos(self.link_qos), self.get_logger(), self.link_qos
         self._meas_pubs = [self.create_publisher(
             JointState, range_bearing_topic(i), qos, event_callbacks=link_event_callbacks(
@@ -194,12 +216,17 @@ class SimulatorNode(FinalReport, CheckedNode):
             TwistStamped, cmd_vel_topic(i), lambda msg, i=i: self._on_command(i, msg), qos,
             event_callbacks=link_event_callbacks(log, cmd_vel_topic(i), kind, publisher=False))
             for i in AGENTS]
+
+    def _make_publishers(self, values) -> None:
+        """Make the publishers of ground truth, ``/clock`` (if ``publish_clock``), diagnostics."""
         self._truth_pub = self.create_publisher(PoseArray, GROUND_TRUTH, TRUTH_QOS)
         self._clock_pub = (self.create_publisher(ClockMsg, CLOCK, CLOCK_QOS)
                            if values['publish_clock'] else None)
         self._clock_every = max(1, int(round(values['clock_period'] / values['dt'])))
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAGNOSTICS_QOS)
 
+    def _make_timers(self, values) -> None:
+        """Make the steady timers: the start-up wait, the mode's stepping ones, diagnostics."""
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._wait_timer = self.create_timer(0.02, self._try_start, clock=steady)
         self._tick_timer = None
@@ -218,6 +245,9 @@ class SimulatorNode(FinalReport, CheckedNode):
             self._idle_timer = self.create_timer(values['dt'], self._idle_step, clock=steady,
                                                  autostart=False)
         self._diag_timer = self.create_timer(1.0, self._publish_diagnostics, clock=steady)
+
+    def _log_start(self, values) -> None:
+        """Log that the simulator is up: its mode, step, frames or robots, and lossy links."""
         frames = ', '.join(
             f'agent{i}: unicycle, l={r.lookahead:g} m, body frame at heading '
             f'{math.degrees(psi):.1f} deg' if r.unicycle else
