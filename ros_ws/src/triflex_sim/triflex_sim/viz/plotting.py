@@ -17,7 +17,7 @@ import json
 import math
 import os
 import sys
-from typing import Optional, Sequence
+from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -36,54 +36,73 @@ def _summary_for(csv_path: str) -> Optional[dict]:
         return None
 
 
-def plot_run(csv_path: str, png_path: str, title: Optional[str] = None,
-             target_angle_deg: Optional[float] = None) -> str:
-    """Draw the run in ``csv_path`` (a CSV or a bag) to ``png_path``; returns ``png_path``."""
-    plt = pyplot()
-    d = load_run(csv_path)
-    if d['t'].size == 0:
-        raise ValueError(f'{csv_path} has no samples')
+def _labels(csv_path: str, title: Optional[str],
+            target_angle_deg: Optional[float]) -> Tuple[str, Optional[float]]:
+    """Return the title and target angle (deg): as given, else from the run's summary."""
     summary = _summary_for(csv_path)
     if target_angle_deg is None and summary:
         target_angle_deg = summary.get('expected', {}).get('angle_deg')
     if title is None:
         title = ((summary or {}).get('scenario')
                  or os.path.basename(run_folder(csv_path)))
-    t = d['t']
-    xy = [np.stack([d[f'x{i}'], d[f'y{i}']], axis=1) for i in (1, 2, 3)]
+    return title, target_angle_deg
 
-    fig = plt.figure(figsize=(11, 6.2), layout='constrained')
-    grid = fig.add_gridspec(2, 2, width_ratios=(1.55, 1.0))
-    ax = fig.add_subplot(grid[:, 0])
+
+def _draw_paths(ax, xy: List[np.ndarray]) -> None:
+    """Draw each agent's path in its colour: an open circle at the start, filled at the end."""
     for i, (path, colour) in enumerate(zip(xy, AGENT_COLOURS), start=1):
         ax.plot(path[:, 0], path[:, 1], color=colour, lw=1.6, label=f'agent {i}')
         ax.plot(*path[0], 'o', ms=8, mfc='white', mec=colour, mew=2)
         ax.plot(*path[-1], 'o', ms=8, color=colour)
-    if 'psi1_deg' in d:
-        span = max(float(np.ptp(np.concatenate(xy), axis=0).max()), 1e-9)
-        marks = np.unique(np.r_[np.linspace(0, t.size - 1, 12).astype(int), t.size - 1])
-        for i, (path, colour) in enumerate(zip(xy, AGENT_COLOURS), start=1):
-            psi = np.radians(d[f'psi{i}_deg'][marks])
-            ax.quiver(path[marks, 0], path[marks, 1], np.cos(psi), np.sin(psi), color=colour,
-                      angles='xy', scale_units='xy', scale=25.0 / span, width=0.004,
-                      zorder=3)
+
+
+def _draw_headings(ax, d: dict, t: np.ndarray, xy: List[np.ndarray]) -> None:
+    """Draw each robot's heading as small arrows at 12 samples along its path and the last."""
+    span = max(float(np.ptp(np.concatenate(xy), axis=0).max()), 1e-9)
+    marks = np.unique(np.r_[np.linspace(0, t.size - 1, 12).astype(int), t.size - 1])
+    for i, (path, colour) in enumerate(zip(xy, AGENT_COLOURS), start=1):
+        psi = np.radians(d[f'psi{i}_deg'][marks])
+        ax.quiver(path[marks, 0], path[marks, 1], np.cos(psi), np.sin(psi), color=colour,
+                  angles='xy', scale_units='xy', scale=25.0 / span, width=0.004,
+                  zorder=3)
+
+
+def _draw_shapes(ax, xy: List[np.ndarray]) -> np.ndarray:
+    """Draw the first shape dotted and the final one in black (third side dashed).
+
+    Returns the final positions, one row per agent.
+    """
     start = np.array([p[0] for p in xy])
     end = np.array([p[-1] for p in xy])
     ax.plot(start[[0, 1, 2, 0], 0], start[[0, 1, 2, 0], 1], color='0.6', lw=0.8, ls=':')
     ax.plot(end[:, 0], end[:, 1], color='k', lw=1.4)
     ax.plot(end[[2, 0], 0], end[[2, 0], 1], color='k', lw=1.0, ls='--')
+    return end
+
+
+def _draw_travel(ax, t: np.ndarray, xy: List[np.ndarray], end: np.ndarray) -> None:
+    """Draw the centroid's velocity over the last second as an arrow, if it moves."""
+    k0 = max(0, t.size - 1 - max(1, int(round(1.0 / max(t[-1] - t[-2], 1e-9)))))
+    v = ((end.mean(axis=0) - np.array([p[k0] for p in xy]).mean(axis=0))
+         / max(t[-1] - t[k0], 1e-9))
+    speed = float(np.hypot(*v))
+    if speed > 1e-3:
+        span = np.ptp(np.concatenate(xy), axis=0).max()
+        arrow = v / speed * 0.12 * span
+        c = end[np.argmax(end @ v)]       # the leading agent
+        ax.annotate('', xy=c + arrow, xytext=c,
+                    arrowprops=dict(arrowstyle='-|>', color='k', lw=2.0))
+        ax.text(*(c + arrow), f'  {speed:.3f} m/s', va='center')
+
+
+def _draw_world(ax, d: dict, t: np.ndarray, xy: List[np.ndarray], title: str) -> None:
+    """Draw the run in the world frame: paths, headings, first and final shapes, travel."""
+    _draw_paths(ax, xy)
+    if 'psi1_deg' in d:
+        _draw_headings(ax, d, t, xy)
+    end = _draw_shapes(ax, xy)
     if t.size > 1:
-        k0 = max(0, t.size - 1 - max(1, int(round(1.0 / max(t[-1] - t[-2], 1e-9)))))
-        v = ((end.mean(axis=0) - np.array([p[k0] for p in xy]).mean(axis=0))
-             / max(t[-1] - t[k0], 1e-9))
-        speed = float(np.hypot(*v))
-        if speed > 1e-3:
-            span = np.ptp(np.concatenate(xy), axis=0).max()
-            arrow = v / speed * 0.12 * span
-            c = end[np.argmax(end @ v)]       # the leading agent
-            ax.annotate('', xy=c + arrow, xytext=c,
-                        arrowprops=dict(arrowstyle='-|>', color='k', lw=2.0))
-            ax.text(*(c + arrow), f'  {speed:.3f} m/s', va='center')
+        _draw_travel(ax, t, xy, end)
     ax.set_aspect('equal', adjustable='datalim')
     ax.set_xlabel('x [m] (world frame)')
     ax.set_ylabel('y [m]')
@@ -91,8 +110,11 @@ def plot_run(csv_path: str, png_path: str, title: Optional[str] = None,
     ax.legend(loc='best', fontsize=9)
     ax.set_title(f'{title}: world frame (open circle: start, filled: end)', fontsize=10)
 
-    ax_a = fig.add_subplot(grid[0, 1])
-    ax_a.plot(t, d['angle_deg'], color='k', lw=1.4, label='inter-angle')
+
+def _draw_angle(ax_a, t: np.ndarray, angle_deg: np.ndarray,
+                target_angle_deg: Optional[float]) -> None:
+    """Draw the inter-angle against time, and its target (dashed) if finite."""
+    ax_a.plot(t, angle_deg, color='k', lw=1.4, label='inter-angle')
     if target_angle_deg is not None and math.isfinite(target_angle_deg):
         ax_a.axhline(target_angle_deg, color='0.5', ls='--', lw=1.0,
                      label=f'{target_angle_deg:g} deg')
@@ -100,7 +122,9 @@ def plot_run(csv_path: str, png_path: str, title: Optional[str] = None,
     ax_a.grid(True, alpha=0.3)
     ax_a.legend(fontsize=9)
 
-    ax_e = fig.add_subplot(grid[1, 1], sharex=ax_a)
+
+def _draw_errors(ax_e, t: np.ndarray, d: dict) -> None:
+    """Draw the distance errors e1 and e2 against time."""
     ax_e.plot(t, d['e1'], color='tab:purple', lw=1.4, label='e1 = |z1| - d1')
     ax_e.plot(t, d['e2'], color='tab:orange', lw=1.4, label='e2 = |z2| - d2')
     ax_e.axhline(0.0, color='0.5', lw=0.8)
@@ -108,6 +132,25 @@ def plot_run(csv_path: str, png_path: str, title: Optional[str] = None,
     ax_e.set_ylabel('distance error [m]')
     ax_e.grid(True, alpha=0.3)
     ax_e.legend(fontsize=9)
+
+
+def plot_run(csv_path: str, png_path: str, title: Optional[str] = None,
+             target_angle_deg: Optional[float] = None) -> str:
+    """Draw the run in ``csv_path`` (a CSV or a bag) to ``png_path``; returns ``png_path``."""
+    plt = pyplot()
+    d = load_run(csv_path)
+    if d['t'].size == 0:
+        raise ValueError(f'{csv_path} has no samples')
+    title, target_angle_deg = _labels(csv_path, title, target_angle_deg)
+    t = d['t']
+    xy = [np.stack([d[f'x{i}'], d[f'y{i}']], axis=1) for i in (1, 2, 3)]
+
+    fig = plt.figure(figsize=(11, 6.2), layout='constrained')
+    grid = fig.add_gridspec(2, 2, width_ratios=(1.55, 1.0))
+    _draw_world(fig.add_subplot(grid[:, 0]), d, t, xy, title)
+    ax_a = fig.add_subplot(grid[0, 1])
+    _draw_angle(ax_a, t, d['angle_deg'], target_angle_deg)
+    _draw_errors(fig.add_subplot(grid[1, 1], sharex=ax_a), t, d)
     final = (f'final: e1 = {d["e1"][-1]:+.4f} m, e2 = {d["e2"][-1]:+.4f} m, '
              f'angle = {d["angle_deg"][-1]:+.3f} deg at t = {t[-1]:.1f} s')
     fig.suptitle(final, fontsize=10)
