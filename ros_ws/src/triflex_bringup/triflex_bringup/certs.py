@@ -227,42 +227,11 @@ def parse_hub(hub: str, domain) -> Tuple[str, int]:
     return host, number
 
 
-def profile_xml(certs, listen: Optional[int] = None,
-                hub: Optional[Tuple[str, int]] = None) -> str:
-    """The Fast DDS profile of a secure node: TCPv4 with TLS only (no UDP, no
-    shared memory), listening on ``listen`` (the hub) and/or connecting to
-    ``hub`` (``(address, port)``).  The TLS set-up: the host's key and
-    certificate, the formation's CA as the only one trusted, peers verified
-    (``VERIFY_PEER`` and ``VERIFY_FAIL_IF_NO_PEER_CERT``; the acceptor needs
-    :data:`OPENSSL_CONF` as well), TLS 1.2 or newer, TCP_NODELAY."""
-    if listen is None and hub is None:
-        raise ValueError('a secure node listens (the hub) or connects to the hub, or both')
-    d = Path(certs).resolve()
+def _transport_xml(d: Path, listen: Optional[int]) -> str:
+    """Return the TCPv4 transport with TLS of host folder ``d``, listening on ``listen``."""
     listening = (f'\n      <listening_ports><port>{int(listen)}</port></listening_ports>'
                  if listen is not None else '')
-    peers = ''
-    if hub is not None:
-        peers = f'''
-        <initialPeersList>
-          <locator>
-            <tcpv4>
-              <address>{escape(hub[0])}</address>
-              <physical_port>{int(hub[1])}</physical_port>
-            </tcpv4>
-          </locator>
-        </initialPeersList>'''
-    # announced each 1 s, as in scripts/lib/fastdds_*.xml (docs/hosts.md)
-    builtin = f'''
-      <builtin>
-        <discovery_config>
-          <leaseAnnouncement><sec>1</sec></leaseAnnouncement>
-        </discovery_config>{peers}
-      </builtin>'''
-    return f'''<?xml version="1.0" encoding="UTF-8"?>
-<!-- triflex's secure profile (triflex_bringup/certs.py, docs/security.md): TCPv4 with
-     mutual TLS only; run with OPENSSL_CONF={escape(str(OPENSSL_CONF))} -->
-<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
-  <transport_descriptors>
+    return f'''
     <transport_descriptor>
       <transport_id>triflex_tls</transport_id>
       <type>TCPv4</type>{listening}
@@ -284,7 +253,48 @@ def profile_xml(certs, listen: Optional[int] = None,
           <option>NO_TLSV1_1</option>
         </options>
       </tls>
-    </transport_descriptor>
+    </transport_descriptor>'''
+
+
+def _builtin_xml(hub: Optional[Tuple[str, int]]) -> str:
+    """Return the discovery set-up: announced each 1 s, ``hub`` the initial peer if given."""
+    peers = ''
+    if hub is not None:
+        peers = f'''
+        <initialPeersList>
+          <locator>
+            <tcpv4>
+              <address>{escape(hub[0])}</address>
+              <physical_port>{int(hub[1])}</physical_port>
+            </tcpv4>
+          </locator>
+        </initialPeersList>'''
+    # announced each 1 s, as in scripts/lib/fastdds_*.xml (docs/hosts.md)
+    return f'''
+      <builtin>
+        <discovery_config>
+          <leaseAnnouncement><sec>1</sec></leaseAnnouncement>
+        </discovery_config>{peers}
+      </builtin>'''
+
+
+def profile_xml(certs, listen: Optional[int] = None,
+                hub: Optional[Tuple[str, int]] = None) -> str:
+    """The Fast DDS profile of a secure node: TCPv4 with TLS only (no UDP, no
+    shared memory), listening on ``listen`` (the hub) and/or connecting to
+    ``hub`` (``(address, port)``).  The TLS set-up: the host's key and
+    certificate, the formation's CA as the only one trusted, peers verified
+    (``VERIFY_PEER`` and ``VERIFY_FAIL_IF_NO_PEER_CERT``; the acceptor needs
+    :data:`OPENSSL_CONF` as well), TLS 1.2 or newer, TCP_NODELAY."""
+    if listen is None and hub is None:
+        raise ValueError('a secure node listens (the hub) or connects to the hub, or both')
+    transport = _transport_xml(Path(certs).resolve(), listen)
+    builtin = _builtin_xml(hub)
+    return f'''<?xml version="1.0" encoding="UTF-8"?>
+<!-- triflex's secure profile (triflex_bringup/certs.py, docs/security.md): TCPv4 with
+     mutual TLS only; run with OPENSSL_CONF={escape(str(OPENSSL_CONF))} -->
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <transport_descriptors>{transport}
   </transport_descriptors>
   <participant profile_name="triflex_secure" is_default_profile="true">
     <rtps>{builtin}

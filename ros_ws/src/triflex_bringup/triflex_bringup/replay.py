@@ -22,7 +22,7 @@ import os
 import signal
 import sys
 import time
-from typing import List, Optional, Sequence
+from typing import List, Optional, Sequence, Tuple
 
 from triflex_bringup.cli import Parser, say
 
@@ -46,6 +46,88 @@ def _qos(profiles: List[dict]):
                                   else DurabilityPolicy.VOLATILE))
 
 
+def _bag_and_classes(bag: str) -> Optional[Tuple[dict, dict]]:
+    """Return the bag's info and each topic's message class; None (said why) if it cannot."""
+    from triflex_ros.messages import message_class
+    from triflex_sim.io.bag import bag_info
+    try:
+        info = bag_info(bag)
+    except (OSError, KeyError, TypeError, ValueError) as exc:
+        say(f'[triflex] error: {bag} is not a readable rosbag2 bag ({exc})', err=True)
+        return None
+    classes = {}
+    for topic, t in info['topics'].items():
+        try:
+            classes[topic] = message_class(t['type'])
+        except (AttributeError, ModuleNotFoundError, ValueError):
+            say(f"[triflex] error: {topic}: message type {t['type']} is not installed here",
+                err=True)
+            return None
+    return info, classes
+
+
+def _domain(domain_id: Optional[int]) -> int:
+    """Return ``domain_id``, else this environment's ``ROS_DOMAIN_ID``, else a free domain."""
+    from triflex_ros.domain import free_domain_id
+    if domain_id is None:
+        env = os.environ.get('ROS_DOMAIN_ID', '')
+        domain_id = int(env) if env.isdigit() else free_domain_id()
+    return domain_id
+
+
+def _announce(bag: str, info: dict, rate: Optional[float], domain_id: int) -> None:
+    """Say what is replayed, how fast, and on which domain."""
+    say(f"[triflex] replaying {bag}: {info['messages']} messages on {len(info['topics'])} "
+        f"topics, {info['duration_s']:.1f} s recorded, "
+        + ('as fast as possible' if rate is None else f'at {rate:g} x'))
+    say(f'[triflex] ROS_DOMAIN_ID={domain_id} ROS_AUTOMATIC_DISCOVERY_RANGE='
+        + os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE', ''))
+
+
+def _wait_for_subscribers(pubs: dict, stop: List[int], domain_id: int) -> None:
+    """Wait for a first subscriber on any of ``pubs``, then :data:`SETTLE` for the rest."""
+    say('[triflex] waiting for a subscriber on one of its topics (for example: '
+        f'ROS_DOMAIN_ID={domain_id} ros2 topic echo /metrics); --no-wait starts at once')
+    while not stop and not any(p.get_subscription_count() for p in pubs.values()):
+        time.sleep(0.05)
+    deadline = time.monotonic() + SETTLE
+    while not stop and time.monotonic() < deadline:
+        time.sleep(0.05)
+
+
+def _publish_all(bag: str, pubs: dict, rate: Optional[float], stop: List[int]) -> int:
+    """Publish the bag's messages (until ``stop``), timed by ``rate``; return how many.
+
+    As fast as possible (``rate`` None), each publisher waits for its subscribers'
+    acknowledgements every half queue; every one waits for them at the end.
+    """
+    from rclpy.duration import Duration
+
+    from triflex_sim.io.bag import read_messages
+    sent = 0
+    unacked = dict.fromkeys(pubs, 0)
+    t0 = wall0 = None
+    for topic, _type, t_ns, data in read_messages(bag):
+        if stop:
+            break
+        if rate is not None:
+            if t0 is None:
+                t0, wall0 = t_ns, time.monotonic()
+            ahead = wall0 + (t_ns - t0) * 1e-9 / rate - time.monotonic()
+            if ahead > 0:
+                time.sleep(ahead)
+        pub = pubs[topic]
+        pub.publish(data)
+        sent += 1
+        unacked[topic] += 1
+        if rate is None and unacked[topic] >= DEPTH // 2:
+            pub.wait_for_all_acked(Duration(seconds=5.0))
+            unacked[topic] = 0
+    for pub in pubs.values():       # the last messages reach the subscribers
+        pub.wait_for_all_acked(Duration(seconds=5.0))
+    return sent
+
+
 def replay(bag: str, rate: Optional[float] = 1.0, wait: bool = True,
            domain_id: Optional[int] = None) -> int:
     """Replay ``bag`` (``rate`` None: as fast as possible); the exit status.
@@ -58,33 +140,14 @@ def replay(bag: str, rate: Optional[float] = 1.0, wait: bool = True,
     """
     import rclpy
     from rclpy.context import Context
-    from rclpy.duration import Duration
     from rclpy.signals import SignalHandlerOptions
 
-    from triflex_ros.domain import free_domain_id
-    from triflex_ros.messages import message_class
-    from triflex_sim.io.bag import bag_info, read_messages
-    try:
-        info = bag_info(bag)
-    except (OSError, KeyError, TypeError, ValueError) as exc:
-        say(f'[triflex] error: {bag} is not a readable rosbag2 bag ({exc})', err=True)
+    found = _bag_and_classes(bag)
+    if found is None:
         return 2
-    classes = {}
-    for topic, t in info['topics'].items():
-        try:
-            classes[topic] = message_class(t['type'])
-        except (AttributeError, ModuleNotFoundError, ValueError):
-            say(f"[triflex] error: {topic}: message type {t['type']} is not installed here",
-                err=True)
-            return 2
-    if domain_id is None:
-        env = os.environ.get('ROS_DOMAIN_ID', '')
-        domain_id = int(env) if env.isdigit() else free_domain_id()
-    say(f"[triflex] replaying {bag}: {info['messages']} messages on {len(info['topics'])} "
-        f"topics, {info['duration_s']:.1f} s recorded, "
-        + ('as fast as possible' if rate is None else f'at {rate:g} x'))
-    say(f'[triflex] ROS_DOMAIN_ID={domain_id} ROS_AUTOMATIC_DISCOVERY_RANGE='
-        + os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE', ''))
+    info, classes = found
+    domain_id = _domain(domain_id)
+    _announce(bag, info, rate, domain_id)
     stop: List[int] = []
     previous = {s: signal.signal(s, lambda signum, _f: stop.append(signum))
                 for s in (signal.SIGINT, signal.SIGTERM)}
@@ -97,33 +160,8 @@ def replay(bag: str, rate: Optional[float] = 1.0, wait: bool = True,
         pubs = {topic: node.create_publisher(classes[topic], topic, _qos(t['qos']))
                 for topic, t in info['topics'].items()}
         if wait:
-            say('[triflex] waiting for a subscriber on one of its topics (for example: '
-                f'ROS_DOMAIN_ID={domain_id} ros2 topic echo /metrics); --no-wait starts at once')
-            while not stop and not any(p.get_subscription_count() for p in pubs.values()):
-                time.sleep(0.05)
-            deadline = time.monotonic() + SETTLE
-            while not stop and time.monotonic() < deadline:
-                time.sleep(0.05)
-        unacked = dict.fromkeys(pubs, 0)
-        t0 = wall0 = None
-        for topic, _type, t_ns, data in read_messages(bag):
-            if stop:
-                break
-            if rate is not None:
-                if t0 is None:
-                    t0, wall0 = t_ns, time.monotonic()
-                ahead = wall0 + (t_ns - t0) * 1e-9 / rate - time.monotonic()
-                if ahead > 0:
-                    time.sleep(ahead)
-            pub = pubs[topic]
-            pub.publish(data)
-            sent += 1
-            unacked[topic] += 1
-            if rate is None and unacked[topic] >= DEPTH // 2:
-                pub.wait_for_all_acked(Duration(seconds=5.0))
-                unacked[topic] = 0
-        for pub in pubs.values():       # the last messages reach the subscribers
-            pub.wait_for_all_acked(Duration(seconds=5.0))
+            _wait_for_subscribers(pubs, stop, domain_id)
+        sent = _publish_all(bag, pubs, rate, stop)
         node.destroy_node()
     finally:
         rclpy.try_shutdown(context=ctx)
