@@ -403,6 +403,42 @@ class Fuzzer:
         self.predicted[fate] += 1
 
 
+def fuzz_until_the_run_ends(f, fuzz, start):
+    """Publish fuzz while the formation runs, until the monitor's summary (or 80 s after
+    ``start``), paced: one only while fewer than 3 messages are in flight to agent 2 and
+    fewer than two per simulator step have gone since the fuzzing began."""
+    sim, agent, ex = f.sim, f.agents[1], f.executor
+    first_step = sim.step
+    while not f.monitor.done.done() and time.monotonic() - start < 80:
+        in_flight = fuzz.sent + sim.sent[2] - agent.received
+        if in_flight < 3 and fuzz.sent < 2 * (sim.step - first_step):
+            fuzz.publish(agent.get_clock().now().nanoseconds)
+        ex.spin_once(timeout_sec=0.01)
+
+
+def settle_fuzz_counters(f, fuzz):
+    """Spin (up to 10 s) until agent 2 has received everything sent to it and each used
+    fuzz message's command has reached the fuzz node and been rejected by the simulator."""
+    sim, agent = f.sim, f.agents[1]
+    fuzz_used = fuzz.predicted['used']
+
+    def settled():
+        return (agent.received == fuzz.sent + sim.sent[2]
+                and fuzz.cmd_stamps['fuzz'] == fuzz_used
+                and sim.rejected['stale'] == fuzz_used)
+
+    spin_until(f.executor, settled, 10)
+
+
+def reference_and_run(csv_path, gains):
+    """The positions of the run's CSV and of the unfuzzed reference model, (sample, agent,
+    xy), from the Fig. 4 start with dt 0.01 s."""
+    data = read_csv(csv_path)
+    ref = simulate([-20.0, 10.0, 0.0, 0.0, 5.0, 12.0], gains, 0.01, len(data['t']) - 1)
+    got = np.stack([np.stack([data[f'x{i}'], data[f'y{i}']], axis=1) for i in (1, 2, 3)], axis=1)
+    return got, ref
+
+
 def test_live_fuzz_of_a_running_formation(formation, tmp_path):
     """Thousands of random JointState messages on agent 2's range_bearing while the Fig. 4
     formation runs in lockstep.  Paced (at most 3 messages in flight on the reliable,
@@ -419,22 +455,11 @@ def test_live_fuzz_of_a_running_formation(formation, tmp_path):
     try:
         assert spin_until(ex, lambda: fuzz.pub.get_subscription_count() > 0
                           and agent._pub.get_subscription_count() >= 2 and sim.step >= 200, 30)
-        first_step = sim.step
-        while not f.monitor.done.done() and time.monotonic() - start < 80:
-            in_flight = fuzz.sent + sim.sent[2] - agent.received
-            if in_flight < 3 and fuzz.sent < 2 * (sim.step - first_step):
-                fuzz.publish(agent.get_clock().now().nanoseconds)
-            ex.spin_once(timeout_sec=0.01)
+        fuzz_until_the_run_ends(f, fuzz, start)
         assert f.monitor.done.done(), f'no summary; sim at step {sim.step}'
         summary = f.monitor.summary
         fuzz_used = fuzz.predicted['used']
-
-        def settled():
-            return (agent.received == fuzz.sent + sim.sent[2]
-                    and fuzz.cmd_stamps['fuzz'] == fuzz_used
-                    and sim.rejected['stale'] == fuzz_used)
-
-        spin_until(ex, settled, 10)
+        settle_fuzz_counters(f, fuzz)
         received, used, dropped = agent.received, agent.used, dict(agent.dropped)
         sim_sent = sim.sent[2]
     finally:
@@ -464,7 +489,5 @@ def test_live_fuzz_of_a_running_formation(formation, tmp_path):
     fin = summary['final']
     assert abs(fin['e1']) < 0.01 and abs(fin['e2']) < 0.01
     assert fin['angle_deg'] == pytest.approx(60.0, abs=0.1)
-    data = read_csv(summary['csv'])
-    ref = simulate([-20.0, 10.0, 0.0, 0.0, 5.0, 12.0], agent.gains, 0.01, len(data['t']) - 1)
-    got = np.stack([np.stack([data[f'x{i}'], data[f'y{i}']], axis=1) for i in (1, 2, 3)], axis=1)
+    got, ref = reference_and_run(summary['csv'], agent.gains)
     assert np.max(np.abs(got - ref)) < 1e-9     # the fuzz changed nothing, to 1e-9 m

@@ -112,10 +112,18 @@ def _pose_array(positions, t, orientation=None):
     return msg
 
 
-def test_the_markers_node_publishes_the_scene_in_world_with_stable_ids(ros_context):
-    """Ground truth in, MarkerArray out over DDS: frame world, stamp of the newest sample,
-    the same (ns, id) in every message, the link colour turning from red to green as e1
-    goes to 0, each trail at most trail_length points, arrows once a heading comes."""
+def on_the_way(a, b, w):
+    """The positions a fraction ``w`` of the way from positions ``a`` to positions ``b``."""
+    return [(p[0] + w * (q[0] - p[0]), p[1] + w * (q[1] - p[1])) for p, q in zip(a, b)]
+
+
+@pytest.fixture
+def markers_graph(ros_context):
+    """The markers node (50 Hz, trails of 5 points, target 60 deg) and a peer node that
+    publishes ground truth (``pub``) and collects the MarkerArrays (``got``), on one
+    executor (``ex``) with ``spin_until(cond, timeout=20.0)``."""
+    from types import SimpleNamespace
+
     from geometry_msgs.msg import PoseArray
     from rclpy.node import Node
     from rclpy.parameter import Parameter
@@ -136,44 +144,51 @@ def test_the_markers_node_publishes_the_scene_in_world_with_stable_ids(ros_conte
     ex = make_executor(ros_context)
     ex.add_node(node)
     ex.add_node(peer)
-    try:
-        def spin_until(cond, timeout=20.0):
-            deadline = time.monotonic() + timeout
-            while not cond() and time.monotonic() < deadline:
-                ex.spin_once(timeout_sec=0.02)
-            return cond()
 
-        assert spin_until(lambda: pub.get_subscription_count() > 0)
-        on_target = target_triangle(START, 30.0, 10.0, 60.0)
-        for k in range(20):                      # from the start to the target
-            w = k / 19
-            xy = [(a[0] + w * (b[0] - a[0]), a[1] + w * (b[1] - a[1]))
-                  for a, b in zip(START, on_target)]
-            pub.publish(_pose_array(xy, k * 0.01))
-            assert spin_until(lambda: node.samples > k)
-            n = node.published
-            assert spin_until(lambda: node.published > n)     # a tick with this sample
-            if k in (0, 19):
-                n = len(got)
-                assert spin_until(lambda: len(got) > n + 1)   # a message of this sample
-        first, last = got[0], got[-1]
-        for msg in got:
-            assert {m.header.frame_id for m in msg.markers} == {'world'}
-            assert [(m.ns, m.id) for m in msg.markers] == list(MARKER_IDS)
-            trails = [m for m in msg.markers if m.ns == 'trails']
-            assert all(len(m.points) <= 5 for m in trails)
-        link1 = {m.ns + str(m.id): m for m in first.markers}['links1']
-        assert (link1.color.r, link1.color.g) == (1.0, 0.0)           # |e1| = 7.6 m
-        link1 = {m.ns + str(m.id): m for m in last.markers}['links1']
-        assert link1.color.r == pytest.approx(0.0, abs=1e-6) and link1.color.g == 1.0
-        assert last.markers[0].header.stamp.nanosec == 190_000_000
-        assert len({m.ns + str(m.id): m for m in last.markers}['trails1'].points) == 5
-        # A unicycle's pose: headings join, the other ids stay.
-        half = math.sqrt(0.5)
-        pub.publish(_pose_array(on_target, 0.2, orientation=(half, half)))
-        assert spin_until(lambda: any(m.ns == 'headings' for m in got[-1].markers))
-        assert [(m.ns, m.id) for m in got[-1].markers][:len(MARKER_IDS)] == list(MARKER_IDS)
+    def spin_until(cond, timeout=20.0):
+        deadline = time.monotonic() + timeout
+        while not cond() and time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.02)
+        return cond()
+
+    try:
+        yield SimpleNamespace(node=node, pub=pub, got=got, ex=ex, spin_until=spin_until)
     finally:
         ex.shutdown(timeout_sec=1.0)
         node.destroy_node()
         peer.destroy_node()
+
+
+def test_the_markers_node_publishes_the_scene_in_world_with_stable_ids(markers_graph):
+    """Ground truth in, MarkerArray out over DDS: frame world, stamp of the newest sample,
+    the same (ns, id) in every message, the link colour turning from red to green as e1
+    goes to 0, each trail at most trail_length points, arrows once a heading comes."""
+    node, pub, got = markers_graph.node, markers_graph.pub, markers_graph.got
+    spin_until = markers_graph.spin_until
+    assert spin_until(lambda: pub.get_subscription_count() > 0)
+    on_target = target_triangle(START, 30.0, 10.0, 60.0)
+    for k in range(20):                      # from the start to the target
+        pub.publish(_pose_array(on_the_way(START, on_target, k / 19), k * 0.01))
+        assert spin_until(lambda: node.samples > k)
+        n = node.published
+        assert spin_until(lambda: node.published > n)     # a tick with this sample
+        if k in (0, 19):
+            n = len(got)
+            assert spin_until(lambda: len(got) > n + 1)   # a message of this sample
+    first, last = got[0], got[-1]
+    for msg in got:
+        assert {m.header.frame_id for m in msg.markers} == {'world'}
+        assert [(m.ns, m.id) for m in msg.markers] == list(MARKER_IDS)
+        trails = [m for m in msg.markers if m.ns == 'trails']
+        assert all(len(m.points) <= 5 for m in trails)
+    link1 = {m.ns + str(m.id): m for m in first.markers}['links1']
+    assert (link1.color.r, link1.color.g) == (1.0, 0.0)           # |e1| = 7.6 m
+    link1 = {m.ns + str(m.id): m for m in last.markers}['links1']
+    assert link1.color.r == pytest.approx(0.0, abs=1e-6) and link1.color.g == 1.0
+    assert last.markers[0].header.stamp.nanosec == 190_000_000
+    assert len({m.ns + str(m.id): m for m in last.markers}['trails1'].points) == 5
+    # A unicycle's pose: headings join, the other ids stay.
+    half = math.sqrt(0.5)
+    pub.publish(_pose_array(on_target, 0.2, orientation=(half, half)))
+    assert spin_until(lambda: any(m.ns == 'headings' for m in got[-1].markers))
+    assert [(m.ns, m.id) for m in got[-1].markers][:len(MARKER_IDS)] == list(MARKER_IDS)

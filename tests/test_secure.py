@@ -117,6 +117,77 @@ def stranger_profile(pki, kind, hub):
     return text
 
 
+def peer_jobs(pki, hub, peer_env, tmp_path):
+    """The peers to start, ``(host, argv, env)`` each, their profiles written to
+    ``tmp_path``: on host 6 one stranger of each kind, sending cmd_vel to the agents all the
+    while, and on host 7 an enrolled member listening to /clock and /ground_truth."""
+    jobs = []
+    for kind in STRANGERS:
+        profile = tmp_path / f'stranger_{kind}.xml'
+        profile.write_text(stranger_profile(pki, kind, hub))
+        jobs.append((6, [sys.executable, PEER, 'peer', '8', '1'],
+                     dict(peer_env, FASTRTPS_DEFAULT_PROFILES_FILE=str(profile),
+                          PEER_NAME=f'stranger_{kind}')))
+    member = tmp_path / 'member.xml'
+    member.write_text(certs.profile_xml(pki['ca'] / 'member', hub=hub))
+    jobs.append((7, [sys.executable, PEER, 'peer', '20', '0', '/clock,/ground_truth'],
+                 dict(peer_env, FASTRTPS_DEFAULT_PROFILES_FILE=str(member),
+                      OPENSSL_CONF=str(certs.OPENSSL_CONF), PEER_NAME='member')))
+    return jobs
+
+
+def spawn_secure_formation(graph, hosts, pki, scenario, out):
+    """Start the five nodes as a user does, node n on host n with host n's certificates
+    (``scripts/node.sh ROLE SCENARIO --network secure --certs``): the simulator is the
+    hub, the others connect to it (``--hub``); the monitor writes to ``out``."""
+    for n, role in enumerate(ROLES, start=1):
+        argv = [NODE_SH, *role, str(scenario), '--network', 'secure',
+                '--certs', str(pki['ca'] / f'host{n}')]
+        if n > 1:
+            argv += ['--hub', hosts.addresses[0]]
+        if role[0] == 'monitor':
+            argv += ['--out', str(out)]
+        graph.spawn(NAMES[n - 1], hosts.prefix_argv(n, argv))
+
+
+def handshakes(hosts, pki, hub, peer_env):
+    """TLS handshakes with the hub from a stranger's host (6), by Python's ssl, with the
+    member's certificate, none, a self-signed one and another CA's (each retried for 20 s
+    while the hub refuses the connection): what each got, by kind."""
+    shake = {}
+    for kind, folder in (('member', pki['ca'] / 'member'), ('none', None),
+                         ('self', pki['self']), ('other', pki['other'])):
+        argv = [sys.executable, PEER, 'handshake', hub[0], str(hub[1])]
+        argv += [str(folder)] if folder else []
+        deadline = time.monotonic() + 20
+        while True:
+            res = json.loads(hosts.run(6, argv, env=peer_env).stdout)
+            if 'ConnectionRefused' not in res['said'] or time.monotonic() > deadline:
+                break
+            time.sleep(0.2)
+        shake[kind] = res
+    return shake
+
+
+def peer_results(jobs, procs):
+    """What each peer saw (its last line, JSON), by its PEER_NAME, once it has ended well."""
+    seen = {}
+    for (_h, argv, e), p in zip(jobs, procs):
+        stdout, stderr = p.communicate(timeout=60)
+        assert p.returncode == 0, stderr[-2000:]
+        seen[e['PEER_NAME']] = json.loads(stdout.strip().splitlines()[-1])
+    return seen
+
+
+def wait_for_the_monitor(graph):
+    """The monitor's exit status; the test fails, with every node's log, after 60 s."""
+    try:
+        return graph.wait('monitor', timeout=60)
+    except subprocess.TimeoutExpired:
+        pytest.fail('the secure run did not end in 60 s:\n' + '\n'.join(
+            f'--- {name}\n{graph.tail(name)}' for name in NAMES))
+
+
 @hosts_needed
 def test_only_enrolled_hosts_join_and_a_strangers_cmd_vel_moves_no_agent(
         pki, scenario, one_machine, tmp_path):
@@ -125,59 +196,21 @@ def test_only_enrolled_hosts_join_and_a_strangers_cmd_vel_moves_no_agent(
     with netns.Hosts(7) as hosts, Graph(scenario, tmp_path / 'logs', env=env) as graph:
         port = certs.tls_port(graph.env['ROS_DOMAIN_ID'])
         hub = (hosts.addresses[0], port)
-        jobs = []
         peer_env = dict(graph.env, ROS_AUTOMATIC_DISCOVERY_RANGE='SUBNET')
         peer_env.pop('OPENSSL_CONF', None)
-        for kind in STRANGERS:
-            profile = tmp_path / f'stranger_{kind}.xml'
-            profile.write_text(stranger_profile(pki, kind, hub))
-            jobs.append((6, [sys.executable, PEER, 'peer', '8', '1'],
-                         dict(peer_env, FASTRTPS_DEFAULT_PROFILES_FILE=str(profile),
-                              PEER_NAME=f'stranger_{kind}')))
-        member = tmp_path / 'member.xml'
-        member.write_text(certs.profile_xml(pki['ca'] / 'member', hub=hub))
-        jobs.append((7, [sys.executable, PEER, 'peer', '20', '0', '/clock,/ground_truth'],
-                     dict(peer_env, FASTRTPS_DEFAULT_PROFILES_FILE=str(member),
-                          OPENSSL_CONF=str(certs.OPENSSL_CONF), PEER_NAME='member')))
+        jobs = peer_jobs(pki, hub, peer_env, tmp_path)
         sniff = subprocess.Popen(['ip', 'netns', 'exec', hosts.bridge_ns, sys.executable, PEER,
                                   'sniff', '90', ','.join(hosts.addresses[:5])],
                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         t0 = time.monotonic()
-        for n, role in enumerate(ROLES, start=1):
-            argv = [NODE_SH, *role, str(scenario), '--network', 'secure',
-                    '--certs', str(pki['ca'] / f'host{n}')]
-            if n > 1:
-                argv += ['--hub', hosts.addresses[0]]
-            if role[0] == 'monitor':
-                argv += ['--out', str(out)]
-            graph.spawn(NAMES[n - 1], hosts.prefix_argv(n, argv))
+        spawn_secure_formation(graph, hosts, pki, scenario, out)
         procs = [subprocess.Popen(hosts.prefix_argv(h, argv), env=e, stdin=subprocess.DEVNULL,
                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
                  for h, argv, e in jobs]
         try:
-            # TLS handshakes with the hub from a stranger's host, by Python's ssl
-            shake = {}
-            for kind, folder in (('member', pki['ca'] / 'member'), ('none', None),
-                                 ('self', pki['self']), ('other', pki['other'])):
-                argv = [sys.executable, PEER, 'handshake', hub[0], str(port)]
-                argv += [str(folder)] if folder else []
-                deadline = time.monotonic() + 20
-                while True:
-                    res = json.loads(hosts.run(6, argv, env=peer_env).stdout)
-                    if 'ConnectionRefused' not in res['said'] or time.monotonic() > deadline:
-                        break
-                    time.sleep(0.2)
-                shake[kind] = res
-            seen = {}
-            for (_h, argv, e), p in zip(jobs, procs):
-                stdout, stderr = p.communicate(timeout=60)
-                assert p.returncode == 0, stderr[-2000:]
-                seen[e['PEER_NAME']] = json.loads(stdout.strip().splitlines()[-1])
-            try:
-                status = graph.wait('monitor', timeout=60)
-            except subprocess.TimeoutExpired:
-                pytest.fail('the secure run did not end in 60 s:\n' + '\n'.join(
-                    f'--- {name}\n{graph.tail(name)}' for name in NAMES))
+            shake = handshakes(hosts, pki, hub, peer_env)
+            seen = peer_results(jobs, procs)
+            status = wait_for_the_monitor(graph)
             wall = time.monotonic() - t0
             sniff.send_signal(signal.SIGINT)        # the whole run captured
             wire = json.loads(sniff.communicate(timeout=30)[0])
