@@ -192,7 +192,7 @@ def test_unrecorded_sees_what_was_lost_after_a_topics_last_recorded_message(tmp_
     commands, 5 are there; agent 2's last report is not final; agent 3's counts went down
     (restarted).  ``holes`` sees nothing; ``unrecorded`` gives the 2 lost ground-truth
     messages and the simulator's measurements lost, and judges neither agent 2 nor 3."""
-    store = bag._typestore()
+    store = bag.typestore()
     t = store.types
     writer = bag.BagWriter(tmp_path / 'b')
     diag, truth = 'diagnostic_msgs/msg/DiagnosticArray', 'geometry_msgs/msg/PoseArray'

@@ -176,7 +176,8 @@ def test_saturated_travelling_set_is_where_every_agent_moves_at_the_limit(vmax):
     assert inside.sum() > 10 and (~inside).sum() > 10
     np.testing.assert_array_equal(same, inside)
     np.testing.assert_allclose(np.linalg.norm(vel[inside], axis=-1), vmax, rtol=1e-12)
-    assert lim._inside(pred, -1.0, e[:, 0], e[:, 1], margin=1e-12).tolist() == inside.tolist()
+    near = lim.inside_saturated_set(pred, -1.0, e[:, 0], e[:, 1], margin=1e-12)
+    assert near.tolist() == inside.tolist()
 
 
 def test_unsaturated_travelling_speed_is_two_thirds_of_c():

@@ -11,6 +11,8 @@ from triflex_sim.viz.markers import (MARKER_IDS, Trail, build_scene, error_colou
                                      is_identity, target_triangle, yaw_of)
 from triflex_core.metrics import formation_metrics, third_side
 
+pytestmark = pytest.mark.pure
+
 START = [(-20.0, 10.0), (0.0, 0.0), (5.0, 12.0)]       # fig4_triangle's initial positions
 
 

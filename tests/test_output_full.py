@@ -204,7 +204,7 @@ def test_the_monitor_refuses_a_folder_it_cannot_create_at_once(tmp_path):
         status = graph.wait('monitor', timeout=30)
         took = time.monotonic() - t0
         log = graph.log('monitor')
-        report = run._monitor_failure(graph, status, None)    # no folder, no summary
+        report = run.monitor_failure(graph, status, None)    # no folder, no summary
     reason = (f"cannot start: output_dir '{blocker}/run' cannot be created or written: "
               f"[Errno 20] Not a directory: '{blocker}/run'")
     assert status == 2, log

@@ -59,6 +59,9 @@ def pki(tmp_path_factory):
 
 @pytest.mark.pure
 def test_certificates_are_checked_before_a_node_may_use_them(pki):
+    # the OpenSSL configuration that makes the hub ask for a client certificate is
+    # installed (without it, a stranger with no certificate is let in)
+    assert certs.OPENSSL_CONF.is_file() and 'VerifyMode' in certs.OPENSSL_CONF.read_text()
     ca = pki['ca']
     assert certs.check_host(ca / 'host1') == []
     assert any('not signed by' in p for p in certs.check_host(pki['other']))

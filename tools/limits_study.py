@@ -1,4 +1,4 @@
-"""What speed limits and unicycles do to the paper's results (issue 9, item 4).
+"""What speed limits and unicycles do to the paper's results (docs/limits.md).
 
 ``python -m tools.limits_study [--out docs] [--n 1000] [--travel-n 200]`` (also run by
 ``scripts/reproduce.sh``) measures, with the batch kernel of :mod:`triflex_core.studies.limits`:

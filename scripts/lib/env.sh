@@ -120,7 +120,7 @@ case "${TRIFLEX_NETWORK:-local}" in
         # memory and UDP, which bypass TLS; OPENSSL_CONF makes the listening
         # side require a client certificate.
         export ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET
-        export OPENSSL_CONF="$TRIFLEX_ROOT/scripts/lib/openssl_mutual.cnf" ;;
+        export OPENSSL_CONF="$TRIFLEX_ROOT/ros_ws/install/triflex_bringup/share/triflex_bringup/config/openssl_mutual.cnf" ;;
 esac
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
 # On this machine only, Fast DDS also binds its sockets to the loopback

@@ -81,13 +81,13 @@ def serve_ping(n: int) -> int:
     import rclpy
     from rclpy.context import Context
 
-    from tools.benchmark.transport import _ping_client
+    from tools.benchmark.transport import ping_client
     from triflex_ros.runner import make_executor
     ctx = Context()
     rclpy.init(context=ctx)
     try:
         ex = make_executor(ctx)
-        out = _ping_client(ctx, ex, n)
+        out = ping_client(ctx, ex, n)
         ex.shutdown(timeout_sec=1.0)
     finally:
         rclpy.try_shutdown(context=ctx)
@@ -139,7 +139,7 @@ def lockstep_hosts(hosts, steps: int, timeout: Optional[float] = None) -> Dict:
     dict
         ``steps``, ``wall_s`` (s, the monitor's), ``steps_per_s`` (1/s), ``us_per_step`` (us).
     """
-    from tools.benchmark.system import _summary, bench_scenario
+    from tools.benchmark.system import run_summary, bench_scenario
     from triflex_bringup.processes import Graph
     with tempfile.TemporaryDirectory(prefix='triflex-bench-hosts-') as tmp:
         scenario = bench_scenario(tmp, steps, stats=False)
@@ -151,7 +151,7 @@ def lockstep_hosts(hosts, steps: int, timeout: Optional[float] = None) -> Dict:
                 if name == 'monitor':
                     argv += ['--out', out]
                 graph.spawn(name, hosts.prefix_argv(n, argv))
-            s = _summary(graph, time.monotonic() + (timeout or steps / 50.0 + 120))
+            s = run_summary(graph, time.monotonic() + (timeout or steps / 50.0 + 120))
         finally:
             graph.stop()
     return {'steps': s['samples'], 'wall_s': s['wall_s'],

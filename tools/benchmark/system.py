@@ -21,7 +21,7 @@ import yaml
 from tools.paths import ROOT, SCENARIOS
 
 __all__ = ['bench_scenario', 'lockstep_one_process', 'lockstep_processes', 'free_running',
-           'memory']
+           'memory', 'run_summary']
 
 #: The scenario every system measurement runs.
 FIG4 = SCENARIOS / 'fig4_triangle.yaml'
@@ -190,7 +190,7 @@ def _check_alive(graph) -> None:
                                      f'{graph.tail(r)}' for r in died))
 
 
-def _summary(graph, deadline: float, sample=None) -> Dict:
+def run_summary(graph, deadline: float, sample=None) -> Dict:
     """Wait for the monitor to end the run (by ``deadline``, monotonic s); its summary.
 
     ``sample()`` is called at every look at the processes, if given.
@@ -237,7 +237,7 @@ def lockstep_processes(steps: int, recorder: bool = False) -> Dict:
                     graph.start(role)
             else:
                 graph.start_all()
-            s = _summary(graph, time.monotonic() + steps / 50.0 + 120)
+            s = run_summary(graph, time.monotonic() + steps / 50.0 + 120)
         finally:
             graph.stop()
         if recorder:
@@ -310,7 +310,7 @@ def free_running(rate: float, seconds: float) -> Dict:
         graph = _graph(bench_scenario(tmp, int(rate * seconds), mode='free', rate=rate), tmp)
         try:
             graph.start_all()
-            _summary(graph, time.monotonic() + seconds * 3 + 120)
+            run_summary(graph, time.monotonic() + seconds * 3 + 120)
         finally:
             graph.stop()
         with open(os.path.join(tmp, f'stats_free_{rate:g}.json'), encoding='utf-8') as fh:
@@ -349,7 +349,7 @@ def memory(steps: int, samples: int = 10) -> Dict:
                 trace.append({'rows': int(done), 'rss_kib': graph.rss_kib()})
         try:
             graph.start_all()
-            s = _summary(graph, time.monotonic() + steps / 50.0 + 300, sample)
+            s = run_summary(graph, time.monotonic() + steps / 50.0 + 300, sample)
         finally:
             graph.stop()
     return {'steps': s['samples'], 'trace': trace}

@@ -24,7 +24,7 @@ from tools.benchmark.compat import percentiles, qos
 from triflex_bringup.processes import stop_processes
 
 __all__ = ['EXECUTORS', 'measurement_message', 'answering_node', 'spawn_helper', 'wait_matched',
-           'pingpong_one_process', 'pingpong_two_processes', 'serve', 'serve_pong']
+           'ping_client', 'pingpong_one_process', 'pingpong_two_processes', 'serve', 'serve_pong']
 
 #: The executors measured (``triflex_ros.runner.make_executor`` kinds).
 EXECUTORS = ('single', 'events')
@@ -94,7 +94,7 @@ def wait_matched(executor, matched: Callable[[], bool], deadline: float) -> None
         executor.spin_once(timeout_sec=0.05)
 
 
-def _ping_client(context, executor, n: int, warmup: int = 200, timeout: float = 60.0) -> Dict:
+def ping_client(context, executor, n: int, warmup: int = 200, timeout: float = 60.0) -> Dict:
     """Send ``n`` pings one after another (after ``warmup`` more); round-trip statistics.
 
     Returns
@@ -158,7 +158,7 @@ def pingpong_one_process(kind: str, n: int) -> Dict:
         ex = make_executor(ctx, kind)
         pong = _pong_node(ctx)
         ex.add_node(pong)
-        out = _ping_client(ctx, ex, n)
+        out = ping_client(ctx, ex, n)
         ex.shutdown(timeout_sec=1.0)
         pong.destroy_node()
         return out
@@ -179,7 +179,7 @@ def pingpong_two_processes(kind: str, n: int) -> Dict:
     rclpy.init(context=ctx, domain_id=domain)
     try:
         ex = make_executor(ctx, kind)
-        out = _ping_client(ctx, ex, n)
+        out = ping_client(ctx, ex, n)
         ex.shutdown(timeout_sec=1.0)
         return out
     finally:

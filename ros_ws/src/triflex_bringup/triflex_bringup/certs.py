@@ -30,6 +30,8 @@ from pathlib import Path
 from typing import List, Optional, Sequence, Tuple
 from xml.sax.saxutils import escape
 
+from triflex_bringup import paths
+
 __all__ = ['KEY', 'CERT', 'CA_CERT', 'CA_KEY', 'make_ca', 'make_host', 'self_signed',
            'check_host', 'tls_port', 'parse_hub', 'profile_xml', 'secure_env', 'OPENSSL_CONF',
            'main']
@@ -37,7 +39,7 @@ __all__ = ['KEY', 'CERT', 'CA_CERT', 'CA_KEY', 'make_ca', 'make_host', 'self_sig
 KEY, CERT, CA_CERT, CA_KEY = 'key.pem', 'cert.pem', 'ca.cert.pem', 'ca.key.pem'
 #: The process-wide OpenSSL configuration every secure node runs with: it makes
 #: the listening side require a client certificate (Fast DDS's acceptor does not).
-OPENSSL_CONF = Path(__file__).resolve().parents[1] / 'scripts' / 'lib' / 'openssl_mutual.cnf'
+OPENSSL_CONF = paths.CONFIG / 'openssl_mutual.cnf'
 
 
 def _crypto():

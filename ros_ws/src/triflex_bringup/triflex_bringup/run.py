@@ -490,7 +490,7 @@ def report_run(graph: Graph, run_dir: Path, status: int, own: Optional[int], wal
     ``log_path(role)``).  ``own``: the monitor's exit status when it ended by itself.
     """
     summary = graph.summary()
-    failure = None if interrupted else _monitor_failure(graph, own, summary)
+    failure = None if interrupted else monitor_failure(graph, own, summary)
     if summary is not None:
         _print_summary(summary, wall)
     if 'recorder' in graph.returncodes():
@@ -604,8 +604,8 @@ def _print_bag(run_dir: Path, graph: Graph, summary: Optional[dict] = None) -> N
             + ', '.join(f'{t} {n}' for t, n in sorted(missing.items())), err=True)
 
 
-def _monitor_failure(graph: Graph, status: Optional[int], summary: Optional[dict]
-                     ) -> Optional[str]:
+def monitor_failure(graph: Graph, status: Optional[int],
+                    summary: Optional[dict]) -> Optional[str]:
     """Return why the monitor ended with ``status``, in one line, or None if it ended normally.
 
     ``status`` is None when the monitor did not end by itself.

@@ -26,7 +26,8 @@ from triflex_core import kinematics as kin
 from triflex_core.control import FormationGains, formation_velocity
 from triflex_core.metrics import batch_metrics, wrap_deg
 
-__all__ = ['simulate', 'simulate_robots', 'BatchResult', 'integrate_batch', 'in_band']
+__all__ = ['simulate', 'simulate_robots', 'BatchResult', 'integrate_batch', 'in_band',
+           'EulerKernel']
 
 
 def simulate(initial_positions, gains: FormationGains, dt: float, steps: int,
@@ -216,7 +217,7 @@ def in_band(positions, gains: FormationGains, target, tol_m: float,
 
 
 def _integrate_block(p0, gains, dt, steps, target, tol_m, tol_deg, check_every, range_bias, since):
-    kernel = _EulerKernel(p0, gains, dt, range_bias)
+    kernel = EulerKernel(p0, gains, dt, range_bias)
 
     def check(t):
         ok = in_band(kernel.positions(), gains, target, tol_m, tol_deg)
@@ -232,7 +233,7 @@ def _integrate_block(p0, gains, dt, steps, target, tol_m, tol_deg, check_every, 
     return kernel.positions()
 
 
-class _EulerKernel:
+class EulerKernel:
     """One explicit Euler step of N formations, in place.
 
     The same law as :func:`~triflex_core.control.formation_velocity`

@@ -38,7 +38,7 @@ import numpy as np
 
 from triflex_core.control import FormationGains
 from triflex_core.metrics import batch_metrics, wrap_deg
-from triflex_core.reference import _EulerKernel, in_band
+from triflex_core.reference import EulerKernel, in_band
 
 __all__ = [
     'LimitsError', 'Robot', 'LimitedResult', 'integrate_limited', 'trajectory',
@@ -115,21 +115,21 @@ class Robot:
 STUDY_SPEEDS = (0.0, 1.0, 0.5, 0.2, 0.1)
 #: Look-ahead distances of the unicycle study, m.
 STUDY_LOOKAHEADS = (0.05, 0.2, 0.5)
-#: Beyond the issue's settings: the smallest look-ahead with a turn-rate limit (without
+#: Beyond the study's first settings: the smallest look-ahead with a turn-rate limit (without
 #: one, the Euler step can turn the heading by half a turn per step: docs/limits.md).
 STUDY_EXTRA = (Robot(model='unicycle', lookahead=0.05, max_turn_rate=20.0),)
 #: ``max_speed`` of the Fig. 3 study, m/s (0: no limit).
 TRAVELLING_SPEEDS = (0.0, 0.5, 0.3)
 
 
-class _LimitedKernel(_EulerKernel):
+class _LimitedKernel(EulerKernel):
     """One Euler step of N formations of limited robots, in place.
 
     The state of the base kernel (``self.state``, rows x1 y1 x2 y2 x3 y3) is
     the controlled points; a unicycle batch also keeps its axle centres
     (``self.axle``, same layout) and headings (``self.psi``, (3, N)).  The
     law's displacements ``dt u_i`` come from
-    :meth:`~triflex_core.reference._EulerKernel.law_steps`, then are limited:
+    :meth:`~triflex_core.reference.EulerKernel.law_steps`, then are limited:
 
     * holonomic: ``d_i *= min(1, dt vmax / |d_i|)``;
     * unicycle: ``dt v = d . h``, ``dt omega = d . h_perp / l``, both times
@@ -702,7 +702,7 @@ def _travelling_starts(p0: np.ndarray, gains: FormationGains, c: float, dt: floa
     sp = np.linalg.norm(res.final_velocity, axis=2)
     trav = ((np.abs(180.0 - np.abs(wrap_deg(fa))) < 0.5)
             & (np.abs(sp - pred['speed']) < 1e-3).all(axis=1))
-    inside = trav & _inside(pred, c, f1, f2)
+    inside = trav & inside_saturated_set(pred, c, f1, f2)
     corner = (trav & (np.abs(f1 - pred['vertices'][0][0]) < 1e-3)
               & (np.abs(f2 - pred['vertices'][0][1]) < 1e-3))
     return {'fraction_travelling': float(trav.mean()),
@@ -713,7 +713,8 @@ def _travelling_starts(p0: np.ndarray, gains: FormationGains, c: float, dt: floa
             'final_errors': np.stack([f1, f2], axis=1)[trav]}
 
 
-def _inside(pred, c, e1, e2, margin: float = 1e-3):
+def inside_saturated_set(pred, c, e1, e2, margin: float = 1e-3):
+    """Tell, per sample, whether ``(e1, e2)`` (m) lies within ``margin`` of the predicted set."""
     if not pred['saturated']:
         e = pred['vertices'][0][0]
         return (np.abs(e1 - e) < margin) & (np.abs(e2 - e) < margin)

@@ -75,7 +75,8 @@ def _rosbags_qos(p: Mapping):
                p['avoid_ros_namespace_conventions'])
 
 
-def _typestore():
+def typestore():
+    """Return the rosbags type store of ROS 2 Jazzy's message types."""
     from rosbags.typesys import Stores, get_typestore
     return get_typestore(Stores.ROS2_JAZZY)
 
@@ -146,7 +147,7 @@ class BagWriter:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._writer = Writer(self.path, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
         self._writer.open()
-        self._store = _typestore()
+        self._store = typestore()
         self._prefixes = (prefixes if prefixes is not None else
                           [p for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep)
                            if p])
@@ -268,7 +269,7 @@ def ground_truth(path, namespace: str = '') -> List[Tuple[int, List[Tuple[float,
     topic = _topic(path, 'ground_truth', namespace)
     if topic is None:
         return []
-    store = _typestore()
+    store = typestore()
     out = []
     for _, msgtype, t_ns, data in read_messages(path, [topic]):
         msg = store.deserialize_cdr(data, msgtype)
@@ -306,7 +307,7 @@ def bag_columns(path, namespace: str = '', d1: Optional[float] = None,
     metrics = {}
     topic = _topic(path, 'metrics', namespace)
     if topic is not None:
-        store = _typestore()
+        store = typestore()
         for _, msgtype, _, data in read_messages(path, [topic]):
             msg = store.deserialize_cdr(data, msgtype)
             stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
@@ -443,7 +444,7 @@ def final_reports(path) -> Dict[str, Dict[str, int]]:
     out, and so is one whose counts went down along the bag (a restarted process: the
     last one's counts are not the node's).
     """
-    store = _typestore()
+    store = typestore()
     last: Dict[str, object] = {}
     restarted = set()
     diagnostics = [t for t in bag_info(path)['topics'] if t.rsplit('/', 1)[-1] == 'diagnostics']
