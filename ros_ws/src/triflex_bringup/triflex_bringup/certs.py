@@ -100,8 +100,9 @@ def _new_key():
 
 
 def make_ca(directory, name: str = 'triflex formation CA', days: float = 3650) -> Path:
-    """Make a CA in ``directory`` (``ca.key.pem``, ``ca.cert.pem``); refuses to
-    replace one.  Returns the certificate's path.
+    """Make a CA in ``directory`` (``ca.key.pem``, ``ca.cert.pem``) and return its path.
+
+    An existing CA is never replaced.
 
     Raises
     ------
@@ -120,8 +121,10 @@ def make_ca(directory, name: str = 'triflex formation CA', days: float = 3650) -
 
 
 def make_host(directory, name: str, days: float = 365) -> Path:
-    """Make host ``name``'s folder ``directory/name`` (``key.pem``, ``cert.pem``
-    signed by the CA of ``directory``, ``ca.cert.pem``); returns the folder.
+    """Make host ``name``'s folder ``directory/name`` and return it.
+
+    The folder holds ``key.pem``, ``cert.pem`` signed by the CA of ``directory``, and
+    ``ca.cert.pem``.
 
     Raises
     ------
@@ -149,8 +152,10 @@ def make_host(directory, name: str, days: float = 365) -> Path:
 
 
 def self_signed(directory, name: str = 'stranger', days: float = 365) -> Path:
-    """A host folder whose certificate signs itself (a stranger's, for the tests);
-    ``ca.cert.pem`` is left for the caller to choose."""
+    """Make a host folder whose certificate signs itself (a stranger's, for the tests).
+
+    ``ca.cert.pem`` is left for the caller to choose.
+    """
     _, _, serialization, _, _, _ = _crypto()
     key = _new_key()
     cert = _cert(name, key, name, key, days, ca=False)
@@ -161,12 +166,14 @@ def self_signed(directory, name: str = 'stranger', days: float = 365) -> Path:
 
 
 def check_host(directory) -> List[str]:
-    """What is wrong with host folder ``directory``, one line each (empty: fit
-    to join).  It must hold ``key.pem``, ``cert.pem`` and ``ca.cert.pem``, the
-    key must be the certificate's, the certificate signed by that CA and valid
-    now, and the key readable by its owner only.  Fast DDS itself would run a
-    node whose TLS set-up fails as plain TCP ("using TCP transport without
-    security"), so the nodes are not started with a folder that fails here."""
+    """Say what is wrong with host folder ``directory``, one line each (empty: fit to join).
+
+    It must hold ``key.pem``, ``cert.pem`` and ``ca.cert.pem``, the key must be the
+    certificate's, the certificate signed by that CA and valid now, and the key readable
+    by its owner only.  Fast DDS itself would run a node whose TLS set-up fails as plain
+    TCP ("using TCP transport without security"), so the nodes are not started with a
+    folder that fails here.
+    """
     x509, _, serialization, ec, _, _ = _crypto()
     d = Path(directory)
     if not d.is_dir():
@@ -201,8 +208,10 @@ def check_host(directory) -> List[str]:
 
 
 def tls_port(domain) -> int:
-    """The hub's default TCP port in ROS domain ``domain``: 7400 + 250 d + 200,
-    inside the domain's block of RTPS ports (docs/security.md)."""
+    """Return the hub's default TCP port in ROS domain ``domain``.
+
+    7400 + 250 d + 200, inside the domain's block of RTPS ports (docs/security.md).
+    """
     return 7400 + 250 * int(domain) + 200
 
 
@@ -282,12 +291,14 @@ def _builtin_xml(hub: Optional[Tuple[str, int]]) -> str:
 
 def profile_xml(certs, listen: Optional[int] = None,
                 hub: Optional[Tuple[str, int]] = None) -> str:
-    """The Fast DDS profile of a secure node: TCPv4 with TLS only (no UDP, no
-    shared memory), listening on ``listen`` (the hub) and/or connecting to
-    ``hub`` (``(address, port)``).  The TLS set-up: the host's key and
-    certificate, the formation's CA as the only one trusted, peers verified
-    (``VERIFY_PEER`` and ``VERIFY_FAIL_IF_NO_PEER_CERT``; the acceptor needs
-    :data:`OPENSSL_CONF` as well), TLS 1.2 or newer, TCP_NODELAY."""
+    """Return the Fast DDS profile of a secure node: TCPv4 with TLS only.
+
+    No UDP, no shared memory; it listens on ``listen`` (the hub) and/or connects to
+    ``hub`` (``(address, port)``).  The TLS set-up: the host's key and certificate, the
+    formation's CA as the only one trusted, peers verified (``VERIFY_PEER`` and
+    ``VERIFY_FAIL_IF_NO_PEER_CERT``; the acceptor needs :data:`OPENSSL_CONF` as well),
+    TLS 1.2 or newer, TCP_NODELAY.
+    """
     if listen is None and hub is None:
         raise ValueError('a secure node listens (the hub) or connects to the hub, or both')
     transport = _transport_xml(Path(certs).resolve(), listen)
@@ -311,13 +322,14 @@ def profile_xml(certs, listen: Optional[int] = None,
 
 
 def secure_env(role: str, env) -> Tuple[dict, List[str], List[str]]:
-    """The secure set-up of node ``role`` from ``env`` (``scripts/node.sh
-    --network secure``): ``(changes to env, lines saying what it joins,
-    problems)``.  ``TRIFLEX_CERTS`` is the host folder, ``TRIFLEX_LISTEN`` the
-    port the hub listens on (the simulator's default: :func:`tls_port`),
-    ``TRIFLEX_HUB`` the hub that the other nodes connect to.  The changes
-    are ``OPENSSL_CONF`` and the Fast DDS profile, which the caller writes to
-    ``FASTRTPS_DEFAULT_PROFILES_FILE`` (key ``'profile_xml'``)."""
+    """Return the secure set-up of node ``role`` from ``env`` (``--network secure``).
+
+    The set-up is ``(changes to env, lines saying what it joins, problems)``.
+    ``TRIFLEX_CERTS`` is the host folder, ``TRIFLEX_LISTEN`` the port the hub listens on
+    (the simulator's default: :func:`tls_port`), ``TRIFLEX_HUB`` the hub that the other
+    nodes connect to.  The changes are ``OPENSSL_CONF`` and the Fast DDS profile, which the
+    caller writes to ``FASTRTPS_DEFAULT_PROFILES_FILE`` (key ``'profile_xml'``).
+    """
     problems = []
     certs = env.get('TRIFLEX_CERTS', '')
     domain = env.get('ROS_DOMAIN_ID') or '0'
