@@ -1,0 +1,72 @@
+"""The stable share of random desired shapes by size, for chains and rings.
+
+    python -m tools.stability_study [--sizes 4 5 6 7 8 9 10] [--count 500] [--seed 0]
+
+For each size ``n`` it draws ``count`` random chains (:func:`triflex_core.studies.shapes.
+random_chain`, every interior agent holding its angle with ``c = 1`` m/s), ``count`` random
+convex and ``count`` random non-convex polygons held by the ring law (every agent holding
+its angle, ``c = 1`` m/s), checks each with :func:`triflex_core.stability.check`, and prints
+a Markdown table: how many are locally exponentially stable, and the median slowest rate of
+the stable ones (1/s).  ``docs/formations.md`` gives its output.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from typing import List, Optional, Sequence
+
+import numpy as np
+
+from triflex_core.formation import Roster, roster_of_polygon
+from triflex_core.stability import check
+from triflex_core.studies.shapes import (random_chain, random_convex_polygon,
+                                         random_nonconvex_polygon)
+
+
+def _chain(n: int, rng) -> Roster:
+    d, th = random_chain(n, rng)
+    return Roster(n, 'chain', d, th, tuple(0.0 if math.isnan(a) else 1.0 for a in th))
+
+
+def _rings(draw):
+    return lambda n, rng: roster_of_polygon(draw(n, rng), gain=1.0)
+
+
+KINDS = (('chain', _chain), ('ring, convex', _rings(random_convex_polygon)),
+         ('ring, non-convex', _rings(random_nonconvex_polygon)))
+
+
+def cell(make, n: int, count: int, rng) -> str:
+    """One table cell: stable share and the median slowest rate of the stable ones."""
+    rates = [check(make(n, rng)).rate for _ in range(count)]
+    stable = [r for r in rates if r > 1e-6]
+    median = f'{np.median(stable):.3g}' if stable else '-'
+    return f'{len(stable)}/{count} ({100.0 * len(stable) / count:.1f} %), {median}'
+
+
+def table(sizes: Sequence[int], count: int, seed: int) -> List[str]:
+    """Return the Markdown table's lines."""
+    rng = np.random.default_rng(seed)
+    lines = ['| n | ' + ' | '.join(k for k, _ in KINDS) + ' |',
+             '|---|' + '---|' * len(KINDS)]
+    for n in sizes:
+        lines.append(f'| {n} | ' + ' | '.join(cell(make, n, count, rng) for _, make in KINDS)
+                     + ' |')
+    return lines
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    p = argparse.ArgumentParser(prog='python -m tools.stability_study',
+                                description=__doc__.split('\n\n')[0])
+    p.add_argument('--sizes', type=int, nargs='+', default=[4, 5, 6, 7, 8, 9, 10])
+    p.add_argument('--count', type=int, default=500)
+    p.add_argument('--seed', type=int, default=0)
+    args = p.parse_args(argv)
+    print('\n'.join(table(args.sizes, args.count, args.seed)))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
