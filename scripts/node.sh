@@ -5,7 +5,7 @@
 #   scripts/node.sh ROLE [SCENARIO] [--network local|lan|peers|secure]
 #                   [--peers IP;IP;...] [--domain D] [--out DIR]
 #                   [--certs HOSTDIR] [--hub IP[:PORT]] [--listen PORT]
-#                   [--remap FROM:=TO]... [--clock sim|wall]
+#                   [--remap FROM:=TO]... [--clock sim|wall] [--allow-unstable]
 #
 # ROLE is simulator, agent 1|2|3 (or agent1..agent3), monitor, or relay 1|2|3
 # (agent i's TwistStamped commands as a Twist on base_cmd_vel, for a robot base
@@ -25,9 +25,10 @@
 # gives its own exit status.  --remap passes a ROS remapping to the node.
 # --clock: an agent's or the monitor's clock, sim (the simulator's /clock,
 # default) or wall (real robots whose drivers stamp in wall time).
+# --allow-unstable starts it even if the scenario's desired shape is not stable.
 set -euo pipefail
 
-usage() { sed -n '2,27p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,28p' "$0" | sed 's/^# \{0,1\}//'; }
 
 args=("$@")
 i=0

@@ -7,7 +7,7 @@
 # every topic into a rosbag2 bag (MCAP) in the run folder's bag/.
 #
 #   scripts/run.sh [SCENARIO] [--timeout SECONDS] [--out DIR] [--no-bag] [--markers]
-#                  [--live [PORT]]
+#                  [--live [PORT]] [--allow-unstable]
 #
 # SCENARIO is a name from ros_ws/src/triflex_bringup/scenarios (default
 # fig4_triangle) or the path of a ROS 2 parameter YAML file; it is checked
@@ -18,10 +18,11 @@
 # (or any topic of docs/architecture.md) in another shell on the same domain
 # shows it; scripts/replay.sh RUN/bag plays a recorded run again.  --markers publishes
 # markers for RViz2 and Foxglove, --live (with the markers) serves the run to the Foxglove
-# app on ws://127.0.0.1:8765 or PORT (docs/viewing.md).
+# app on ws://127.0.0.1:8765 or PORT (docs/viewing.md).  A desired shape that is not
+# locally exponentially stable is refused (docs/inputs.md); --allow-unstable runs it anyway.
 set -euo pipefail
 
-usage() { sed -n '2,21p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,23p' "$0" | sed 's/^# \{0,1\}//'; }
 
 for arg in "$@"; do
     case "$arg" in -h|--help) usage; exit 0 ;; esac

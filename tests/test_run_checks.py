@@ -88,6 +88,35 @@ def test_a_misspelt_parameter_is_one_line_and_nothing_starts(tmp_path):
     assert not out.exists() and f.read_text() == text
 
 
+def test_an_unstable_shape_is_refused_and_runs_only_when_allowed_marked_in_the_summary(
+        tmp_path):
+    text = (paths.SCENARIOS / 'fig4_triangle.yaml').read_text().replace(
+        'c: 1.0', 'c: -1.0').replace('max_time: 300.0', 'max_time: 2.0')
+    scenario_file(tmp_path, 'unstable.yaml', text)
+    line = text.splitlines().index('    c: -1.0') + 1
+    lines = refused(['unstable.yaml', '--out', str(tmp_path / 'refused')], tmp_path)
+    assert lines[0].startswith(f'unstable.yaml:{line}: agent2: the desired shape is not '
+                               'locally exponentially stable: eigenvalue +0.0789 1/s'), lines
+    check = subprocess.run([str(ROOT / 'scripts' / 'check.sh'), 'unstable.yaml',
+                            'fig4_triangle'], cwd=tmp_path, capture_output=True, text=True,
+                           timeout=120)
+    assert check.returncode == 2 and check.stderr.startswith(f'unstable.yaml:{line}: agent2:')
+    assert 'fig4_triangle: ok; shape: locally exponentially stable: slowest rate 0.075 1/s' \
+        in check.stdout, check.stdout
+    env = dict(os.environ)
+    env.pop('ROS_DOMAIN_ID', None)
+    out = tmp_path / 'allowed'
+    proc = subprocess.run([str(ROOT / 'scripts' / 'run.sh'), 'unstable.yaml', '--out', str(out),
+                           '--no-bag', '--allow-unstable', '--timeout', '60'], cwd=tmp_path,
+                          env=env, capture_output=True, text=True, timeout=90)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    mark = 'NOT STABLE, run anyway (--allow-unstable): not locally exponentially stable'
+    assert f'  shape: {mark}' in proc.stdout, proc.stdout[-2000:]
+    assert 'running it anyway (--allow-unstable)' in proc.stderr
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['shape_check'].startswith(mark) and summary['samples'] == 201
+
+
 def test_a_file_that_is_not_yaml_is_one_line_with_its_line(tmp_path):
     scenario_file(tmp_path, 'broken.yaml', '/**:\n  ros__parameters:\n    d1: [30.0, \n')
     lines = refused(['broken.yaml', '--out', str(tmp_path / 'out')], tmp_path)

@@ -27,7 +27,7 @@ from triflex_core.specs.agent import AGENT_SPECS
 from triflex_core import scenario
 from triflex_core.specs.simulator import MONITOR_SPECS, NODE_SPECS, SIM_SPECS
 from triflex_core.validate import (NODES, SECTIONS, Problem, format_problem, node_values, read,
-                                   read_text, scalar_value, validate, validate_text)
+                                   read_text, scalar_value, shape_of, validate, validate_text)
 
 from tools import paths
 
@@ -69,6 +69,33 @@ def one(doc, launcher=True):
 def test_every_shipped_scenario_validates(path):
     assert validate(str(path)) == []
     assert validate(str(path), launcher=False) == []
+
+
+@pytest.mark.parametrize('name, words', [
+    ('fig4_triangle', 'locally exponentially stable: slowest rate 0.075 1/s'),
+    ('noisy_triangle', 'locally exponentially stable: slowest rate 0.075 1/s'),
+    ('flexible', 'the flexible law (eq. 3flex) holds the two distances only'),
+    ('fig2_collinear', 'the biased law (eq. 3flexmu) ends collinear'),
+    ('fig3_travelling', 'the biased law (eq. 3flexmu) ends collinear'),
+    ('bias_drift', 'the flexible law (eq. 3flex) holds the two distances only')])
+def test_each_shipped_scenario_gets_the_stability_checks_verdict(name, words):
+    shape = shape_of(str(paths.SCENARIOS / f'{name}.yaml'))
+    assert words in shape.text, shape.text
+    assert (shape.verdict is not None) == ('triangle' in name)
+
+
+def test_an_unstable_triangle_is_refused_with_its_eigenvalue_unless_allowed():
+    """c = -1 at 60 degrees: eq. Je2's slowest eigenvalue is +0.0789 1/s."""
+    text = (paths.SCENARIOS / 'fig4_triangle.yaml').read_text().replace('c: 1.0', 'c: -1.0')
+    line = text.splitlines().index('    c: -1.0') + 1
+    (problem,) = validate_text(text)
+    assert problem.line == line and problem.node == 'agent2'
+    assert problem.message.startswith('the desired shape is not locally exponentially '
+                                      'stable: eigenvalue +0.0789 1/s has real part above 0')
+    assert "change agent2's c or theta_deg" in problem.message
+    assert '--allow-unstable' in problem.message
+    assert validate_text(text, allow_unstable=True) == []
+    assert validate_text(text, launcher=False) == [problem]
 
 
 def test_the_issues_typo_is_one_line_with_its_line_and_the_nearest_name(tmp_path):

@@ -42,6 +42,7 @@ ARGUMENTS = (
     ('live', 'false', 'serve the run to the Foxglove app (with the markers)'),
     ('live_port', str(LIVE_PORT), 'port of the live view'),
     ('timeout', '900', 'wall seconds to wait for the summary'),
+    ('allow_unstable', 'false', 'run a desired shape that is not locally exponentially stable'),
 )
 
 
@@ -200,9 +201,10 @@ def _formation(context):
     """Check the inputs, claim the run folder and start the run (an OpaqueFunction)."""
     given = {name: LaunchConfiguration(name).perform(context) for name, _, _ in ARGUMENTS}
     flags = {k: given[k].strip().lower() in ('true', '1', 'yes') for k in
-             ('bag', 'markers', 'live')}
+             ('bag', 'markers', 'live', 'allow_unstable')}
     timeout = float(given['timeout'])
-    checked = run.check_inputs(given['scenario'], timeout, given['out'] or None)
+    checked = run.check_inputs(given['scenario'], timeout, given['out'] or None,
+                               flags['allow_unstable'])
     if isinstance(checked, int):
         raise RuntimeError(f"the scenario {given['scenario']!r} or an input was refused "
                            '(the lines above); nothing was started')
@@ -216,8 +218,9 @@ def _formation(context):
     params = view_params(yaml) if any(r in VIEW_ROLES for r in extras) else {}
     if flags['live']:
         params['live'] = {'port': int(given['live_port'])}
+    params['monitor'] = {'shape_check': run.shape_check(yaml)}
     if flags['bag']:
-        params['monitor'] = {'wait_for_recorder': True}
+        params['monitor']['wait_for_recorder'] = True
     roles = [r for r in extras if r == 'recorder'] + list(processes.ROLES) + [
         r for r in extras if r != 'recorder']
     formation = Formation(run_dir, roles, params)

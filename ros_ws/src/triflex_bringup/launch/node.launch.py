@@ -25,6 +25,7 @@ ARGUMENTS = (
     ('scenario', 'fig4_triangle', 'a shipped scenario or the path of a parameter file'),
     ('out', '', "the monitor's new run folder"),
     ('clock', 'sim', "an agent's or the monitor's clock: sim (/clock) or wall"),
+    ('allow_unstable', 'false', 'start even if the desired shape is not stable'),
 )
 
 
@@ -40,7 +41,8 @@ def _node(context):
     problem = node.option_problem(role, out, (), given['clock'])
     if problem:
         raise RuntimeError(problem)
-    checked = run.check_inputs(given['scenario'], 1.0, out)
+    allow = given['allow_unstable'].strip().lower() in ('true', '1', 'yes')
+    checked = run.check_inputs(given['scenario'], 1.0, out, allow)
     if isinstance(checked, int):
         raise RuntimeError(f"the scenario {given['scenario']!r} or an input was refused "
                            '(the lines above); nothing was started')

@@ -128,7 +128,7 @@ def _die_with_parent() -> None:          # in the child, before exec
 
 
 def run_node(role: str, scenario: str = 'fig4_triangle', out=None, remaps=(),
-             clock: str = 'sim') -> int:
+             clock: str = 'sim', allow_unstable: bool = False) -> int:
     """Check the inputs, say what ``role`` joins and run it in the foreground.
 
     Return the exit status (see the module's text: the node's own, 2 refused, 130
@@ -136,13 +136,14 @@ def run_node(role: str, scenario: str = 'fig4_triangle', out=None, remaps=(),
     (``--remap agent2/cmd_vel:=/cmd_vel`` drives a robot base: docs/robots.md).
     ``clock`` is the clock of an agent or the monitor: ``sim`` (the simulator's
     ``/clock``) or ``wall`` (real robots, whose drivers stamp in wall time:
-    docs/deployment.md).
+    docs/deployment.md).  ``allow_unstable``: start it even if the stability check finds
+    the scenario's desired shape not locally exponentially stable.
     """
     problem = option_problem(role, out, remaps, clock)
     if problem:
         say(f'[triflex] error: {problem}', err=True)
         return 2
-    checked = run.check_inputs(scenario, 1.0, out)
+    checked = run.check_inputs(scenario, 1.0, out, allow_unstable)
     if isinstance(checked, int):
         return checked
     name, yaml = checked
@@ -277,6 +278,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--certs', help='set by scripts/node.sh (TRIFLEX_CERTS)')
     parser.add_argument('--hub', help='set by scripts/node.sh (TRIFLEX_HUB)')
     parser.add_argument('--listen', help='set by scripts/node.sh (TRIFLEX_LISTEN)')
+    parser.add_argument('--allow-unstable', action='store_true',
+                        help='run a desired shape that is not locally exponentially stable')
     args = parser.parse_intermixed_args(argv)
     rest = list(args.rest)
     index = rest.pop(0) if args.role in ('agent', 'relay') and rest else None
@@ -287,7 +290,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     except ValueError as exc:
         parser.error(str(exc))
     return run_node(role, rest[0] if rest else 'fig4_triangle', args.out, args.remap,
-                    args.clock)
+                    args.clock, args.allow_unstable)
 
 
 if __name__ == '__main__':

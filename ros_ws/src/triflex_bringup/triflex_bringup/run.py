@@ -32,7 +32,8 @@ from triflex_core.csvlog import OUTPUT_FAILED, numbered_index
 
 __all__ = ['DOMAIN_IDS', 'DISCOVERY_RANGES', 'RunRole', 'EXTRA_ROLES', 'default_extras',
            'RECORDED_FIRST', 'wait_for_recorder', 'available_rmw', 'environment_problems',
-           'run_folder_problem', 'check_inputs', 'claim_run_folder', 'report_run', 'run',
+           'run_folder_problem', 'check_inputs', 'claim_run_folder', 'shape_check',
+           'report_run', 'run',
            'main']
 
 
@@ -116,6 +117,8 @@ def _print_summary(s: dict, wall: float) -> None:
     say(f"  final inter-angle = {f['angle_deg']:+.4f} deg, speed = {f['speed']:.6f} m/s")
     say(f"  {s['samples']} samples over {s['t_end']:.2f} s simulated, {wall:.1f} s wall")
     say(f"  CSV: {s['csv']}")
+    if s.get('shape_check'):
+        say(f"  shape: {s['shape_check']}")
 
 
 #: ROS_DOMAIN_ID values accepted: Fast DDS puts domain d on the UDP ports 7400 + 250 d
@@ -247,12 +250,13 @@ def make_run_folder(run_dir: Path, given: bool) -> Path:
     raise FileExistsError(f'{run_dir} and the next 998 names exist')
 
 
-def check_inputs(scenario: str, timeout: float, out=None):
+def check_inputs(scenario: str, timeout: float, out=None, allow_unstable: bool = False):
     """Check everything :func:`run` is given before it starts anything.
 
     Prints each problem on one line (stderr): the timeout, the ROS variables
     (:func:`environment_problems`, whose notes go to stdout), the scenario (found,
-    and valid: ``<file>:<line>: <node>: <message>`` per problem) and the run folder
+    and valid: ``<file>:<line>: <node>: <message>`` per problem, its desired shape
+    locally exponentially stable unless ``allow_unstable``) and the run folder
     (:func:`run_folder_problem`).
 
     Returns
@@ -279,7 +283,7 @@ def check_inputs(scenario: str, timeout: float, out=None):
         return 2
     from triflex_core.validate import format_problem, validate
     shown = scenario if Path(scenario).is_file() else str(found[1])
-    problems = validate(str(found[1]))
+    problems = validate(str(found[1]), allow_unstable=allow_unstable)
     for p in problems:
         say(format_problem(shown, p), err=True)
     if problems:
@@ -290,7 +294,8 @@ def check_inputs(scenario: str, timeout: float, out=None):
 
 
 def run(scenario: str = 'fig4_triangle', timeout: float = 900.0, out=None,
-        extras: Optional[Iterable[str]] = None, live_port: Optional[int] = None) -> int:
+        extras: Optional[Iterable[str]] = None, live_port: Optional[int] = None,
+        allow_unstable: bool = False) -> int:
     """Run a scenario as ``scripts/run.sh`` does; the exit status.
 
     Before anything starts, every input is checked (:func:`check_inputs`): the
@@ -305,7 +310,8 @@ def run(scenario: str = 'fig4_triangle', timeout: float = 900.0, out=None,
     start as well (default :func:`default_extras`: the recorder, whose bag is
     ``<run>/bag``); a ``first`` one is started and seen on the graph before the five
     nodes, and stopped after them.  ``live_port``: the live view's port (default its
-    own, 8765).
+    own, 8765).  ``allow_unstable``: run a desired shape the stability check finds not
+    locally exponentially stable; the summary then says so (``shape_check``).
 
     Returns
     -------
@@ -315,7 +321,7 @@ def run(scenario: str = 'fig4_triangle', timeout: float = 900.0, out=None,
         was written, 2 when an input is refused (nothing started), 130 when
         interrupted (SIGINT or SIGTERM).
     """
-    checked = check_inputs(scenario, timeout, out)
+    checked = check_inputs(scenario, timeout, out, allow_unstable)
     if isinstance(checked, int):
         return checked
     name, yaml = checked
@@ -324,7 +330,7 @@ def run(scenario: str = 'fig4_triangle', timeout: float = 900.0, out=None,
         return 2
     roles = [r for r in EXTRA_ROLES if r.name in set(
         default_extras() if extras is None else extras)]
-    graph = _run_graph(run_dir, yaml, roles, live_port)
+    graph = _run_graph(run_dir, yaml, roles, live_port, shape_check(yaml))
     follow = _Follow(graph.log_path('monitor', 1), sys.stdout.buffer)
     with _Interrupts() as interrupted:
         try:
@@ -390,8 +396,23 @@ def claim_run_folder(name: str, yaml: Path, out) -> Optional[Path]:
     return run_dir
 
 
+def shape_check(yaml) -> str:
+    """Return the stability check's verdict on a scenario's desired shape, for the summary.
+
+    A shape that is not locally exponentially stable (run with ``--allow-unstable``) is
+    marked ``NOT STABLE, run anyway``, and said on stderr.
+    """
+    from triflex_core.validate import ALLOW_UNSTABLE, shape_of
+    shape = shape_of(str(yaml))
+    if shape.verdict is None or shape.verdict.stable:
+        return shape.text
+    say(f'[triflex] warning: the desired shape is {shape.text}; running it anyway '
+        f'({ALLOW_UNSTABLE})', err=True)
+    return f'NOT STABLE, run anyway ({ALLOW_UNSTABLE}): {shape.text}'
+
+
 def _run_graph(run_dir: Path, yaml: Path, roles: Sequence[RunRole],
-               live_port: Optional[int]) -> Graph:
+               live_port: Optional[int], shape: str = '') -> Graph:
     """Return the processes of a run in ``run_dir``, a :class:`Graph`.
 
     They run on this environment's ``ROS_DOMAIN_ID`` (else a free one), with the viewing
@@ -400,6 +421,7 @@ def _run_graph(run_dir: Path, yaml: Path, roles: Sequence[RunRole],
     params = view_params(yaml) if any(r.name in VIEW_ROLES for r in roles) else {}
     if live_port is not None:
         params['live'] = {'port': live_port}
+    params['monitor'] = {'shape_check': shape}
     return Graph(run_dir / 'scenario.yaml', run_dir, out=run_dir,
                  domain_id=os.environ.get('ROS_DOMAIN_ID') or None,
                  ros_log_dir=run_dir / 'ros_log', pids_file=run_dir / 'pids', params=params)
@@ -673,11 +695,15 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         r.add_argument(f'--no-{role.option}' if role.default else f'--{role.option}',
                        dest=role.name, action='store_false' if role.default else 'store_true',
                        default=role.default, help=role.help)
+    r.add_argument('--allow-unstable', action='store_true',
+                   help='run a desired shape that is not locally exponentially stable (the '
+                   'summary says so)')
     args = r.parse_args(argv)
     live_port, args.live = args.live, args.live is not None
     args.markers = args.markers or args.live        # the live view shows the markers too
     return run(args.scenario, args.timeout, args.out,
-               [role.name for role in EXTRA_ROLES if getattr(args, role.name)], live_port)
+               [role.name for role in EXTRA_ROLES if getattr(args, role.name)], live_port,
+               args.allow_unstable)
 
 
 if __name__ == '__main__':

@@ -38,12 +38,15 @@ from typing import Any, Callable, Dict, Iterable, Iterator, List, NamedTuple, Op
 
 import yaml
 
-from triflex_core.specs.agent import ParamSpec, by_name, link_qos_of
+from triflex_core.control import ParameterError
+from triflex_core.formation import roster_of_gains
+from triflex_core.specs.agent import GAIN_NAMES, ParamSpec, by_name, gains_from, link_qos_of
+from triflex_core.stability import ShapeError, Verdict, check
 from triflex_core.specs.simulator import NODE_SPECS
 
 __all__ = ['Problem', 'Value', 'ParamFile', 'NODES', 'SECTIONS', 'RCLPY_SPECS', 'read',
            'read_text', 'node_values', 'validate', 'validate_text', 'cross_problems',
-           'format_problem']
+           'format_problem', 'Shape', 'shape_of', 'ALLOW_UNSTABLE']
 
 #: The nodes of a formation and the kind of each (the key of ``NODE_SPECS``).
 NODES: Dict[str, str] = {'simulator': 'simulator', 'agent1': 'agent', 'agent2': 'agent',
@@ -819,19 +822,90 @@ def cross_problems(pf: ParamFile, launcher: bool = True) -> List[Problem]:
     return [p for rule, run_only in CROSS_RULES if launcher or not run_only for p in rule(m)]
 
 
-def _validate(pf: ParamFile, launcher: bool) -> List[Problem]:
+#: The option that runs a scenario whose desired shape is not stable.
+ALLOW_UNSTABLE = '--allow-unstable'
+
+
+class Shape(NamedTuple):
+    """What the stability check says of a scenario's desired shape.
+
+    Attributes
+    ----------
+    verdict : Verdict or None
+        The check's verdict (:func:`triflex_core.stability.check`); None when the laws
+        hold no single shape (agent 2's angle is free: the flexible and biased laws) or the
+        values cannot be read.
+    text : str
+        The verdict in one line, or why there is none.
+    line : int
+        The first line of agent 2's ``c`` and ``theta_deg`` in the file, else its ``law``'s
+        (0: all defaults).
+    """
+
+    verdict: Optional[Verdict]
+    text: str
+    line: int
+
+
+#: Why the laws that hold no single shape are not checked.
+_NO_SHAPE = {
+    'flexible': 'none to check: the flexible law (eq. 3flex) holds the two distances only, '
+                'the angle between the links is free',
+    'biased': 'none to check: the biased law (eq. 3flexmu) ends collinear, at rest or '
+              'travelling, not in a given shape (scripts/analysis.sh gives its equilibria)',
+}
+
+
+def _shape(pf: ParamFile) -> Shape:
+    m = _Merged(pf)
+    line = min((ln for ln in (m.line('agent2', n) for n in ('c', 'theta_deg')) if ln),
+               default=m.line('agent2', 'law') or 0)
+    if not m.ok('agent2', *GAIN_NAMES):
+        return Shape(None, 'not checked: agent2 has values the checks refuse', line)
+    law = m.get('agent2', 'law')
+    if law in _NO_SHAPE:
+        return Shape(None, _NO_SHAPE[law], line)
+    try:
+        roster = roster_of_gains(gains_from({n: m.get('agent2', n) for n in GAIN_NAMES}))
+        verdict = check(roster)
+    except ShapeError as exc:
+        return Shape(None, f'no single shape to check: {exc}', line)
+    except ParameterError as exc:
+        return Shape(None, f'not checked: {exc}', line)
+    return Shape(verdict, verdict.describe(), line)
+
+
+def shape_of(path: str) -> Shape:
+    """Check the desired shape of the scenario file at ``path`` for stability."""
+    return _shape(read(path))
+
+
+def _shape_problems(pf: ParamFile) -> List[Problem]:
+    shape = _shape(pf)
+    if shape.verdict is None or shape.verdict.stable:
+        return []
+    return [Problem(shape.line, f'the desired shape is {shape.text}: the formation would '
+                                'leave it; change agent2\'s c or theta_deg (scripts/check.sh '
+                                f'FILE shows the verdict), or run it anyway with {ALLOW_UNSTABLE}',
+                    'agent2')]
+
+
+def _validate(pf: ParamFile, launcher: bool, allow_unstable: bool = False) -> List[Problem]:
     problems = list(pf.problems)
     problems += _check_names_and_values(pf, launcher)
     problems += cross_problems(pf, launcher)
+    if not problems and not allow_unstable:
+        problems += _shape_problems(pf)
     return sorted(dict.fromkeys(problems), key=lambda p: p.line)
 
 
-def validate_text(text: str, launcher: bool = True) -> List[Problem]:
+def validate_text(text: str, launcher: bool = True,
+                  allow_unstable: bool = False) -> List[Problem]:
     """Every problem of a scenario given as text, by line (see :func:`validate`)."""
-    return _validate(read_text(text), launcher)
+    return _validate(read_text(text), launcher, allow_unstable)
 
 
-def validate(path: str, launcher: bool = True) -> List[Problem]:
+def validate(path: str, launcher: bool = True, allow_unstable: bool = False) -> List[Problem]:
     """Every problem of the scenario file at ``path``, by line; empty if it is good.
 
     Parameters
@@ -842,10 +916,13 @@ def validate(path: str, launcher: bool = True) -> List[Problem]:
         Also apply the rules of a run of ``scripts/run.sh`` (it sets ``agent_id``,
         ``use_sim_time`` and ``output_dir`` itself, its simulator is the only one on the
         graph, it ends when the monitor exits).  False for nodes started by hand.
+    allow_unstable : bool
+        Leave out the stability check of the desired shape (:func:`shape_of`), which
+        otherwise refuses a shape that is not locally exponentially stable.
 
     Returns
     -------
     list of Problem
         Never raises for any file content.
     """
-    return _validate(read(path), launcher)
+    return _validate(read(path), launcher, allow_unstable)

@@ -109,6 +109,8 @@ SIM_SPECS = (
 
 MONITOR_SPECS = (
     fixed('scenario', '', '', 'Name of the scenario, for the summary'),
+    fixed('shape_check', '', '', "The stability check's verdict on the desired shape, for the "
+          'summary (scripts/run.sh sets it; empty: not checked)'),
     fixed('d1', 30.0, 'm', 'Desired length of link z1', bounds=(0.0, MAX_DISTANCE),
           open_low=True),
     fixed('d2', 10.0, 'm', 'Desired length of link z2', bounds=(0.0, MAX_DISTANCE),

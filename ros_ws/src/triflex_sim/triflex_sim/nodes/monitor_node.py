@@ -321,6 +321,7 @@ class MonitorNode(CheckedNode):
             math.isfinite(x) for x in self.expected.values()) else self.tracker.settled_since
         self.summary = {
             'scenario': self.params['scenario'],
+            'shape_check': self.params['shape_check'] or None,
             'converged': bool(converged),
             'interrupted': interrupted,
             't_end': t,
