@@ -16,6 +16,8 @@ from triflex_core.control import (FormationGains, MeasurementError, ParameterErr
                                   agent_command, formation_velocity)
 from triflex_core.formation import (Roster, agent_velocity, formation_velocity_n,
                                     roster_of_gains, roster_of_polygon)
+from triflex_core.ring_scale import ScaleFreeRing, design as design_scale_gain
+from triflex_core.ring_scale import ring_of_polygon as ring_of_scale_free
 from triflex_core.stability import ShapeError, check, desired_shape, rigid_motions
 from triflex_core.studies.analysis import slowest_rate
 from triflex_core.studies.shapes import (is_convex, random_chain, random_convex_polygon,
@@ -216,3 +218,55 @@ def test_the_ring_holds_every_random_polygon_drawn(n):
             verdict = check(roster_of_polygon(vertices, gain=1.0))
             assert verdict.stable, (draw.__name__, vertices.tolist(), verdict.describe())
             assert len(verdict.eigenvalues) == 2 * n - 3
+
+
+def test_the_scale_free_ring_in_local_frames_is_its_world_law_rotated():
+    ring = ring_of_scale_free(random_nonconvex_polygon(6, np.random.default_rng(8)))
+    rng = np.random.default_rng(9)
+    for _ in range(30):
+        p = rng.normal(size=(6, 2)) * 25.0
+        world = ring.velocity(p)
+        for j in range(1, 7):
+            r = rotation(rng.uniform(-math.pi, math.pi))
+            seen = {}
+            for k in ((j - 2) % 6 + 1, j % 6 + 1):
+                rel = r @ (p[k - 1] - p[j - 1])
+                seen[k] = (math.hypot(*rel), math.atan2(rel[1], rel[0]))
+            np.testing.assert_allclose(r.T @ np.array(ring.agent_velocity(j, seen)),
+                                       world[j - 1], rtol=0, atol=1e-11)
+
+
+def _pairwise(p):
+    return np.linalg.norm(p[:, None] - p[None], axis=-1)
+
+
+def test_one_distance_rescales_the_scale_free_ring():
+    """From the polygon at d1 = its own z_1, set d1 to 1.5 times that: the formation ends
+    at the same polygon 1.5 times as large (every pairwise distance, to 1e-6 m)."""
+    vertices = random_convex_polygon(5, np.random.default_rng(10))
+    ring, verdict = design_scale_gain(ring_of_scale_free(vertices))
+    assert verdict.stable
+    np.testing.assert_allclose(_pairwise(ring.shape()), _pairwise(vertices), atol=1e-9)
+    bigger = ring.with_d1(1.5 * ring.d1)
+    p = vertices.copy()
+    for _ in range(int(30.0 / verdict.rate / 0.02)):     # 30 time constants, Euler 0.02 s
+        p = p + 0.02 * bigger.velocity(p)
+    np.testing.assert_allclose(_pairwise(p), 1.5 * _pairwise(vertices), rtol=0, atol=1e-6)
+
+
+@pytest.mark.parametrize('n', [4, 5, 6, 7, 8, 9, 10])
+def test_the_scale_free_ring_holds_every_random_polygon_drawn(n):
+    """At least 99 % required; with its scale gain designed, every one of 40 convex and 40
+    non-convex polygons held."""
+    rng = np.random.default_rng(200 + n)
+    for draw in (random_convex_polygon, random_nonconvex_polygon):
+        for _ in range(40):
+            vertices = draw(n, rng)
+            _, verdict = design_scale_gain(ring_of_scale_free(vertices))
+            assert verdict.stable, (draw.__name__, vertices.tolist(), verdict.describe())
+
+
+def test_side_ratios_and_angles_that_do_not_close_are_refused():
+    ring = ring_of_scale_free([(0, 0), (10, 0), (10, 10), (0, 10)])
+    with pytest.raises(ShapeError, match='do not close the polygon'):
+        ScaleFreeRing(4, (1.0, 1.0, 1.0, 1.2), ring.angles, ring.d1)

@@ -5,7 +5,9 @@
 For each size ``n`` it draws ``count`` random chains (:func:`triflex_core.studies.shapes.
 random_chain`, every interior agent holding its angle with ``c = 1`` m/s), ``count`` random
 convex and ``count`` random non-convex polygons held by the ring law (every agent holding
-its angle, ``c = 1`` m/s), checks each with :func:`triflex_core.stability.check`, and prints
+its angle, ``c = 1`` m/s) and as many of each held by the scale-free ring
+(:mod:`triflex_core.ring_scale`, its gains designed), checks each with
+:func:`triflex_core.stability.check`, and prints
 a Markdown table: how many are locally exponentially stable, and the median slowest rate of
 the stable ones (1/s).  ``docs/formations.md`` gives its output.
 """
@@ -19,6 +21,7 @@ from typing import List, Optional, Sequence
 
 import numpy as np
 
+from triflex_core import ring_scale
 from triflex_core.formation import Roster, roster_of_polygon
 from triflex_core.stability import check
 from triflex_core.studies.shapes import (random_chain, random_convex_polygon,
@@ -34,8 +37,14 @@ def _rings(draw):
     return lambda n, rng: roster_of_polygon(draw(n, rng), gain=1.0)
 
 
+def _scale_free(draw):
+    return lambda n, rng: ring_scale.design(ring_scale.ring_of_polygon(draw(n, rng)))[0]
+
+
 KINDS = (('chain', _chain), ('ring, convex', _rings(random_convex_polygon)),
-         ('ring, non-convex', _rings(random_nonconvex_polygon)))
+         ('ring, non-convex', _rings(random_nonconvex_polygon)),
+         ('scale-free ring, convex', _scale_free(random_convex_polygon)),
+         ('scale-free ring, non-convex', _scale_free(random_nonconvex_polygon)))
 
 
 def cell(make, n: int, count: int, rng) -> str:

@@ -29,6 +29,7 @@ Units: distances in metres, angles in radians, gains and velocities in m/s.
 
 from __future__ import annotations
 
+import cmath
 import math
 from dataclasses import dataclass
 from typing import Mapping, Optional, Sequence, Tuple
@@ -38,11 +39,19 @@ import numpy as np
 from triflex_core.control import (MAX_DISTANCE, MAX_GAIN, FormationGains, MeasurementError,
                                   ParameterError, link_from_range_bearing)
 
-__all__ = ['TOPOLOGIES', 'Roster', 'roster_of_gains', 'roster_of_polygon', 'agent_velocity',
-           'formation_velocity_n']
+__all__ = ['TOPOLOGIES', 'CLOSURE_TOLERANCE', 'ShapeError', 'Roster', 'roster_of_gains',
+           'roster_of_polygon', 'agent_velocity', 'formation_velocity_n']
 
 #: The graphs a formation can have.
 TOPOLOGIES = ('chain', 'ring')
+#: Largest gap, as a fraction of the ring's perimeter, between the last vertex the
+#: distances and angles give and the first: a ring whose values leave a larger gap does
+#: not close.
+CLOSURE_TOLERANCE = 1e-6
+
+
+class ShapeError(ValueError):
+    """The roster describes no single shape (a free angle, or a ring that does not close)."""
 
 
 def _number(name: str, value) -> float:
@@ -197,6 +206,55 @@ class Roster:
     def holds_angle(self, j: int) -> bool:
         """Tell whether agent ``j`` runs the angle bias (a gain and an angle)."""
         return self.gains[j - 1] != 0.0
+
+    def shape(self) -> np.ndarray:
+        """Return the desired positions of agents 1 .. n, m.
+
+        Agent 1 is at the origin, ``z_1`` along +x, each next link turned by its agent's angle.
+
+        Raises
+        ------
+        ShapeError
+            If an agent that joins two links holds no angle (the shape is then not one shape:
+            that angle is free), or a ring's values do not close.
+        """
+        free = [j for j in range(1, self.n + 1)
+                if self.end_link(j) is not None and self.lead_link(j) is not None
+                and not self.holds_angle(j)]
+        if free:
+            raise ShapeError('the angle at agent' + ('s ' if len(free) > 1 else ' ')
+                             + ', '.join(map(str, free)) + ' is free (no angle gain): the '
+                             'formation flexes there, so no single shape can be stable')
+        heading = 0.0
+        p = [0j]
+        for k in range(1, self.link_count + 1):
+            if k > 1:
+                heading += self.angles[k - 1]     # the angle at agent k, from z_{k-1} to z_k
+            z = self.distances[k - 1] * cmath.exp(1j * heading)
+            p.append(p[-1] - z)                     # z_k = p_k - p_{k+1}
+        if self.topology == 'ring':
+            self._check_closure(p, heading)
+            p = p[:-1]
+        return np.array([[q.real, q.imag] for q in p])
+
+    def _check_closure(self, p, last_heading: float) -> None:
+        """Refuse ring values whose polygon does not close (:data:`CLOSURE_TOLERANCE`)."""
+        perimeter = sum(self.distances)
+        gap = abs(p[-1] - p[0])
+        turn = cmath.phase(cmath.exp(-1j * last_heading))     # from z_n to z_1 (heading 0)
+        miss = abs(cmath.phase(cmath.exp(1j * (turn - self.angles[0]))))
+        if miss > 1e-6:
+            raise ShapeError(f'the angle at agent 1 is {math.degrees(self.angles[0]):.6g} deg '
+                             f'but the other values turn the ring by {math.degrees(turn):.6g} '
+                             'deg there: they do not describe one polygon')
+        if gap > CLOSURE_TOLERANCE * perimeter:
+            raise ShapeError(f'the distances and angles do not close the ring: the last link '
+                             f'ends {gap:.4g} m from agent 1 (a ring of {self.n} agents needs '
+                             'distances and angles of one polygon; give its vertices instead)')
+
+    def velocity(self, positions, range_bias=None):
+        """Return the world-frame velocities at ``positions`` (:func:`formation_velocity_n`)."""
+        return formation_velocity_n(positions, self, range_bias)
 
     def half_angle(self, j: int) -> Tuple[float, float]:
         """Return ``(cos, sin)`` of ``theta_j / 2``: the rotation ``W(theta_j / 2)``."""
