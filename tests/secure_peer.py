@@ -76,9 +76,12 @@ def peer(seconds, publish, expect=()):
            'received': len(got), 'sent': sent[0],
            'range_bearing_publishers': node.count_publishers('agent1/range_bearing'),
            'cmd_vel_subscribers': node.count_subscribers('agent1/cmd_vel')}
+    # Said before the teardown: Fast DDS 2.14's TCP transport can abort the process as it
+    # closes a connection the hub refused ("local_endpoint: Bad file descriptor").
+    print(json.dumps(out), flush=True)
     node.destroy_node()
     rclpy.try_shutdown()
-    return out
+    return None
 
 
 def handshake(address, port, hostdir=None):
@@ -150,4 +153,5 @@ if __name__ == '__main__':
     else:
         sys.exit('usage: python tests/secure_peer.py peer SECONDS 0|1 [EXPECT,...] | '
                  'handshake ADDRESS PORT [HOSTDIR] | sniff SECONDS ADDRESS,...')
-    print(json.dumps(result), flush=True)
+    if result is not None:
+        print(json.dumps(result), flush=True)

@@ -20,6 +20,7 @@ from triflex_core.ring_scale import ScaleFreeRing, design as design_scale_gain
 from triflex_core.ring_scale import ring_of_polygon as ring_of_scale_free
 from triflex_core.stability import ShapeError, check, desired_shape, rigid_motions
 from triflex_core.studies.analysis import slowest_rate
+from triflex_core.studies.rings import basin_study, shape_error
 from triflex_core.studies.shapes import (is_convex, random_chain, random_convex_polygon,
                                          random_nonconvex_polygon)
 
@@ -270,3 +271,24 @@ def test_side_ratios_and_angles_that_do_not_close_are_refused():
     ring = ring_of_scale_free([(0, 0), (10, 0), (10, 10), (0, 10)])
     with pytest.raises(ShapeError, match='do not close the polygon'):
         ScaleFreeRing(4, (1.0, 1.0, 1.0, 1.2), ring.angles, ring.d1)
+
+
+def test_the_shape_error_is_zero_for_a_moved_and_turned_copy_and_sees_the_mirror():
+    vertices = random_nonconvex_polygon(7, np.random.default_rng(12))
+    moved = vertices @ rotation(0.7).T + np.array([3.0, -4.0])
+    assert shape_error(moved, vertices) < 1e-12
+    mirrored = vertices * np.array([1.0, -1.0])
+    assert shape_error(mirrored, vertices, mirror=True) < 1e-12
+    assert shape_error(mirrored, vertices) > 1.0
+    assert shape_error(1.1 * vertices, vertices) > 0.05        # no scaling is allowed
+
+
+def test_random_starts_end_in_the_desired_ring_and_the_times_are_recorded():
+    """A square held by the distance ring from 40 random starts within its circle's square:
+    the study sorts every start into one class, and those that reach the band reach it
+    within the simulated time."""
+    ring = roster_of_polygon([(0, 0), (10, 0), (10, 10), (0, 10)], gain=1.0)
+    study = basin_study(ring, count=40, seed=1, dt=0.05, t_end=300.0)
+    assert study['desired'] + study['mirror'] + study['other'] + study['moving'] == 40
+    assert study['desired'] >= 20, study
+    assert 0.0 < study['median_time'] <= study['p95_time'] <= 300.0

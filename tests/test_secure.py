@@ -174,13 +174,22 @@ def handshakes(hosts, pki, hub, peer_env):
     return shake
 
 
+#: How Fast DDS 2.14's TCP transport aborts a process as it closes a connection the hub
+#: refused (seen in one stranger's teardown in about ten runs); the peer says what it saw
+#: before its teardown, so that abort loses nothing.
+TEARDOWN_ABORT = 'local_endpoint: Bad file descriptor'
+
+
 def peer_results(jobs, procs):
-    """What each peer saw (its last line, JSON), by its PEER_NAME, once it has ended well."""
+    """What each peer saw (its last line, JSON), by its PEER_NAME, once it has ended well:
+    status 0, or the transport's abort in the teardown after the peer said what it saw."""
     seen = {}
     for (_h, argv, e), p in zip(jobs, procs):
         stdout, stderr = p.communicate(timeout=60)
-        assert p.returncode == 0, stderr[-2000:]
-        seen[e['PEER_NAME']] = json.loads(stdout.strip().splitlines()[-1])
+        lines = stdout.strip().splitlines()
+        aborted_after = p.returncode == -signal.SIGABRT and TEARDOWN_ABORT in stderr and lines
+        assert p.returncode == 0 or aborted_after, stderr[-2000:]
+        seen[e['PEER_NAME']] = json.loads(lines[-1])
     return seen
 
 
