@@ -76,8 +76,8 @@ def peer(seconds, publish, expect=()):
            'received': len(got), 'sent': sent[0],
            'range_bearing_publishers': node.count_publishers('agent1/range_bearing'),
            'cmd_vel_subscribers': node.count_subscribers('agent1/cmd_vel')}
-    # Said before the teardown: Fast DDS 2.14's TCP transport can abort the process as it
-    # closes a connection the hub refused ("local_endpoint: Bad file descriptor").
+    # Said before the teardown: Fast DDS 2.14's TCP transport once aborted a stranger
+    # ("local_endpoint: Bad file descriptor"; tests/test_secure.py, TEARDOWN_ABORT).
     print(json.dumps(out), flush=True)
     node.destroy_node()
     rclpy.try_shutdown()

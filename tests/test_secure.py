@@ -174,9 +174,10 @@ def handshakes(hosts, pki, hub, peer_env):
     return shake
 
 
-#: How Fast DDS 2.14's TCP transport aborts a process as it closes a connection the hub
-#: refused (seen in one stranger's teardown in about ten runs); the peer says what it saw
-#: before its teardown, so that abort loses nothing.
+#: How Fast DDS 2.14's TCP transport once aborted a stranger peer (one run of the eight of
+#: this file on 2026-12-17; where in the peer's life is not known): the peer now says what
+#: it saw before it tears its node down, so an abort there loses nothing, and one before
+#: that still fails the test.
 TEARDOWN_ABORT = 'local_endpoint: Bad file descriptor'
 
 
