@@ -309,9 +309,8 @@ def run(scenario: str = 'fig4_triangle', timeout: float = 900.0, out=None,
     summary and draws ``formation.png``.  ``extras`` are the :data:`EXTRA_ROLES` to
     start as well (default :func:`default_extras`: the recorder, whose bag is
     ``<run>/bag``); a ``first`` one is started and seen on the graph before the five
-    nodes, and stopped after them.  ``live_port``: the live view's port (default its
-    own, 8765).  ``allow_unstable``: run a desired shape the stability check finds not
-    locally exponentially stable; the summary then says so (``shape_check``).
+    nodes, and stopped after them.  ``live_port``: the live view's port (default 8765).
+    ``allow_unstable``: run a shape the stability check finds unstable (``shape_check``).
 
     Returns
     -------
