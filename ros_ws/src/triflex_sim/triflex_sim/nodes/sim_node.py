@@ -65,6 +65,7 @@ import json
 import math
 import time
 from collections import Counter
+from typing import List
 
 import numpy as np
 
@@ -93,6 +94,8 @@ __all__ = ['SimulatorNode', 'main']
 
 #: Events after which the diagnostics go out at once (an agent held or released).
 _REPORT_AT_ONCE = frozenset({'timeout', 'rejoin', 'silent', 'speaks'})
+#: Steady seconds between two lines naming who the start still waits for.
+WAITING_REPORT = 5.0
 
 
 def _robots(values):
@@ -229,6 +232,7 @@ class SimulatorNode(FinalReport, CheckedNode):
         """Make the steady timers: the start-up wait, the mode's stepping ones, diagnostics."""
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._wait_timer = self.create_timer(0.02, self._try_start, clock=steady)
+        self._waiting_since = self._waiting_said = time.monotonic()
         self._tick_timer = None
         self._poll_timer = None
         self._idle_timer = None
@@ -290,12 +294,32 @@ class SimulatorNode(FinalReport, CheckedNode):
         return self.stepper.held
 
     # -- start-up -------------------------------------------------------------
+    def _missing(self) -> List[str]:
+        """Return who the start still waits for, one entry each.
+
+        An agent whose measurements have no reader or whose commands no writer yet, and the
+        monitor while it does not read ground truth.
+        """
+        out = []
+        for i, pub, sub in zip(AGENTS, self._meas_pubs, self._cmd_subs):
+            lacks = [what for what, ok in (('no reader of its range_bearing',
+                                            pub.get_subscription_count() > 0),
+                                           ('no writer of its cmd_vel',
+                                            sub.get_publisher_count() > 0)) if not ok]
+            if lacks:
+                out.append(f'agent{i} ({", ".join(lacks)})')
+        if self._wait_for_monitor and not self._monitor_listens():
+            out.append('the monitor (not reading ground_truth)')
+        return out
+
     def _graph_ready(self) -> bool:
-        if not all(p.get_subscription_count() > 0 for p in self._meas_pubs):
-            return False
-        if not all(s.get_publisher_count() > 0 for s in self._cmd_subs):
-            return False
-        return not self._wait_for_monitor or self._monitor_listens()
+        missing = self._missing()
+        now = time.monotonic()
+        if missing and now - self._waiting_said >= WAITING_REPORT:
+            self._waiting_said = now
+            self.get_logger().info(f'still waiting after {now - self._waiting_since:.0f} s for '
+                                   + '; '.join(missing))
+        return not missing
 
     def _monitor_listens(self) -> bool:
         # The monitor itself, not any reader of ground truth: a recorder or a `ros2 topic
