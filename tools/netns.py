@@ -34,6 +34,7 @@ import json
 import os
 import re
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -123,9 +124,30 @@ class Hosts:
         return found
 
     def remove(self) -> None:
-        """Delete every namespace of this run id (their veths and bridge go too)."""
+        """Delete every namespace of this run id (their veths and bridge go too).
+
+        A process still running in one is killed first, and said on stderr: a namespace
+        whose process lives on is not freed, and the process (a node whose host is gone)
+        would go on using the machine.
+        """
         for name in self.leftovers():
+            self._kill_left_in(name)
             _ip('netns', 'del', name, check=False)
+
+    @staticmethod
+    def _kill_left_in(name: str) -> None:
+        """SIGKILL every process left in namespace ``name``, and say which."""
+        listed = _run('ip', 'netns', 'pids', name, check=False)
+        pids = [int(p) for p in (listed.stdout or '').split() if p.isdigit()]
+        for pid in pids:
+            try:
+                with open(f'/proc/{pid}/cmdline', 'rb') as fh:
+                    what = fh.read().replace(b'\0', b' ').decode(errors='replace')[:200]
+                os.kill(pid, signal.SIGKILL)
+            except (OSError, ProcessLookupError):
+                continue
+            print(f'[netns] killed pid {pid}, left in {name}: {what}', file=sys.stderr,
+                  flush=True)
 
     def create(self) -> 'Hosts':
         """Make the namespaces, the bridge and the links (removing leftovers of
