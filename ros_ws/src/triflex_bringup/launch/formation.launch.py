@@ -15,7 +15,6 @@ The domain is the environment's ``ROS_DOMAIN_ID`` (ROS's default 0 when unset). 
 stops every node, each with its final report.
 """
 
-import json
 import os
 import signal
 import time
@@ -70,10 +69,7 @@ class Formation:
     # -- what report_run reads ---------------------------------------------------------
 
     def summary(self):
-        try:
-            return json.loads((self.out / 'summary.json').read_text(encoding='utf-8'))
-        except FileNotFoundError:
-            return None
+        return processes.read_summary(self.out)
 
     def returncodes(self):
         return dict(self.codes)

@@ -28,7 +28,8 @@ from typing import Dict, Iterable, List, Mapping, Optional, Sequence, Tuple
 from triflex_bringup import paths
 
 __all__ = ['ROLES', 'SIM_TIME_KINDS', 'OUTPUT_KINDS', 'GRACE', 'POLL', 'LaunchError',
-           'node_command', 'write_overrides', 'environment', 'stop_processes', 'Graph']
+           'node_command', 'write_overrides', 'environment', 'read_summary', 'stop_processes',
+           'Graph']
 
 #: The roles of one formation, in start order (node names too).
 ROLES: Tuple[str, ...] = ('simulator', 'agent1', 'agent2', 'agent3', 'monitor')
@@ -135,6 +136,14 @@ def environment(domain_id=None, ros_log_dir=None,
     if ros_log_dir is not None:
         env['ROS_LOG_DIR'] = str(ros_log_dir)
     return env
+
+
+def read_summary(folder) -> Optional[dict]:
+    """Return the monitor's ``summary.json`` in ``folder``, or None if not written."""
+    try:
+        return json.loads((Path(folder) / 'summary.json').read_text(encoding='utf-8'))
+    except FileNotFoundError:
+        return None
 
 
 def stop_processes(procs: Iterable[subprocess.Popen], grace: float = GRACE,
@@ -363,10 +372,7 @@ class Graph:
 
     def summary(self) -> Optional[dict]:
         """Return the monitor's ``summary.json`` in :attr:`out`, or None if not written."""
-        try:
-            return json.loads((self.out / 'summary.json').read_text(encoding='utf-8'))
-        except FileNotFoundError:
-            return None
+        return read_summary(self.out)
 
     def returncodes(self) -> Dict[str, Optional[int]]:
         """Return the exit status of the latest process of each name (None: still running)."""

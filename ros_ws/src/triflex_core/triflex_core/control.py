@@ -35,7 +35,7 @@ import numpy as np
 __all__ = [
     'LAWS', 'NEIGHBOURS', 'ParameterError', 'MeasurementError',
     'FormationGains', 'rotation', 'wrap_angle', 'agent_command', 'formation_velocity',
-    'link_from_range_bearing',
+    'link_from_range_bearing', 'unit_and_norm',
 ]
 
 #: Names of agent 2's control laws.
@@ -174,7 +174,7 @@ def wrap_angle(angle, half_turn: float = math.pi):
     return np.where(inside, a, half_turn - np.remainder(half_turn - a, 2.0 * half_turn))
 
 
-def _unit_and_norm(z):
+def unit_and_norm(z):
     """Return the unit vector and norm along the last axis.
 
     The unit vector of a zero vector is zero, so coincident agents contribute nothing on
@@ -354,8 +354,8 @@ def formation_velocity(positions, gains: FormationGains, range_bias=None) -> np.
     """
     p = np.asarray(positions, dtype=float)
     b12, b21, b23, b32 = (0.0, 0.0, 0.0, 0.0) if range_bias is None else range_bias
-    zh1, n1 = _unit_and_norm(p[..., 0, :] - p[..., 1, :])
-    zh2, n2 = _unit_and_norm(p[..., 1, :] - p[..., 2, :])
+    zh1, n1 = unit_and_norm(p[..., 0, :] - p[..., 1, :])
+    zh2, n2 = unit_and_norm(p[..., 1, :] - p[..., 2, :])
     e1, e2 = n1 - gains.d1, n2 - gains.d2
     return np.stack([_agent1(zh1, e1 + b12), _agent2(zh1, e1 + b21, zh2, e2 + b23, gains),
                      _agent3(zh2, e2 + b32)], -2)

@@ -37,7 +37,7 @@ from typing import Mapping, Optional, Sequence, Tuple
 import numpy as np
 
 from triflex_core.control import (MAX_DISTANCE, MAX_GAIN, FormationGains, MeasurementError,
-                                  ParameterError, link_from_range_bearing)
+                                  ParameterError, link_from_range_bearing, unit_and_norm)
 
 __all__ = ['TOPOLOGIES', 'CLOSURE_TOLERANCE', 'ShapeError', 'Roster', 'roster_of_gains',
            'roster_of_polygon', 'agent_velocity', 'formation_velocity_n']
@@ -380,12 +380,6 @@ def _middle_velocity(j, seen_before, seen_after, roster: Roster) -> Tuple[float,
     return (ux, uy)
 
 
-def _unit(z):
-    norm = np.sqrt(np.sum(z * z, axis=-1))
-    safe = np.where(norm > 0.0, norm, 1.0)
-    return np.where((norm > 0.0)[..., None], z / safe[..., None], 0.0), norm
-
-
 def formation_velocity_n(positions, roster: Roster,
                          range_bias: Optional[Sequence[Tuple[float, float]]] = None):
     """Return the world-frame velocities of every agent of ``roster``.
@@ -408,7 +402,7 @@ def formation_velocity_n(positions, roster: Roster,
     p = np.asarray(positions, dtype=float)
     n, links = roster.n, roster.link_count
     z = p[..., :links, :] - np.roll(p, -1, axis=-2)[..., :links, :]
-    h, norm = _unit(z)
+    h, norm = unit_and_norm(z)
     e = norm - np.asarray(roster.distances)
     bias = np.zeros((n, 2)) if range_bias is None else np.asarray(range_bias, dtype=float)
     u = np.zeros_like(p)
