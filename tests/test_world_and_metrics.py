@@ -80,8 +80,8 @@ def test_bad_world_parameters_are_refused(kwargs):
         World(**args)
     with pytest.raises(WorldError):
         SensorModel(range_noise_std=-1.0)
-    with pytest.raises(WorldError):
-        SensorModel(range_bias=(0.0, 0.0))
+    with pytest.raises(WorldError):       # three agents on a chain measure four pairs
+        World(P, [LocalFrame()] * 3, 0.01, sensors=SensorModel(range_bias=(0.0, 0.0)))
 
 
 def test_inter_angle_is_signed_from_z1_to_z2():

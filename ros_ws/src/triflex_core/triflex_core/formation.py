@@ -39,7 +39,7 @@ import numpy as np
 from triflex_core.control import (MAX_DISTANCE, MAX_GAIN, FormationGains, MeasurementError,
                                   ParameterError, link_from_range_bearing, unit_and_norm)
 
-__all__ = ['TOPOLOGIES', 'CLOSURE_TOLERANCE', 'ShapeError', 'Roster', 'roster_of_gains',
+__all__ = ['TOPOLOGIES', 'CLOSURE_TOLERANCE', 'ShapeError', 'Graph', 'Roster', 'roster_of_gains',
            'roster_of_polygon', 'agent_velocity', 'formation_velocity_n']
 
 #: The graphs a formation can have.
@@ -63,7 +63,98 @@ def _number(name: str, value) -> float:
 
 
 @dataclass(frozen=True)
-class Roster:
+class Graph:
+    """Who measures whom: ``n`` agents on a chain or a closed ring.
+
+    Parameters
+    ----------
+    n : int
+        Number of agents, 2 or more (3 or more for a ring); agents are 1 .. n.
+    topology : str
+        ``chain`` (links ``z_k = p_k - p_{k+1}``, k = 1 .. n-1) or ``ring`` (the chain
+        closed by ``z_n = p_n - p_1``), :data:`TOPOLOGIES`.
+
+    Raises
+    ------
+    ParameterError
+        For an unknown topology or too few agents.
+    """
+
+    n: int
+    topology: str = 'chain'
+
+    def __post_init__(self):
+        self._check_size()
+
+    def _check_size(self):
+        if self.topology not in TOPOLOGIES:
+            raise ParameterError(f'topology must be one of {", ".join(TOPOLOGIES)}, '
+                                 f'got {self.topology!r}')
+        least = 3 if self.topology == 'ring' else 2
+        if not isinstance(self.n, int) or isinstance(self.n, bool) or self.n < least:
+            raise ParameterError(f'a {self.topology} has at least {least} agents, '
+                                 f'got {self.n!r}')
+
+    @property
+    def agents(self) -> Tuple[int, ...]:
+        """Return the agent ids, 1 .. n, in the order of every per-agent list."""
+        return tuple(range(1, self.n + 1))
+
+    @property
+    def link_count(self) -> int:
+        """Return the number of links: ``n - 1`` in a chain, ``n`` in a ring."""
+        return self.n if self.topology == 'ring' else self.n - 1
+
+    @property
+    def links(self) -> Tuple[Tuple[int, int], ...]:
+        """Return ``(tail, head)`` of each link ``z_k = p_tail - p_head``, k = 1 ..."""
+        return tuple((k, k % self.n + 1) for k in range(1, self.link_count + 1))
+
+    def lead_link(self, j: int) -> Optional[int]:
+        """Return the link agent ``j`` leads (``z_j``, its tail is ``j``), or None."""
+        return j if j <= self.link_count else None
+
+    def end_link(self, j: int) -> Optional[int]:
+        """Return the link agent ``j`` ends (``z_{j-1}``, its head is ``j``), or None."""
+        if j > 1:
+            return j - 1
+        return self.n if self.topology == 'ring' else None
+
+    def before(self, j: int) -> Optional[int]:
+        """Return the agent before ``j`` (the tail of the link ``j`` ends), or None."""
+        k = self.end_link(j)
+        return None if k is None else self.links[k - 1][0]
+
+    def after(self, j: int) -> Optional[int]:
+        """Return the agent after ``j`` (the head of the link ``j`` leads), or None."""
+        k = self.lead_link(j)
+        return None if k is None else self.links[k - 1][1]
+
+    def neighbours(self, j: int) -> Tuple[int, ...]:
+        """Return the agents ``j`` measures: before it, then after it, where they exist."""
+        return tuple(a for a in (self.before(j), self.after(j)) if a is not None)
+
+    def inner(self, j: int) -> bool:
+        """Tell whether agent ``j`` joins two links (so it can hold an angle)."""
+        return self.end_link(j) is not None and self.lead_link(j) is not None
+
+    @property
+    def measured_pairs(self) -> Tuple[Tuple[int, int], ...]:
+        """Return every ``(agent, neighbour)`` measured, agent by agent, neighbours in order.
+
+        The order of the simulator's ``range_bias``; for the paper's three agents it is
+        (1, 2), (2, 1), (2, 3), (3, 2).
+        """
+        return tuple((j, k) for j in self.agents for k in self.neighbours(j))
+
+    @property
+    def graph(self) -> 'Graph':
+        """Return the bare graph (who measures whom) of this formation."""
+        return Graph(self.n, self.topology)
+
+
+@dataclass(frozen=True)
+class Roster(Graph):
     """The formation: its agents, links, neighbours and the constraints each agent holds.
 
     Parameters
@@ -91,8 +182,6 @@ class Roster:
         exist (the ends of a chain); the message names it.
     """
 
-    n: int
-    topology: str = 'chain'
     distances: Tuple[float, ...] = ()
     angles: Tuple[float, ...] = ()
     gains: Tuple[float, ...] = ()
@@ -110,15 +199,6 @@ class Roster:
 
     def _set(self, name, value):
         object.__setattr__(self, name, value)
-
-    def _check_size(self):
-        if self.topology not in TOPOLOGIES:
-            raise ParameterError(f'topology must be one of {", ".join(TOPOLOGIES)}, '
-                                 f'got {self.topology!r}')
-        least = 3 if self.topology == 'ring' else 2
-        if not isinstance(self.n, int) or isinstance(self.n, bool) or self.n < least:
-            raise ParameterError(f'a {self.topology} has at least {least} agents, '
-                                 f'got {self.n!r}')
 
     def _distances(self) -> Tuple[float, ...]:
         want = self.link_count
@@ -166,42 +246,6 @@ class Roster:
             if self.end_link(j) is None and mu_end != 0.0 or \
                     self.lead_link(j) is None and mu_lead != 0.0:
                 raise ParameterError(f'agent {j}: a biased term on a link it does not have')
-
-    # -- the graph ---------------------------------------------------------------------
-
-    @property
-    def link_count(self) -> int:
-        """Return the number of links: ``n - 1`` in a chain, ``n`` in a ring."""
-        return self.n if self.topology == 'ring' else self.n - 1
-
-    @property
-    def links(self) -> Tuple[Tuple[int, int], ...]:
-        """Return ``(tail, head)`` of each link ``z_k = p_tail - p_head``, k = 1 ..."""
-        return tuple((k, k % self.n + 1) for k in range(1, self.link_count + 1))
-
-    def lead_link(self, j: int) -> Optional[int]:
-        """Return the link agent ``j`` leads (``z_j``, its tail is ``j``), or None."""
-        return j if j <= self.link_count else None
-
-    def end_link(self, j: int) -> Optional[int]:
-        """Return the link agent ``j`` ends (``z_{j-1}``, its head is ``j``), or None."""
-        if j > 1:
-            return j - 1
-        return self.n if self.topology == 'ring' else None
-
-    def before(self, j: int) -> Optional[int]:
-        """Return the agent before ``j`` (the tail of the link ``j`` ends), or None."""
-        k = self.end_link(j)
-        return None if k is None else self.links[k - 1][0]
-
-    def after(self, j: int) -> Optional[int]:
-        """Return the agent after ``j`` (the head of the link ``j`` leads), or None."""
-        k = self.lead_link(j)
-        return None if k is None else self.links[k - 1][1]
-
-    def neighbours(self, j: int) -> Tuple[int, ...]:
-        """Return the agents ``j`` measures: before it, then after it, where they exist."""
-        return tuple(a for a in (self.before(j), self.after(j)) if a is not None)
 
     def holds_angle(self, j: int) -> bool:
         """Tell whether agent ``j`` runs the angle bias (a gain and an angle)."""

@@ -12,13 +12,20 @@ augmented system of eq. eaug):
 * the third side ``|z3|`` and, where the target angle defines it, its error
   against ``d3 = sqrt(d1^2 + d2^2 + 2 d1 d2 cos(theta))``;
 * the formation's speed, the norm of the centroid's velocity, m/s.
+
+A formation of any size (:class:`Target`, :func:`formation_metrics_n`) has instead an error
+``e_k`` per link, a signed angle ``angle<j>_deg`` from ``z_{j-1}`` to ``z_j`` at each agent
+that holds one, and the **shape error**: the RMS distance, m, of the agents from the desired
+shape moved and turned to fit them best (orthogonal Procrustes in the plane), and the same
+against the desired shape's mirror image, which is how the monitor tells a formation that
+ended flipped.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Dict, Optional
+from typing import Dict, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -28,6 +35,7 @@ __all__ = [
     'COLUMNS', 'HEADING_COLUMNS', 'METRIC_NAMES', 'heading_deg', 'third_side',
     'inter_angle_deg', 'formation_metrics',
     'batch_metrics', 'wrap_deg', 'angle_difference_deg', 'ConvergenceTracker',
+    'as_complex', 'shape_error', 'Target', 'target_of', 'formation_metrics_n', 'position_columns',
 ]
 
 #: Named metrics in the order the monitor publishes them.
@@ -92,6 +100,121 @@ def formation_metrics(positions, d1: float, d2: float, d3_target: float = math.n
         'angle_deg': inter_angle_deg(z1, z2),
         'speed': speed,
     }
+
+
+def position_columns(n: int) -> Tuple[str, ...]:
+    """Return ``x1, y1, .., xn, yn``: the CSV's position columns."""
+    return tuple(f'{c}{j}' for j in range(1, n + 1) for c in 'xy')
+
+
+def as_complex(p):
+    """Return points (..., 2) as complex numbers x + iy."""
+    p = np.asarray(p, dtype=float)
+    return p[..., 0] + 1j * p[..., 1]
+
+
+def shape_error(positions, desired, mirror: bool = False) -> np.ndarray:
+    """Return the RMS distance, m, of each formation from the desired shape placed best.
+
+    The desired shape (n, 2) is moved and turned (not scaled) to fit each formation of
+    ``positions`` (..., n, 2) in the least-squares sense (orthogonal Procrustes in the plane);
+    with ``mirror`` its mirror image is fitted instead.
+    """
+    q = as_complex(positions)
+    d = as_complex(desired)
+    if mirror:
+        d = np.conj(d)
+    q = q - q.mean(axis=-1, keepdims=True)
+    d = d - d.mean()
+    turn = np.sum(q * np.conj(d), axis=-1)            # best rotation: the phase of <q, d>
+    unit = np.where(np.abs(turn) > 0.0, turn / np.where(np.abs(turn) > 0.0, np.abs(turn),
+                                                        1.0), 1.0)
+    residual = q - unit[..., None] * d
+    return np.sqrt(np.mean(np.abs(residual) ** 2, axis=-1))
+
+
+@dataclass(frozen=True)
+class Target:
+    """What a formation of any size should reach: its links, corners and shape.
+
+    Attributes
+    ----------
+    links : tuple of (int, int)
+        ``(tail, head)`` of each link ``z_k = p_tail - p_head``.
+    distances : tuple of float
+        Desired ``|z_k|``, m.
+    corners : tuple of int
+        The agents that hold an angle, in order.
+    angles_deg : tuple of float
+        Their desired signed angles from ``z_{j-1}`` to ``z_j``, deg.
+    shape : ndarray, shape (n, 2)
+        The desired positions, m.
+    """
+
+    links: Tuple[Tuple[int, int], ...]
+    distances: Tuple[float, ...]
+    corners: Tuple[int, ...]
+    angles_deg: Tuple[float, ...]
+    shape: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return len(self.shape)
+
+    @property
+    def names(self) -> Tuple[str, ...]:
+        """Return the metric names: ``e<k>``, ``angle<j>_deg``, shape errors, speed."""
+        return (tuple(f'e{k}' for k in range(1, len(self.links) + 1))
+                + tuple(f'angle{j}_deg' for j in self.corners)
+                + ('shape_error', 'mirror_error', 'speed'))
+
+    @property
+    def columns(self) -> Tuple[str, ...]:
+        """Return the monitor's CSV columns: ``t``, the positions, :attr:`names`."""
+        return ('t',) + position_columns(self.n) + self.names
+
+
+def target_of(controller) -> Target:
+    """Return the :class:`Target` of a controller of :mod:`triflex_core.laws` (its shape).
+
+    Every link of its graph keeps the desired shape's length; the agents that join two
+    links hold its angles.
+
+    Raises
+    ------
+    triflex_core.formation.ShapeError
+        If the law holds no single shape.
+    """
+    graph = controller.graph
+    p = np.asarray(controller.shape(), dtype=float)
+    z = np.array([p[a - 1] - p[b - 1] for a, b in graph.links])
+    corners = tuple(j for j in graph.agents if graph.inner(j))
+    angles = tuple(inter_angle_deg(z[graph.end_link(j) - 1], z[graph.lead_link(j) - 1])
+                   for j in corners)
+    return Target(graph.links, tuple(float(math.hypot(*v)) for v in z), corners, angles, p)
+
+
+def formation_metrics_n(positions: Sequence[Sequence[float]], target: Target,
+                        speed: float = math.nan) -> Dict[str, float]:
+    """Return the metrics of :attr:`Target.names` for world positions (n, 2), m.
+
+    ``speed`` (m/s) is passed through.
+    """
+    out = {}
+    for k, ((a, b), d) in enumerate(zip(target.links, target.distances), start=1):
+        (xa, ya), (xb, yb) = positions[a - 1], positions[b - 1]
+        out[f'e{k}'] = math.hypot(xa - xb, ya - yb) - d
+    n = target.n
+    for j in target.corners:
+        before, after = positions[(j - 2) % n], positions[j % n]
+        here = positions[j - 1]
+        out[f'angle{j}_deg'] = inter_angle_deg((before[0] - here[0], before[1] - here[1]),
+                                               (here[0] - after[0], here[1] - after[1]))
+    p = np.asarray(positions, dtype=float)
+    out['shape_error'] = float(shape_error(p, target.shape))
+    out['mirror_error'] = float(shape_error(p, target.shape, mirror=True))
+    out['speed'] = speed
+    return out
 
 
 def batch_metrics(p, d1: float, d2: float):

@@ -48,7 +48,7 @@ from typing import Mapping, Sequence, Tuple
 import numpy as np
 
 from triflex_core.control import MAX_DISTANCE, MAX_GAIN, MeasurementError, ParameterError
-from triflex_core.formation import CLOSURE_TOLERANCE, ShapeError
+from triflex_core.formation import CLOSURE_TOLERANCE, Graph, ShapeError
 
 __all__ = ['ScaleFreeRing', 'ring_of_polygon', 'design', 'SCALE_GAINS', 'ANGLE_GAINS']
 
@@ -116,6 +116,11 @@ class ScaleFreeRing:
         self.shape()                                  # refuses values that do not close
 
     @property
+    def graph(self) -> Graph:
+        """Return who measures whom: a ring of ``n`` agents."""
+        return Graph(self.n, 'ring')
+
+    @property
     def corner(self) -> np.ndarray:
         """Return each agent's ``lambda_j`` (complex, shape (n,))."""
         return 1.0 / (1.0 + np.asarray(self.ratios) * np.exp(1j * np.asarray(self.angles)))
@@ -144,20 +149,27 @@ class ScaleFreeRing:
         p = np.cumsum([0j] + [-x for x in z[:-1]])
         return np.stack([p.real, p.imag], axis=1)
 
-    def velocity(self, positions) -> np.ndarray:
-        """Return the world-frame velocities at ``positions`` (..., n, 2), m/s."""
+    def velocity(self, positions, range_bias=None) -> np.ndarray:
+        """Return the world-frame velocities at ``positions`` (..., n, 2), m/s.
+
+        ``range_bias``, (n, 2) m, is each agent's constant bias on the range it reads of
+        the agent before it and of the agent after it (eqs. ukib, ukjb); none by default.
+        """
         p = np.asarray(positions, dtype=float)
         q = p[..., 0] + 1j * p[..., 1]
         a = np.roll(q, 1, axis=-1) - q
         b = np.roll(q, -1, axis=-1) - q
+        if range_bias is not None:
+            bias = np.asarray(range_bias, dtype=float).reshape(self.n, 2)
+            a = _lengthen(a, bias[:, 0])
+            b = _lengthen(b, bias[:, 1])
         lam = self.corner
         u = self.shape_gain * ((1.0 - lam) * a + lam * b)
-        z1 = q[..., 0] - q[..., 1]
-        n1 = np.abs(z1)
-        pull = self.scale_gain * np.where(n1 > 0.0, z1 / np.where(n1 > 0.0, n1, 1.0), 0.0) \
-            * (n1 - self.d1)
-        u[..., 0] -= pull
-        u[..., 1] += pull
+        # agent 1 reads z_1 as -b_1, agent 2 as a_2, each with its own bias
+        for j, seen, sign in ((0, -b[..., 0], -1.0), (1, a[..., 1], 1.0)):
+            n1 = np.abs(seen)
+            u[..., j] += sign * self.scale_gain * np.where(
+                n1 > 0.0, seen / np.where(n1 > 0.0, n1, 1.0), 0.0) * (n1 - self.d1)
         z = q - np.roll(q, -1, axis=-1)
         n = np.abs(z)
         h = np.where(n > 0.0, z / np.where(n > 0.0, n, 1.0), 0.0)
@@ -197,6 +209,13 @@ class ScaleFreeRing:
         half = cmath.exp(0.5j * self.angles[j - 1])
         u += self.angle_gain * (half * h_end - half.conjugate() * h_lead)
         return (u.real, u.imag)
+
+
+def _lengthen(v, bias):
+    """Return complex vectors ``v`` made ``bias`` longer (a biased range), never below 0."""
+    n = np.abs(v)
+    unit = np.where(n > 0.0, v / np.where(n > 0.0, n, 1.0), 0.0)
+    return unit * np.maximum(n + bias, 0.0)
 
 
 def ring_of_polygon(vertices: Sequence[Sequence[float]], shape_gain: float = 1.0,

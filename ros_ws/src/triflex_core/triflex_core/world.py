@@ -29,7 +29,8 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from triflex_core.control import NEIGHBOURS, rotation, wrap_angle
+from triflex_core.control import rotation, wrap_angle
+from triflex_core.formation import Graph
 from triflex_core.kinematics import (HOLONOMIC, KINEMATICS, UNICYCLE, saturate_twist_scalar,
                                      saturate_velocity_scalar)
 
@@ -41,9 +42,12 @@ __all__ = [
 #: What the sensors see of a neighbour: its controlled point (exact) or its axle centre.
 SENSED_POINTS = ('controlled', 'axle')
 
-#: The measured (agent, neighbour) pairs, in the order of ``SensorModel.range_bias``:
-#: agent 1 of 2, agent 2 of 1, agent 2 of 3, agent 3 of 2.
-LINKS = ((1, 2), (2, 1), (2, 3), (3, 2))
+#: The paper's three agents on a chain, the default graph.
+PAPER_GRAPH = Graph(3, 'chain')
+#: The measured (agent, neighbour) pairs of the paper's three agents, in the order of
+#: ``SensorModel.range_bias``: agent 1 of 2, agent 2 of 1, agent 2 of 3, agent 3 of 2
+#: (any graph: :attr:`Graph.measured_pairs <triflex_core.formation.Graph.measured_pairs>`).
+LINKS = PAPER_GRAPH.measured_pairs
 
 
 class WorldError(ValueError):
@@ -88,8 +92,9 @@ class LocalFrame:
         return self.matrix.T @ np.asarray(v, float)
 
 
-def random_frames(seed: int, max_translation: float = 50.0) -> Tuple[LocalFrame, ...]:
-    """Three frames with uniformly drawn rotations and translations.
+def random_frames(seed: int, max_translation: float = 50.0, n: int = 3
+                  ) -> Tuple[LocalFrame, ...]:
+    """``n`` frames with uniformly drawn rotations and translations.
 
     Parameters
     ----------
@@ -97,12 +102,14 @@ def random_frames(seed: int, max_translation: float = 50.0) -> Tuple[LocalFrame,
         Seed of NumPy's default generator.
     max_translation : float
         Each translation component is uniform in ``[-max, max]``, m.
+    n : int
+        How many (agent by agent: the first three are the same for any ``n``).
     """
     rng = np.random.default_rng(seed)
     return tuple(LocalFrame(float(rng.uniform(-math.pi, math.pi)),
                             tuple(float(x)
                                   for x in rng.uniform(-max_translation, max_translation, 2)))
-                 for _ in range(3))
+                 for _ in range(n))
 
 
 @dataclass(frozen=True)
@@ -151,10 +158,13 @@ class RobotModel:
         return saturate_velocity_scalar(a, b, self.max_speed)
 
 
-def random_headings(seed: int) -> Tuple[float, float, float]:
-    """Three headings uniform in ``[-pi, pi)`` rad from NumPy's generator seeded ``seed``."""
+def random_headings(seed: int, n: int = 3) -> Tuple[float, ...]:
+    """``n`` headings uniform in ``[-pi, pi)`` rad from NumPy's generator seeded ``seed``.
+
+    The first three are the same for any ``n``.
+    """
     rng = np.random.default_rng(seed)
-    return tuple(float(x) for x in rng.uniform(-math.pi, math.pi, 3))
+    return tuple(float(x) for x in rng.uniform(-math.pi, math.pi, n))
 
 
 @dataclass
@@ -167,10 +177,10 @@ class SensorModel:
         Standard deviation of additive Gaussian range noise, m, ``>= 0``.
     bearing_noise_std : float
         Standard deviation of additive Gaussian bearing noise, rad, ``>= 0``.
-    range_bias : sequence of 4 float
-        Constant range bias of each measured link in the order of
-        :data:`LINKS`, m: the sensor bias of eqs. ukib and ukjb (agent ``i``
-        reads ``|z_k| + mu_k``).
+    range_bias : sequence of float
+        Constant range bias of each measured pair in the order of the world's
+        ``graph.measured_pairs`` (:data:`LINKS` for three agents), m: the sensor bias of
+        eqs. ukib and ukjb (agent ``i`` reads ``|z_k| + mu_k``).
     seed : int
         Seed of the noise generator.
     """
@@ -187,9 +197,8 @@ class SensorModel:
             if not (math.isfinite(value) and value >= 0.0):
                 raise WorldError(f'{name} must be finite and >= 0, got {value!r}')
         bias = tuple(float(b) for b in self.range_bias)
-        if len(bias) != len(LINKS) or not all(math.isfinite(b) for b in bias):
-            raise WorldError(
-                f'range_bias needs {len(LINKS)} finite values (links {LINKS}), got {bias!r}')
+        if not all(math.isfinite(b) for b in bias):
+            raise WorldError(f'range_bias needs finite values, got {bias!r}')
         self.range_bias = bias
         self._rng = np.random.default_rng(self.seed)
         self._active = self.noisy or any(bias)
@@ -214,66 +223,77 @@ class SensorModel:
 
 
 class World:
-    """True state of the three agents and their sensors.
+    """True state of the agents and their sensors.
 
     Parameters
     ----------
-    positions : array_like, shape (3, 2)
-        Initial world positions of agents 1, 2, 3, m.
-    frames : sequence of 3 LocalFrame
+    positions : array_like, shape (n, 2)
+        Initial world positions of agents 1 .. n, m.
+    frames : sequence of n LocalFrame
         Each agent's frame.
     dt : float
         Integration step, s, ``> 0``.
     sensors : SensorModel, optional
         Sensor errors; none by default.
-    robots : sequence of 3 RobotModel, optional
+    robots : sequence of n RobotModel, optional
         Each agent's robot; holonomic without limits by default.  A unicycle's
         ``positions`` are its controlled points, its frame is its body frame (its entry in
         ``frames`` is not used) and its commands are ``(v, omega)``.
-    headings : sequence of 3 float, optional
+    headings : sequence of n float, optional
         Initial headings, rad (read for unicycles; 0 by default).
     sense : str
         ``controlled`` (the sensors see the neighbours' controlled points) or ``axle``
         (their axle centres, from the measuring robot's own axle centre).
+    graph : Graph, optional
+        Who measures whom (:class:`triflex_core.formation.Graph`); the paper's three agents
+        on a chain by default.
 
     Attributes
     ----------
-    positions : ndarray, shape (3, 2)
+    positions : ndarray, shape (n, 2)
         The controlled points (a holonomic robot's position), m.
-    headings : ndarray, shape (3,)
+    headings : ndarray, shape (n,)
         Headings, rad, not wrapped (0 for a holonomic robot).
-    axles : ndarray, shape (3, 2)
+    axles : ndarray, shape (n, 2)
         Axle centres, m (a holonomic robot's position).
     """
 
     def __init__(self, positions, frames: Sequence[LocalFrame], dt: float,
                  sensors: Optional[SensorModel] = None,
                  robots: Optional[Sequence[RobotModel]] = None,
-                 headings: Optional[Sequence[float]] = None, sense: str = 'controlled'):
+                 headings: Optional[Sequence[float]] = None, sense: str = 'controlled',
+                 graph: Graph = PAPER_GRAPH):
+        self.graph = graph
+        n = self.n = graph.n
         p = np.array(positions, dtype=float).reshape(-1)
-        if p.shape != (6,) or not np.all(np.isfinite(p)):
-            raise WorldError('positions must be 6 finite numbers (x1 y1 x2 y2 x3 y3), '
+        if p.shape != (2 * n,) or not np.all(np.isfinite(p)):
+            raise WorldError(f'positions must be {2 * n} finite numbers (x1 y1 .. x{n} y{n}), '
                              f'got {positions!r}')
-        if len(frames) != 3:
-            raise WorldError(f'need 3 frames, got {len(frames)}')
+        if len(frames) != n:
+            raise WorldError(f'need {n} frames, got {len(frames)}')
         if not (math.isfinite(dt) and dt > 0.0):
             raise WorldError(f'dt must be finite and > 0 s, got {dt!r}')
-        self.positions = p.reshape(3, 2)
+        self.positions = p.reshape(n, 2)
         self.frames = tuple(frames)
         self.dt = float(dt)
-        self.sensors = sensors if sensors is not None else SensorModel()
+        self.sensors = sensors if sensors is not None else SensorModel(
+            range_bias=(0.0,) * len(graph.measured_pairs))
+        self._pairs = graph.measured_pairs
+        if len(self.sensors.range_bias) != len(self._pairs):
+            raise WorldError(f'range_bias needs {len(self._pairs)} values (pairs '
+                             f'{self._pairs}), got {len(self.sensors.range_bias)}')
         self.step_count = 0
         self._rotations = np.stack([f.matrix for f in self.frames])
         self._cs = [(math.cos(f.angle), math.sin(f.angle)) for f in self.frames]
-        self.robots = tuple(robots) if robots is not None else (RobotModel(),) * 3
-        if len(self.robots) != 3:
-            raise WorldError(f'need 3 robots, got {len(self.robots)}')
+        self.robots = tuple(robots) if robots is not None else (RobotModel(),) * n
+        if len(self.robots) != n:
+            raise WorldError(f'need {n} robots, got {len(self.robots)}')
         if sense not in SENSED_POINTS:
             raise WorldError(f'sense must be one of {", ".join(SENSED_POINTS)}, got {sense!r}')
         self.sense = sense
-        h = np.zeros(3) if headings is None else np.array(headings, dtype=float).reshape(-1)
-        if h.shape != (3,) or not np.all(np.isfinite(h)):
-            raise WorldError(f'headings must be 3 finite numbers (rad), got {headings!r}')
+        h = np.zeros(n) if headings is None else np.array(headings, dtype=float).reshape(-1)
+        if h.shape != (n,) or not np.all(np.isfinite(h)):
+            raise WorldError(f'headings must be {n} finite numbers (rad), got {headings!r}')
         self.headings = np.where([r.unicycle for r in self.robots], h, 0.0)
         self._unicycles = [k for k, r in enumerate(self.robots) if r.unicycle]
         #: Plain points without limits: the paper's model, stepped as before.
@@ -283,13 +303,13 @@ class World:
             self.axles[k] = self._axle(k)
 
     def _axle(self, k: int) -> np.ndarray:
-        """Return the axle centre of unicycle ``k`` (index 0..2) from its controlled point."""
+        """Return the axle centre of unicycle ``k`` (index from 0) from its controlled point."""
         ell, psi = self.robots[k].lookahead, float(self.headings[k])
         q = self.positions[k]
         return np.array([q[0] - ell * math.cos(psi), q[1] - ell * math.sin(psi)])
 
     def frame_cs(self, k: int) -> Tuple[float, float]:
-        """``(cos, sin)`` of the rotation from the world to agent ``k``'s (0..2) frame now."""
+        """``(cos, sin)`` of the rotation from the world to agent ``k``'s frame (from 0) now."""
         if self.robots[k].unicycle:        # the body frame: R(-psi)
             psi = float(self.headings[k])
             return math.cos(psi), -math.sin(psi)
@@ -302,12 +322,12 @@ class World:
         -------
         dict
             ``{agent: [(neighbour, range_m, bearing_rad), ...]}``, the
-            neighbours in the order of :data:`NEIGHBOURS`.
+            neighbours in the order of ``graph.neighbours``.
         """
-        out: Dict[int, List[Tuple[int, float, float]]] = {i: [] for i in NEIGHBOURS}
+        out: Dict[int, List[Tuple[int, float, float]]] = {i: [] for i in self.graph.agents}
         p = (self.axles if self.sense == 'axle' else self.positions).tolist()
-        cs = self._cs if self._plain else [self.frame_cs(k) for k in range(3)]
-        for link, (i, j) in enumerate(LINKS):
+        cs = self._cs if self._plain else [self.frame_cs(k) for k in range(self.n)]
+        for link, (i, j) in enumerate(self._pairs):
             # R_i (p_j - p_i), in scalars: this runs every step
             c, s = cs[i - 1]
             dx, dy = p[j - 1][0] - p[i - 1][0], p[j - 1][1] - p[i - 1][1]
@@ -316,21 +336,21 @@ class World:
         return out
 
     def world_velocities(self, local_commands) -> np.ndarray:
-        """World velocities ``R_i^T u_i`` of local commands, shape (3, 2)."""
-        u = np.asarray(local_commands, dtype=float).reshape(3, 2)
+        """World velocities ``R_i^T u_i`` of local commands, shape (n, 2)."""
+        u = np.asarray(local_commands, dtype=float).reshape(self.n, 2)
         return np.einsum('kji,kj->ki', self._rotations, u)
 
     def limited(self, commands) -> List[Tuple[float, float]]:
         """Each robot's command within its limits (what physics lets it do)."""
         return [r.limit(float(a), float(b)) for r, (a, b) in zip(
-            self.robots, np.asarray(commands, dtype=float).reshape(3, 2).tolist())]
+            self.robots, np.asarray(commands, dtype=float).reshape(self.n, 2).tolist())]
 
     def step(self, local_commands) -> np.ndarray:
         """Advance one Euler step with each agent's command.
 
         A holonomic robot's command is its velocity in its frame, m/s; a unicycle's is
         ``(v, omega)``, m/s and rad/s.  Commands above a robot's limits are scaled down
-        (:meth:`RobotModel.limit`).  Returns the new positions, shape (3, 2).
+        (:meth:`RobotModel.limit`).  Returns the new positions, shape (n, 2).
         """
         if self._plain:
             self.positions = self.positions + self.dt * self.world_velocities(local_commands)
@@ -338,10 +358,10 @@ class World:
             self.step_count += 1
             return self.positions
         commands = self.limited(local_commands)
-        points = [k for k in range(3) if k not in self._unicycles]
+        points = [k for k in range(self.n) if k not in self._unicycles]
         new = self.positions.copy()
         if points:
-            u = np.zeros((3, 2))
+            u = np.zeros((self.n, 2))
             u[points] = np.array(commands)[points]
             new[points] = (self.positions + self.dt * self.world_velocities(u))[points]
         axles = new.copy()

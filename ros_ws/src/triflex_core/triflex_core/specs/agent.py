@@ -16,17 +16,26 @@ import math
 from dataclasses import dataclass
 from typing import Any, Dict, Mapping, Optional, Tuple
 
-from triflex_core.control import LAWS, MAX_DISTANCE, MAX_GAIN, FormationGains
+from triflex_core.control import MAX_DISTANCE, MAX_GAIN, FormationGains, ParameterError
+from triflex_core.formation import TOPOLOGIES, Graph
 from triflex_core.kinematics import HOLONOMIC, KINEMATICS
+from triflex_core.laws import LAWS
 
 __all__ = ['LINK_QOS_KINDS', 'MODE_LINK_QOS', 'link_qos_of', 'RELAY_SPECS',
            'ParamSpec', 'AGENT_SPECS', 'GAIN_NAMES', 'LIMIT_NAMES', 'MAX_LOOKAHEAD',
-           'MAX_LIMIT', 'gains_from', 'by_name', 'coerce']
+           'MAX_LIMIT', 'MAX_AGENTS', 'PER_KINDS', 'gains_from', 'by_name', 'coerce',
+           'per_agent_problem', 'expand_per_agent', 'graph_specs']
 
 #: Largest look-ahead distance accepted, m.
 MAX_LOOKAHEAD = 100.0
 #: Largest speed (m/s) or turn rate (rad/s) limit accepted.
 MAX_LIMIT = 1.0e4
+#: Most agents in one formation.
+MAX_AGENTS = 100
+#: How an array parameter's length follows the formation (:attr:`ParamSpec.per`): one value
+#: per ``agent``, an ``xy`` pair per agent, one value per measured ``pair`` (agent,
+#: neighbour), in the order of :attr:`~triflex_core.formation.Graph.measured_pairs`.
+PER_KINDS = ('agent', 'xy', 'pair')
 
 #: The link QoS kinds (``link_qos`` of the agents and the simulator): ``reliable``, or
 #: ``sensor_data`` (best effort, keep last 1); the profiles are in triflex_ros.interface.
@@ -90,6 +99,11 @@ class ParamSpec:
         Whether it is fixed once the node runs (start-up overrides still apply).
     allow_nan : bool
         Whether NaN is accepted, meaning "not set".
+    per : str
+        ``''``, or how its length follows the formation's size (:data:`PER_KINDS`); checked
+        against the graph by :func:`per_agent_problem`, not by :meth:`check`.
+    broadcast : bool
+        With ``per``: whether one value (one pair for ``xy``) stands for every agent.
     """
 
     name: str
@@ -103,6 +117,8 @@ class ParamSpec:
     length: Optional[int] = None
     read_only: bool = False
     allow_nan: bool = False
+    per: str = ''
+    broadcast: bool = True
 
     @property
     def type_name(self) -> str:
@@ -144,6 +160,11 @@ class ParamSpec:
             parts.append('or nan for none')
         if self.length is not None:
             parts.append(f'{self.length} values')
+        if self.per:
+            each = {'agent': 'one per agent', 'xy': 'x y of each agent',
+                    'pair': 'one per measured (agent, neighbour) pair'}[self.per]
+            parts.append(each + (' or one for all' if self.broadcast and self.per != 'xy'
+                                 else ' or one x y for all' if self.broadcast else ''))
         return '; '.join(parts) if parts else 'any'
 
     def check(self, value) -> Optional[str]:
@@ -205,23 +226,98 @@ def coerce(spec: ParamSpec, value):
     return value
 
 
+def _per_count(spec: ParamSpec, graph: Graph) -> int:
+    return {'agent': graph.n, 'xy': 2 * graph.n, 'pair': len(graph.measured_pairs)}[spec.per]
+
+
+def per_agent_problem(spec: ParamSpec, value, graph: Graph) -> Optional[str]:
+    """Why an array's length does not suit the formation ``graph``, or None.
+
+    A parameter with :attr:`ParamSpec.per` has one entry (or ``xy`` pair) per agent or per
+    measured pair, or, where it ``broadcast`` s, one for all; ``vertices`` may also be its
+    default ``[nan]`` (not given).
+    """
+    if not spec.per or not isinstance(value, (list, tuple)):
+        return None
+    want = _per_count(spec, graph)
+    one = 2 if spec.per == 'xy' else 1
+    if len(value) == want or (spec.broadcast and len(value) == one):
+        return None
+    if spec.allow_nan and len(value) == 1 and isinstance(value[0], float) \
+            and math.isnan(value[0]):
+        return None
+    what = {'agent': 'agents', 'xy': 'agents (x y each)', 'pair': 'measured pairs'}[spec.per]
+    also = f' or {one} for all' if spec.broadcast else ''
+    return (f'parameter {spec.name!r} needs {want} values for {graph.n} {what} on a '
+            f'{graph.topology}{also}, got {len(value)}')
+
+
+def expand_per_agent(specs, values: Mapping[str, Any], graph: Graph) -> Dict[str, Any]:
+    """Return ``values`` with each per-agent array checked and one-for-all ones repeated.
+
+    Raises
+    ------
+    ParameterError
+        The first array whose length does not suit ``graph`` (:func:`per_agent_problem`).
+    """
+    out = dict(values)
+    for spec in specs:
+        if not spec.per or spec.name not in values:
+            continue
+        problem = per_agent_problem(spec, values[spec.name], graph)
+        if problem is not None:
+            raise ParameterError(problem)
+        value, want = list(values[spec.name]), _per_count(spec, graph)
+        if len(value) < want and spec.broadcast and not (spec.allow_nan and len(value) == 1):
+            value = value * (want // len(value))
+        out[spec.name] = value
+    return out
+
+
 def by_name(specs) -> Dict[str, ParamSpec]:
     """``{name: spec}``."""
     return {s.name: s for s in specs}
 
 
-AGENT_SPECS = (
-    ParamSpec('agent_id', 1, '', 'Which agent this node is: 1, 2 or 3', bounds=(1, 3),
-              read_only=True),
-    ParamSpec('d1', 30.0, 'm', 'Desired length of link z1 = p1 - p2',
+def graph_specs(who: str):
+    """Return the specs of ``agents`` and ``topology``, which every node of a formation reads."""
+    return (
+        ParamSpec('agents', 3, '', f'Number of agents in the formation ({who} loops over '
+                  'agents 1 .. agents); the same on every node', bounds=(2, MAX_AGENTS),
+                  read_only=True),
+        ParamSpec('topology', 'chain', '', 'The graph: chain (agent k measures k - 1 and '
+                  'k + 1; links z_k = p_k - p_{k+1}) or ring (the chain closed: agent n '
+                  'measures agent 1, z_n = p_n - p_1); the same on every node',
+                  choices=TOPOLOGIES, read_only=True),
+    )
+
+
+AGENT_SPECS = graph_specs('the agent measures its neighbours in it') + (
+    ParamSpec('agent_id', 1, '', 'Which agent this node is: 1 .. agents',
+              bounds=(1, MAX_AGENTS), read_only=True),
+    ParamSpec('d1', 30.0, 'm', 'Desired length of link z1 = p1 - p2 (scale_free: the '
+              "polygon's size)",
               bounds=(0.0, MAX_DISTANCE), open_low=True),
     ParamSpec('d2', 10.0, 'm', 'Desired length of link z2 = p2 - p3',
               bounds=(0.0, MAX_DISTANCE), open_low=True),
-    ParamSpec('law', 'triangle', '', "Agent 2's law: flexible (eq. 3flex), biased "
-              '(eq. 3flexmu), triangle (eq. 3flexW3); agents 1 and 3 always run eq. 3flex',
-              choices=LAWS),
-    ParamSpec('c', 1.0, 'm/s', 'Gain c of the triangle law (eq. 3flexW3)',
+    ParamSpec('law', 'triangle', '', "The law (docs/formations.md). Three agents: agent 2's "
+              'law flexible (eq. 3flex), biased (eq. 3flexmu) or triangle (eq. 3flexW3); '
+              'agents 1 and 3 always run eq. 3flex.  Any number: distance (every link its '
+              'length, every corner of vertices its angle) or scale_free (a ring: the '
+              "shape of vertices at the size d1)", choices=LAWS),
+    ParamSpec('c', 1.0, 'm/s', 'Gain c of the angle bias: the triangle law (eq. 3flexW3), '
+              "and every corner's in the distance and scale_free laws",
               bounds=(-MAX_GAIN, MAX_GAIN)),
+    ParamSpec('vertices', [math.nan], 'm', 'The desired shape of the distance and '
+              'scale_free laws: x1 y1 .. xn yn (its place and orientation do not count); '
+              'nan: none (the paper\'s laws take d1, d2, theta_deg)',
+              bounds=(-MAX_DISTANCE, MAX_DISTANCE), allow_nan=True, per='xy',
+              broadcast=False),
+    ParamSpec('shape_gain', 1.0, '1/s', 'scale_free: gain k of the corner term',
+              bounds=(0.0, MAX_GAIN), open_low=True),
+    ParamSpec('scale_gain', 0.3, '1/s', 'scale_free: signed gain g of the one distance '
+              '(d1, held by agents 1 and 2); its sign that holds a polygon depends on the '
+              'polygon: scripts/check.sh suggests one', bounds=(-MAX_GAIN, MAX_GAIN)),
     ParamSpec('mu1', 0.0, 'm/s', 'Bias mu1 of the biased law (eq. 3flexmu)',
               bounds=(-MAX_GAIN, MAX_GAIN)),
     ParamSpec('mu2', 0.0, 'm/s', 'Bias mu2 of the biased law (eq. 3flexmu)',
@@ -258,7 +354,8 @@ AGENT_SPECS = (
 
 #: The agent parameters that make up :class:`~triflex_core.control.FormationGains`
 #: (they may change while the formation runs).
-GAIN_NAMES = ('d1', 'd2', 'law', 'c', 'mu1', 'mu2', 'theta_deg')
+GAIN_NAMES = ('d1', 'd2', 'law', 'c', 'mu1', 'mu2', 'theta_deg', 'vertices', 'shape_gain',
+              'scale_gain')
 #: The agent's speed limits (they may change while the formation runs).
 LIMIT_NAMES = ('max_speed', 'max_turn_rate')
 
@@ -279,7 +376,7 @@ def gains_from(values: Mapping[str, Any]) -> FormationGains:
 #: Parameters of the relay to a base that takes an unstamped Twist (triflex_agents.relay_node).
 RELAY_SPECS = (
     ParamSpec('agent_id', 1, '', "Whose commands to pass on: agent<agent_id>/cmd_vel",
-              bounds=(1, 3), read_only=True),
+              bounds=(1, MAX_AGENTS), read_only=True),
     ParamSpec('timeout', 0.5, 's', 'Send one zero Twist when no command came for this long '
               'after one that was not zero (steady wall time; an agent that died cannot send '
               "its own watchdog's stop); 0 disables", bounds=(0.0, 3600.0), read_only=True),

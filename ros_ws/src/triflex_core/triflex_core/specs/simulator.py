@@ -13,7 +13,8 @@ import math
 
 from triflex_core.control import MAX_DISTANCE
 from triflex_core.kinematics import HOLONOMIC, KINEMATICS
-from triflex_core.specs.agent import AGENT_SPECS, MAX_LIMIT, MAX_LOOKAHEAD, ParamSpec
+from triflex_core.specs.agent import (AGENT_SPECS, MAX_LIMIT, MAX_LOOKAHEAD, ParamSpec,
+                                      by_name, graph_specs)
 
 __all__ = ['SIM_SPECS', 'MONITOR_SPECS', 'NODE_SPECS', 'fixed']
 
@@ -26,7 +27,8 @@ def fixed(*args, **kwargs) -> ParamSpec:
     return ParamSpec(*args, read_only=True, **kwargs)
 
 
-SIM_SPECS = (
+SIM_SPECS = tuple(ParamSpec(**{**s.__dict__, 'read_only': True})
+                  for s in graph_specs('the simulator senses and moves')) + (
     fixed('mode', 'lockstep', '', 'lockstep: wait for every command of a step; '
           'free: step on a timer with the latest commands', choices=('lockstep', 'free')),
     fixed('dt', 0.01, 's', 'Integration step (simulated time per step)', bounds=(1e-6, 1.0)),
@@ -35,7 +37,8 @@ SIM_SPECS = (
     fixed('duration', 0.0, 's', 'Simulated time after which stepping stops; 0 for no limit',
           bounds=(0.0, 1e9)),
     fixed('initial_positions', [-20.0, 10.0, 0.0, 0.0, 5.0, 12.0], 'm',
-          'World positions x1 y1 x2 y2 x3 y3 at t = 0', bounds=(-1e6, 1e6), length=6),
+          'World positions x1 y1 .. xn yn at t = 0 (two per agent)', bounds=(-1e6, 1e6),
+          per='xy', broadcast=False),
     fixed('frame_mode', 'random', '', "Agents' local frames: random (drawn from frame_seed), "
           'given (frame_rotation_deg, frame_translation) or identity',
           choices=('random', 'given', 'identity')),
@@ -43,20 +46,20 @@ SIM_SPECS = (
           '(-180, 180] deg, translation uniform in [-50, 50] m per axis)', bounds=SEED),
     fixed('frame_rotation_deg', [0.0, 0.0, 0.0], 'deg',
           'Rotation of each agent frame from the world (frame_mode given)',
-          bounds=(-360.0, 360.0), length=3),
+          bounds=(-360.0, 360.0), per='agent'),
     fixed('frame_translation', [0.0, 0.0, 0.0, 0.0, 0.0, 0.0], 'm',
-          'Translation tau_i of each agent frame, x1 y1 x2 y2 x3 y3 (frame_mode given)',
-          bounds=(-1e6, 1e6), length=6),
-    fixed('robot_models', [HOLONOMIC] * 3, '', 'Robot of agents 1, 2, 3: holonomic (a point, '
+          'Translation tau_i of each agent frame, x1 y1 .. xn yn (frame_mode given)',
+          bounds=(-1e6, 1e6), per='xy'),
+    fixed('robot_models', [HOLONOMIC] * 3, '', 'Robot of each agent: holonomic (a point, '
           "p' = u) or unicycle (axle centre and heading; its position is the point "
           "robot_lookahead ahead of the axle, its frame its body frame; docs/robots.md); "
-          "each must be that agent's kinematics", choices=KINEMATICS, length=3),
+          "each must be that agent's kinematics", choices=KINEMATICS, per='agent'),
     fixed('robot_lookahead', [0.2] * 3, 'm', 'Unicycles: distance l of the controlled point '
           "ahead of the axle centre (each must be that agent's lookahead)",
-          bounds=(0.0, MAX_LOOKAHEAD), open_low=True, length=3),
+          bounds=(0.0, MAX_LOOKAHEAD), open_low=True, per='agent'),
     fixed('initial_headings_deg', [NAN] * 3, 'deg', 'Unicycles: headings at t = 0 '
           '(counter-clockwise from the world x axis); nan: drawn uniform in [-180, 180) deg '
-          'from heading_seed', bounds=(-360.0, 360.0), allow_nan=True, length=3),
+          'from heading_seed', bounds=(-360.0, 360.0), allow_nan=True, per='agent'),
     fixed('heading_seed', 1, '', 'Seed of the headings initial_headings_deg leaves nan',
           bounds=SEED),
     fixed('sensed_point', 'controlled', '', "What a unicycle's sensor sees of a unicycle "
@@ -65,16 +68,17 @@ SIM_SPECS = (
           'target, docs/robots.md)', choices=('controlled', 'axle')),
     fixed('robot_max_speed', [0.0] * 3, 'm/s', 'Physics: each robot moves at most this fast '
           '(holonomic |u|, unicycle |v|; a faster command is scaled down, its direction or '
-          'curvature kept); 0 for no limit', bounds=(0.0, MAX_LIMIT), length=3),
+          'curvature kept); 0 for no limit', bounds=(0.0, MAX_LIMIT), per='agent'),
     fixed('robot_max_turn_rate', [0.0] * 3, 'rad/s', 'Physics: each unicycle turns at most '
           'this fast (|omega|, curvature kept); 0 for no limit', bounds=(0.0, MAX_LIMIT),
-          length=3),
+          per='agent'),
     fixed('range_noise_std', 0.0, 'm', 'Std. dev. of Gaussian range noise', bounds=(0.0, 1e3)),
     fixed('bearing_noise_std_deg', 0.0, 'deg', 'Std. dev. of Gaussian bearing noise',
           bounds=(0.0, 180.0)),
     fixed('range_bias', [0.0, 0.0, 0.0, 0.0], 'm',
-          'Constant range bias of links 1->2, 2->1, 2->3, 3->2 (eqs. ukib, ukjb)',
-          bounds=(-1e3, 1e3), length=4),
+          'Constant range bias of each measured (agent, neighbour) pair, agent by agent, its '
+          'neighbour before it first: for three agents 1->2, 2->1, 2->3, 3->2 '
+          '(eqs. ukib, ukjb)', bounds=(-1e3, 1e3), per='pair'),
     fixed('noise_seed', 0, '', 'Seed of the sensor noise', bounds=SEED),
     fixed('publish_clock', True, '', 'Publish /clock (one simulator per ROS graph should; '
           'without any /clock, agents on use_sim_time stay at t = 0 and drop measurements '
@@ -107,8 +111,17 @@ SIM_SPECS = (
           'empty: do not record'),
 )
 
-MONITOR_SPECS = (
+_AGENT = by_name(AGENT_SPECS)
+
+MONITOR_SPECS = tuple(ParamSpec(**{**s.__dict__, 'read_only': True})
+                      for s in graph_specs('the monitor logs')) + (
     fixed('scenario', '', '', 'Name of the scenario, for the summary'),
+    ParamSpec(**{**_AGENT['law'].__dict__, 'read_only': True, 'description':
+                 "The agents' law (theirs: the paper's three give the columns e1 e2 d3 e3 "
+                 'angle_deg, the others one error per link, one angle per corner and the '
+                 'shape error; docs/formations.md)'}),
+    ParamSpec(**{**_AGENT['vertices'].__dict__, 'read_only': True, 'description':
+                 "The agents' desired shape (distance and scale_free laws), x1 y1 .. xn yn"}),
     fixed('shape_check', '', '', "The stability check's verdict on the desired shape, for the "
           'summary (scripts/run.sh sets it; empty: not checked)'),
     fixed('d1', 30.0, 'm', 'Desired length of link z1', bounds=(0.0, MAX_DISTANCE),

@@ -16,32 +16,9 @@ from typing import Dict
 
 import numpy as np
 
+from triflex_core.metrics import as_complex, shape_error
+
 __all__ = ['shape_error', 'Batch', 'integrate', 'random_starts', 'basin_study']
-
-
-def _complex(p):
-    p = np.asarray(p, dtype=float)
-    return p[..., 0] + 1j * p[..., 1]
-
-
-def shape_error(positions, desired, mirror: bool = False) -> np.ndarray:
-    """Return the RMS distance, m, of each formation from the desired shape placed best.
-
-    The desired shape (n, 2) is moved and turned (not scaled) to fit each formation of
-    ``positions`` (..., n, 2) in the least-squares sense (orthogonal Procrustes in the plane);
-    with ``mirror`` its mirror image is fitted instead.
-    """
-    q = _complex(positions)
-    d = _complex(desired)
-    if mirror:
-        d = np.conj(d)
-    q = q - q.mean(axis=-1, keepdims=True)
-    d = d - d.mean()
-    turn = np.sum(q * np.conj(d), axis=-1)            # best rotation: the phase of <q, d>
-    unit = np.where(np.abs(turn) > 0.0, turn / np.where(np.abs(turn) > 0.0, np.abs(turn),
-                                                        1.0), 1.0)
-    residual = q - unit[..., None] * d
-    return np.sqrt(np.mean(np.abs(residual) ** 2, axis=-1))
 
 
 @dataclass
@@ -103,7 +80,7 @@ def random_starts(desired, count: int, rng: np.random.Generator,
     """
     desired = np.asarray(desired, dtype=float)
     centre = desired.mean(axis=0)
-    radius = np.abs(_complex(desired) - complex(*centre)).max()
+    radius = np.abs(as_complex(desired) - complex(*centre)).max()
     half = spread * radius
     return centre + rng.uniform(-half, half, size=(count,) + desired.shape)
 
