@@ -12,7 +12,9 @@ its axle and publishes ``v = u_x`` as ``twist.linear.x`` and
 docs/robots.md).  ``max_speed`` and ``max_turn_rate`` limit the command before
 it goes out, keeping its direction (holonomic) or its curvature (unicycle).
 The node never sees ground truth or another agent's frame: the control law
-(triflex_core.control) is evaluated on the message alone.
+(``law``, one of the registry triflex_core.laws) is evaluated on the message alone.  The
+formation is ``agents`` agents on a ``topology`` (chain or ring): this agent measures the
+agent before it and the one after it, where they exist.
 
 Bad input never stops the node: a message with a non-finite value, a
 negative range, a missing or unexpected neighbour, or a stamp too far in the
@@ -30,7 +32,7 @@ triflex_ros.interface) is the QoS of both links; it must be the
 simulator's.
 
 Topic names are relative, so ``-r __ns:=/f1`` moves a formation into a
-namespace.  Run three times: ``agent --ros-args -r __node:=agent2 -p
+namespace.  Run once per agent: ``agent --ros-args -r __node:=agent2 -p
 agent_id:=2 ...``.
 """
 
@@ -45,7 +47,8 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from sensor_msgs.msg import JointState
 
-from triflex_core.control import NEIGHBOURS, MeasurementError, ParameterError, agent_command
+from triflex_core import laws
+from triflex_core.control import MeasurementError, ParameterError
 from triflex_ros.interface import (DIAGNOSTICS, DIAGNOSTICS_QOS, STOP_STAMP_NS, cmd_vel_topic,
                                    frame_name, link_event_callbacks, link_qos,
                                    range_bearing_topic)
@@ -55,7 +58,7 @@ from triflex_ros.messages import (decode_range_bearing, diagnostics_message, ns_
                                   stamp_to_ns)
 from triflex_ros.params import CheckedNode, StartupError, declare
 from triflex_ros.runner import FinalReport, run_node
-from triflex_core.specs.agent import AGENT_SPECS, GAIN_NAMES, LIMIT_NAMES, gains_from
+from triflex_core.specs.agent import AGENT_SPECS, GAIN_NAMES, LIMIT_NAMES
 
 __all__ = ['AgentNode', 'main']
 
@@ -95,19 +98,29 @@ class AgentNode(FinalReport, CheckedNode):
 
     # -- construction, in the order __init__ takes the steps ----------------------
     def _read_law(self, values) -> None:
-        """Read the id, gains, kinematics and limits; check and apply their later changes."""
+        """Read the id, law, kinematics and limits; check and apply their later changes."""
         self.agent_id = int(values['agent_id'])
+        self._values = {k: values[k] for k in GAIN_NAMES + laws.GRAPH_PARAMETERS}
         try:
-            self.gains = gains_from(values)
+            self._set_controller(laws.build(self._values))
         except ParameterError as exc:
             raise StartupError(str(exc)) from None
-        self._values = {k: values[k] for k in GAIN_NAMES}
+        if self.agent_id > self.graph.n:
+            raise StartupError(f'agent_id {self.agent_id} is not in a formation of '
+                               f'{self.graph.n} agents (agents)')
         self.kinematics = values['kinematics']
         self._unicycle = self.kinematics == UNICYCLE
         self._lookahead = values['lookahead']
         self._limits = tuple(values[k] for k in LIMIT_NAMES)    # m/s, rad/s; 0: none
         self.add_on_set_parameters_callback(self._check_gains)
         self.add_post_set_parameters_callback(self._apply_gains)
+
+    def _set_controller(self, controller) -> None:
+        """Use ``controller`` (:mod:`triflex_core.laws`) from the next measurement on."""
+        self.controller = controller
+        self.graph = controller.graph
+        #: The paper's gains (FormationGains) under a paper law, else None.
+        self.gains = getattr(controller, 'gains', None)
 
     def _init_counters(self) -> None:
         """Start the counters of messages and commands at zero."""
@@ -134,7 +147,7 @@ class AgentNode(FinalReport, CheckedNode):
     def _make_topics(self, values) -> None:
         """Make the links (commands out, measurements in) and the diagnostics publisher."""
         self._frame = frame_name(self.agent_id)
-        self._neighbours = list(NEIGHBOURS[self.agent_id])
+        self._neighbours = list(self.graph.neighbours(self.agent_id))
         self.link_qos = values['link_qos']
         qos, cmd_topic = link_qos(self.link_qos), cmd_vel_topic(self.agent_id)
         meas_topic = range_bearing_topic(self.agent_id)
@@ -159,15 +172,24 @@ class AgentNode(FinalReport, CheckedNode):
     def _log_start(self, values) -> None:
         """Log that the agent is up, with its law, gains, kinematics and limits."""
         self.get_logger().info(
-            f'agent {self.agent_id} up: '
-            f'law={self.gains.law if self.agent_id == 2 else "flexible"} '
-            f'd1={self.gains.d1:g} m d2={self.gains.d2:g} m c={self.gains.c:g} '
-            f'mu=({self.gains.mu1:g}, {self.gains.mu2:g}) theta={values["theta_deg"]:g} deg '
-            f'kinematics={self.kinematics}'
+            f'agent {self.agent_id} of {self.graph.n} on a {self.graph.topology} up: '
+            f'{self._law_text(values)} kinematics={self.kinematics}'
             + (f' lookahead={self._lookahead:g} m' if self._unicycle else '')
             + (f' max_speed={self._limits[0]:g} m/s' if self._limits[0] else '')
             + (f' max_turn_rate={self._limits[1]:g} rad/s'
                if self._limits[1] and self._unicycle else ''))
+
+    def _law_text(self, values) -> str:
+        """Return this agent's law and its values in words, for the log."""
+        g = self.gains
+        if g is not None:
+            return (f'law={g.law if self.agent_id == 2 else "flexible"} d1={g.d1:g} m '
+                    f'd2={g.d2:g} m c={g.c:g} mu=({g.mu1:g}, {g.mu2:g}) '
+                    f'theta={values["theta_deg"]:g} deg')
+        return (f'law={values["law"]} neighbours {list(self._neighbours)} c={values["c"]:g} '
+                + (f'd1={values["d1"]:g} m shape_gain={values["shape_gain"]:g} '
+                   f'scale_gain={values["scale_gain"]:g}' if values['law'] == 'scale_free'
+                   else ''))
 
     # -- parameters ---------------------------------------------------------
     def _candidate(self, params):
@@ -177,7 +199,7 @@ class AgentNode(FinalReport, CheckedNode):
 
     def _check_gains(self, params):
         try:
-            gains_from(self._candidate(params))
+            laws.build(self._candidate(params))
         except ParameterError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         return SetParametersResult(successful=True)
@@ -192,7 +214,7 @@ class AgentNode(FinalReport, CheckedNode):
         values = self._candidate(params)
         if values != self._values:
             self._values = values
-            self.gains = gains_from(values)
+            self._set_controller(laws.build(values))
             self.get_logger().info(
                 'parameters changed: ' + ', '.join(f'{p.name}={p.value}' for p in params))
 
@@ -222,7 +244,7 @@ class AgentNode(FinalReport, CheckedNode):
             try:
                 self._check_stamp(stamp_to_ns(msg.header.stamp), now_ns)
                 measurements = decode_range_bearing(msg, self._neighbours)
-                u = agent_command(self.agent_id, measurements, self.gains)
+                u = self.controller.agent_velocity(self.agent_id, measurements)
                 command = self._command(u[0], u[1])
             except MeasurementError as exc:
                 self._drop(exc.kind, str(exc))

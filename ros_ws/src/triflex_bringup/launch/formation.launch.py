@@ -52,9 +52,10 @@ class Formation:
     (``out``, ``summary()``, ``returncodes()``, ``log(role)``, ``log_path(role)``).
     """
 
-    def __init__(self, run_dir: Path, roles, params):
+    def __init__(self, run_dir: Path, roles, params, agents: int = 3):
         self.out = run_dir
         self.roles = list(roles)                # start order; the recorder first if any
+        self.agents = agents
         self.params = params
         self.nodes = {}                         # role -> its Node action
         self.codes = {}                         # role -> exit status (None: running)
@@ -128,17 +129,17 @@ class Formation:
         """Start the rest of the run as the recorder's lines tell.
 
         Start the formation once the recorder records, and the monitor and the viewers
-        once it has matched every publisher of :data:`run.RECORDED_FIRST`.
+        once it has matched every publisher of :func:`run.recorded_first`.
         """
         text = event.text.decode('utf-8', 'replace')
         actions = []
         if 'recording to ' in text and 'simulator' not in self.nodes:
-            actions += [a for role in processes.ROLES if role != 'monitor'
+            actions += [a for role in processes.roles_of(self.agents) if role != 'monitor'
                         for a in self.node(role)]
         for line in text.splitlines():
             if 'matched ' in line:
                 self.matched.add(line.split('matched ', 1)[1].split(':')[0])
-        if set(run.RECORDED_FIRST) <= self.matched and 'monitor' not in self.nodes:
+        if set(run.recorded_first(self.agents)) <= self.matched and 'monitor' not in self.nodes:
             actions += [a for role in self.roles if role not in self.nodes
                         for a in self.node(role)]
         return actions or None
@@ -217,9 +218,10 @@ def _formation(context):
     params['monitor'] = {'shape_check': run.shape_check(yaml)}
     if flags['bag']:
         params['monitor']['wait_for_recorder'] = True
-    roles = [r for r in extras if r == 'recorder'] + list(processes.ROLES) + [
+    agents = processes.formation_size(yaml)
+    roles = [r for r in extras if r == 'recorder'] + list(processes.roles_of(agents)) + [
         r for r in extras if r != 'recorder']
-    formation = Formation(run_dir, roles, params)
+    formation = Formation(run_dir, roles, params, agents)
     say(f'[triflex] scenario {name} ({yaml})')
     say(f"[triflex] ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')} "
         f"ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE', '')}")

@@ -47,6 +47,9 @@ def _node(context):
         raise RuntimeError(f"the scenario {given['scenario']!r} or an input was refused "
                            '(the lines above); nothing was started')
     name, yaml = checked
+    problem = node.size_problem(role, yaml)
+    if problem:
+        raise RuntimeError(problem)
     run_dir, env = None, {}
     if role == 'monitor':
         run_dir = run.claim_run_folder(name, yaml, out)

@@ -59,16 +59,30 @@ def role_name(role: str, index: Optional[str] = None) -> str:
     Raises
     ------
     ValueError
-        If it names no node of a formation (agents are 1, 2, 3) or relay.
+        If it names no node of a formation (agents and relays are numbered from 1: that the
+        scenario has that agent is checked with it, :func:`size_problem`).
     """
     if role in ('agent', 'relay') and index is not None:
         role = f'{role}{index}'
     elif index is not None:
         raise ValueError(f'only an agent or a relay takes a number, got {role} {index}')
-    if role not in processes.ROLES and role not in ('relay1', 'relay2', 'relay3'):
-        raise ValueError(f"no role '{role}': roles are simulator, agent 1|2|3 (or agent1..agent3)"
-                         ', monitor, relay 1|2|3')
+    numbered = role[:5] in ('agent', 'relay') and role[5:].isascii() and role[5:].isdigit() \
+        and role[5:] == str(int(role[5:])) and int(role[5:]) >= 1
+    if role not in ('simulator', 'monitor') and not numbered:
+        raise ValueError(f"no role '{role}': roles are simulator, agent K (or agentK), "
+                         'monitor, relay K, K an agent of the scenario (1, 2, ...)')
     return role
+
+
+def size_problem(role: str, yaml) -> Optional[str]:
+    """Why the scenario at ``yaml`` has no ``role`` (an agent beyond its size), or None."""
+    if role[:5] not in ('agent', 'relay'):
+        return None
+    n = processes.formation_size(yaml)
+    if int(role[5:]) > n:
+        return (f'{role}: the scenario has {n} agents (agent 1 .. {n}); '
+                f'its agents parameter sets how many')
+    return None
 
 
 def transports(profile: str) -> str:
@@ -147,6 +161,10 @@ def run_node(role: str, scenario: str = 'fig4_triangle', out=None, remaps=(),
     if isinstance(checked, int):
         return checked
     name, yaml = checked
+    problem = size_problem(role, yaml)
+    if problem:
+        say(f'[triflex] error: {problem}', err=True)
+        return 2
     made = node_environment(role)
     if made is None:
         return 2
@@ -261,7 +279,8 @@ def _foreground(role: str, argv: Sequence[str], env: dict) -> int:
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """``ros2 run triflex_bringup node ROLE [INDEX] [SCENARIO] [--out DIR]`` (see the module)."""
     parser = Parser(prog='scripts/node.sh', description='Run one triflex node.')
-    parser.add_argument('role', help='simulator, agent, agent1..agent3, monitor or relay')
+    parser.add_argument('role', help='simulator, agent (then its number), agentK, monitor or '
+                        'relay')
     parser.add_argument('rest', nargs='*', metavar='[INDEX] [SCENARIO]',
                         help='the agent number (after "agent" or "relay"), then the scenario')
     parser.add_argument('--out', help="the monitor's run folder (new or empty)")

@@ -27,12 +27,17 @@ from typing import Dict, Iterable, List, Mapping, Optional, Sequence, Tuple
 
 from triflex_bringup import paths
 
-__all__ = ['ROLES', 'SIM_TIME_KINDS', 'OUTPUT_KINDS', 'GRACE', 'POLL', 'LaunchError',
+__all__ = ['ROLES', 'roles_of', 'formation_size', 'SIM_TIME_KINDS', 'OUTPUT_KINDS', 'GRACE', 'POLL', 'LaunchError',
            'node_command', 'write_overrides', 'environment', 'read_summary', 'stop_processes',
            'Graph']
 
-#: The roles of one formation, in start order (node names too).
-ROLES: Tuple[str, ...] = ('simulator', 'agent1', 'agent2', 'agent3', 'monitor')
+def roles_of(n: int) -> Tuple[str, ...]:
+    """Return the roles of a formation of ``n`` agents, in start order (node names too)."""
+    return ('simulator',) + tuple(f'agent{i}' for i in range(1, n + 1)) + ('monitor',)
+
+
+#: The roles of the paper's formation of three agents.
+ROLES: Tuple[str, ...] = roles_of(3)
 #: Kinds of node (:func:`triflex_bringup.paths.kind`) started on simulated time (``use_sim_time``).
 SIM_TIME_KINDS = {'agent', 'monitor'}
 #: Kinds of node given the run folder as their ``output_dir`` parameter.
@@ -98,6 +103,25 @@ def link_qos(params_files) -> Optional[str]:
         return link_qos_of(sim.get('mode', 'lockstep'), sim.get('link_qos', 'auto'))
     except (ValueError, OSError, TypeError):
         return None
+
+
+def formation_size(params_files) -> int:
+    """Return the number of agents (``agents``) the simulator of these files has; 3 if unsaid.
+
+    ``params_files`` is one path or a sequence (a later file wins); a file that cannot be
+    read says nothing (the nodes then refuse it themselves).
+    """
+    from triflex_core.scenario import node_parameters
+    files = [params_files] if isinstance(params_files, (str, os.PathLike)) else params_files
+    n = 3
+    for f in files:
+        try:
+            value = node_parameters(str(f), 'simulator').get('agents', n)
+        except (ValueError, OSError, TypeError):
+            continue
+        if type(value) is int and value >= 2:
+            n = value
+    return n
 
 
 def write_overrides(path, role: str, params: Mapping[str, object]) -> Path:
@@ -238,6 +262,9 @@ class Graph:
         if self.pids_file is not None:
             self.pids_file.write_text('')
         self.procs: Dict[str, subprocess.Popen] = {}
+        #: The formation's size (``agents``) and roles in start order (:func:`roles_of`).
+        self.agents = formation_size(self.params_file)
+        self.roles = roles_of(self.agents)
         self.starts: Dict[str, int] = {}
         self._all: List[subprocess.Popen] = []     # every process ever started, to reap
         self._nodes: List[str] = []                # names started as triflex nodes
@@ -296,9 +323,9 @@ class Graph:
             self._nodes.append(role)
         return p
 
-    def start_all(self, roles: Iterable[str] = ROLES) -> None:
-        """Start every role, in order (default: the five of :data:`ROLES`)."""
-        for role in roles:
+    def start_all(self, roles: Optional[Iterable[str]] = None) -> None:
+        """Start every role, in order (default: the formation's, :attr:`roles`)."""
+        for role in (self.roles if roles is None else roles):
             self.start(role)
 
     def kill(self, name: str, sig: int = signal.SIGKILL, timeout: float = 10.0) -> int:

@@ -27,11 +27,11 @@ from triflex_bringup.cli import Parser, say
 from triflex_bringup import paths
 from triflex_bringup.inputs import (LIVE_PORT, VIEW_ROLES, find_scenario, scenario_names,
                                     view_params)
-from triflex_bringup.processes import POLL, ROLES, Graph, LaunchError
+from triflex_bringup.processes import POLL, Graph, LaunchError
 from triflex_core.csvlog import OUTPUT_FAILED, numbered_index
 
 __all__ = ['DOMAIN_IDS', 'DISCOVERY_RANGES', 'RunRole', 'EXTRA_ROLES', 'default_extras',
-           'RECORDED_FIRST', 'wait_for_recorder', 'available_rmw', 'environment_problems',
+           'RECORDED_FIRST', 'recorded_first', 'wait_for_recorder', 'available_rmw', 'environment_problems',
            'run_folder_problem', 'check_inputs', 'claim_run_folder', 'shape_check',
            'report_run', 'run',
            'main']
@@ -132,7 +132,13 @@ RECOMMENDED_DOMAIN_IDS = range(0, 102)
 DISCOVERY_RANGES = ('SUBNET', 'LOCALHOST', 'OFF', 'SYSTEM_DEFAULT')
 #: Files that mark a folder as holding a run already (besides ``metrics*.csv``).
 RUN_FILES = ('summary.json', 'pids', 'scenario.yaml', 'formation.png', 'ros_log', 'bag') + tuple(
-    f'{role}.log' for role in ROLES + tuple(r.name for r in EXTRA_ROLES))
+    f'{role}.log' for role in ('simulator', 'monitor') + tuple(r.name for r in EXTRA_ROLES))
+
+
+def _is_run_file(name: str) -> bool:
+    """Tell whether a file named ``name`` belongs to a run (:data:`RUN_FILES`, agent logs)."""
+    agent = name.startswith('agent') and name.endswith('.log') and name[5:-4].isdigit()
+    return name in RUN_FILES or agent or numbered_index(name, 'metrics') is not None
 
 
 def available_rmw(env: Optional[Mapping[str, str]] = None) -> Optional[List[str]]:
@@ -211,8 +217,7 @@ def run_folder_problem(folder) -> Optional[str]:
         except OSError as exc:
             return f'--out {folder} cannot be read: {exc.strerror}'
         order = ('summary.json', 'metrics', 'scenario.yaml', 'pids')    # the telling ones first
-        held = sorted((n for n in names if n in RUN_FILES
-                       or numbered_index(n, 'metrics') is not None),
+        held = sorted((n for n in names if _is_run_file(n)),
                       key=lambda n: (next((i for i, o in enumerate(order) if n.startswith(o)),
                                           len(order)), n))
         if held:
@@ -452,7 +457,7 @@ def _start_run(graph: Graph, roles: Sequence[RunRole], interrupted: Sequence[int
     if first:
         graph.wait_for_discovery(60.0, roles=first)
     recorded = 'recorder' in first
-    for role in ROLES + tuple(r.name for r in roles if not r.first):
+    for role in graph.roles + tuple(r.name for r in roles if not r.first):
         if role == 'monitor' and recorded and not interrupted:
             # The simulator steps once the monitor is there: the recorder must have
             # matched the simulator's and the agents' publishers before that.
@@ -540,19 +545,27 @@ def _draw_run(summary: dict, run_dir: Path) -> None:
 
 #: Topics the recorder must have matched before the monitor starts: the simulator's and
 #: the agents' (their publishers exist by then).
-RECORDED_FIRST = ('/ground_truth', '/clock') + tuple(
-    f'/agent{i}/{t}' for i in (1, 2, 3) for t in ('range_bearing', 'cmd_vel'))
+def recorded_first(n: int) -> Tuple[str, ...]:
+    """Return the topics the recorder must have matched in a formation of ``n`` agents."""
+    return ('/ground_truth', '/clock') + tuple(
+        f'/agent{i}/{t}' for i in range(1, n + 1) for t in ('range_bearing', 'cmd_vel'))
 
 
-def wait_for_recorder(graph: Graph, timeout: float, topics: Sequence[str] = RECORDED_FIRST
+#: :func:`recorded_first` of the paper's three agents.
+RECORDED_FIRST = recorded_first(3)
+
+
+def wait_for_recorder(graph: Graph, timeout: float, topics: Optional[Sequence[str]] = None
                       ) -> None:
     """Wait until the recorder's log says it matched a publisher on each of ``topics``.
+
+    ``topics`` defaults to :func:`recorded_first` of the graph's formation.
 
     The log says ``matched <topic>: <n> publishers``.  TimeoutError after ``timeout`` wall
     seconds, LaunchError if the recorder or another node started exits first.
     """
     deadline = time.monotonic() + timeout
-    want = set(topics)
+    want = set(topics if topics is not None else recorded_first(graph.agents))
     while True:
         text = graph.log('recorder')
         seen = {line.split('matched ', 1)[1].split(':')[0] for line in text.splitlines()

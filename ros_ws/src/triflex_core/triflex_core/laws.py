@@ -50,7 +50,7 @@ from triflex_core.ring_scale import ScaleFreeRing, ring_of_polygon
 
 __all__ = ['LAWS', 'PAPER_LAWS', 'N_AGENT_LAWS', 'LAW_PARAMETERS', 'GRAPH_PARAMETERS',
            'Law', 'PaperController', 'RosterController', 'ScaleFreeController', 'build',
-           'graph_of', 'vertices_of', 'pairs_to_ends', 'ShapeError']
+           'graph_of', 'vertices_of', 'desired_shape', 'pairs_to_ends', 'ShapeError']
 
 #: The laws that run any number of agents.
 N_AGENT_LAWS = ('distance', 'scale_free')
@@ -88,6 +88,27 @@ def vertices_of(values: Mapping[str, Any], n: int) -> np.ndarray:
         raise ParameterError(f'vertices needs {2 * n} finite numbers (x1 y1 .. x{n} y{n}, m, '
                              f'one pair per agent), got {len(flat)}')
     p = np.array(flat).reshape(n, 2)
+    return p
+
+
+def desired_shape(values: Mapping[str, Any]) -> np.ndarray:
+    """Return the desired positions (n, 2), m, that an n-agent law's parameters name.
+
+    ``distance``: the ``vertices``; ``scale_free``: the vertices scaled about vertex 1 so
+    that ``|p_1 - p_2| = d1``.  (The paper's laws: use their controller's ``shape()``.)
+
+    Raises
+    ------
+    ParameterError
+        If the vertices are not given or do not suit the graph.
+    """
+    graph = graph_of(values)
+    p = vertices_of(values, graph.n)
+    if values.get('law') == 'scale_free':
+        side = float(np.hypot(*(p[0] - p[1])))
+        if side == 0.0:
+            raise ParameterError('vertices 1 and 2 coincide: link z1 has no length')
+        p = p[0] + (p - p[0]) * (float(values['d1']) / side)
     return p
 
 

@@ -174,19 +174,14 @@ class Target:
         return ('t',) + position_columns(self.n) + self.names
 
 
-def target_of(controller) -> Target:
-    """Return the :class:`Target` of a controller of :mod:`triflex_core.laws` (its shape).
+def target_of(graph, shape) -> Target:
+    """Return the :class:`Target` of a formation's graph and desired shape (n, 2), m.
 
-    Every link of its graph keeps the desired shape's length; the agents that join two
-    links hold its angles.
-
-    Raises
-    ------
-    triflex_core.formation.ShapeError
-        If the law holds no single shape.
+    Every link of the graph keeps the desired shape's length; the agents that join two
+    links hold its angles (:func:`triflex_core.laws.desired_shape` gives the shape a
+    law's parameters name).
     """
-    graph = controller.graph
-    p = np.asarray(controller.shape(), dtype=float)
+    p = np.asarray(shape, dtype=float)
     z = np.array([p[a - 1] - p[b - 1] for a, b in graph.links])
     corners = tuple(j for j in graph.agents if graph.inner(j))
     angles = tuple(inter_angle_deg(z[graph.end_link(j) - 1], z[graph.lead_link(j) - 1])

@@ -27,19 +27,32 @@ from triflex_core.control import FormationGains, formation_velocity
 from triflex_core.metrics import batch_metrics, wrap_deg
 
 __all__ = ['simulate', 'simulate_robots', 'BatchResult', 'integrate_batch', 'in_band',
-           'EulerKernel']
+           'EulerKernel', 'velocity_of']
 
 
-def simulate(initial_positions, gains: FormationGains, dt: float, steps: int,
+def velocity_of(law):
+    """Return ``(n, f)``: the size and the world-frame law ``f(positions, range_bias)``.
+
+    ``law`` is the paper's :class:`~triflex_core.control.FormationGains` (three agents,
+    :func:`~triflex_core.control.formation_velocity`) or a controller of
+    :mod:`triflex_core.laws` (its ``velocity``; range biases in the order of its graph's
+    measured pairs).
+    """
+    if isinstance(law, FormationGains):
+        return 3, lambda p, bias=None: formation_velocity(p, law, bias)
+    return law.n, law.velocity
+
+
+def simulate(initial_positions, gains, dt: float, steps: int,
              range_bias: Optional[Sequence[float]] = None, delay_steps: int = 0) -> np.ndarray:
     """Positions of one formation at every step.
 
     Parameters
     ----------
-    initial_positions : array_like, shape (3, 2) or (6,)
+    initial_positions : array_like, shape (n, 2) or (2n,)
         World positions at t = 0, m.
-    gains : FormationGains
-        Controller parameters.
+    gains : FormationGains or a controller of :mod:`triflex_core.laws`
+        The law (:func:`velocity_of`).
     dt : float
         Euler step, s.
     steps : int
@@ -55,20 +68,21 @@ def simulate(initial_positions, gains: FormationGains, dt: float, steps: int,
 
     Returns
     -------
-    ndarray, shape (steps + 1, 3, 2)
+    ndarray, shape (steps + 1, n, 2)
         Row k is the state at t = k dt, m.
     """
-    p = np.array(initial_positions, dtype=float).reshape(3, 2)
-    out = np.empty((steps + 1, 3, 2))
+    n, velocity = velocity_of(gains)
+    p = np.array(initial_positions, dtype=float).reshape(n, 2)
+    out = np.empty((steps + 1, n, 2))
     out[0] = p
     for k in range(steps):
         if k >= delay_steps:
-            p = p + dt * formation_velocity(out[k - delay_steps], gains, range_bias)
+            p = p + dt * velocity(out[k - delay_steps], range_bias)
         out[k + 1] = p
     return out
 
 
-def simulate_robots(initial_positions, gains: FormationGains, dt: float, steps: int,
+def simulate_robots(initial_positions, gains, dt: float, steps: int,
                     robots, headings, sense: str = 'controlled'):
     """Return the controlled points and headings of one formation of robots at every step.
 
@@ -84,39 +98,40 @@ def simulate_robots(initial_positions, gains: FormationGains, dt: float, steps: 
 
     Parameters
     ----------
-    initial_positions : array_like, shape (3, 2) or (6,)
+    initial_positions : array_like, shape (n, 2) or (2n,)
         Controlled points at t = 0 (a holonomic robot's position), m.
-    gains : FormationGains
-        Controller parameters.
+    gains : FormationGains or a controller of :mod:`triflex_core.laws`
+        The law (:func:`velocity_of`).
     dt : float
         Euler step, s.
     steps : int
         Number of steps.
-    robots : sequence of 3 RobotModel
+    robots : sequence of n RobotModel
         Each agent's robot.
-    headings : sequence of 3 float
+    headings : sequence of n float
         Initial headings, rad (used for unicycles).
     sense : str
         ``controlled`` or ``axle``.
 
     Returns
     -------
-    positions : ndarray, shape (steps + 1, 3, 2)
+    positions : ndarray, shape (steps + 1, n, 2)
         Controlled points at t = k dt, m.
-    headings : ndarray, shape (steps + 1, 3)
+    headings : ndarray, shape (steps + 1, n)
         Headings, rad (0 for holonomic robots).
     """
     uni = np.array([r.unicycle for r in robots])
     ell = np.array([r.lookahead for r in robots])
     vmax = np.array([r.max_speed for r in robots])
     wmax = np.array([r.max_turn_rate for r in robots])
-    q = np.array(initial_positions, dtype=float).reshape(3, 2)
+    n, velocity = velocity_of(gains)
+    q = np.array(initial_positions, dtype=float).reshape(n, 2)
     psi = np.where(uni, np.asarray(headings, dtype=float), 0.0)
     axle = np.where(uni[:, None], kin.axle_centre(q, psi, ell), q)
-    out, out_psi = np.empty((steps + 1, 3, 2)), np.empty((steps + 1, 3))
+    out, out_psi = np.empty((steps + 1, n, 2)), np.empty((steps + 1, n))
     out[0], out_psi[0] = q, psi
     for k in range(steps):
-        u = formation_velocity(axle if sense == 'axle' else q, gains)      # world frame
+        u = velocity(axle if sense == 'axle' else q)                       # world frame
         q_next = q + dt * kin.saturate_velocity(u, vmax)
         c, s = np.cos(psi), np.sin(psi)
         v, omega = kin.unicycle_command(np.stack([c * u[:, 0] + s * u[:, 1],

@@ -14,9 +14,11 @@ from __future__ import annotations
 import math
 from typing import Any, Dict
 
+from triflex_core import laws
 from triflex_core.control import FormationGains
-from triflex_core.specs.agent import gains_from
-from triflex_core.specs.simulator import NODE_SPECS
+from triflex_core.formation import Graph
+from triflex_core.specs.agent import expand_per_agent
+from triflex_core.specs.simulator import NODE_SPECS, SIM_SPECS
 from triflex_core.validate import node_values, read
 
 __all__ = ['node_parameters', 'ScenarioValues', 'load']
@@ -46,19 +48,30 @@ class ScenarioValues:
     simulator, monitor : dict
         Parameters of those nodes.
     agents : dict
-        ``{1: {...}, 2: {...}, 3: {...}}``.
-    gains : FormationGains
-        Agent 2's controller (agents 1 and 3 use its d1 and d2).
+        ``{1: {...}, 2: {...}, ...}``, one per agent of the simulator's graph.
+    graph : Graph
+        Who measures whom (the simulator's ``agents`` and ``topology``); the per-agent
+        arrays of :attr:`simulator` hold one entry per agent (one-for-all ones repeated).
+    controller
+        The law the agents run (:func:`triflex_core.laws.build` of agent 2's values for the
+        paper's three agents, else of agent 1's).
+    gains : FormationGains or None
+        The paper's law: agent 2's controller (agents 1 and 3 use its d1 and d2); None for
+        another law.
     """
 
     def __init__(self, path: str):
         self.path = path
-        self.simulator = dict(_DEFAULTS['simulator'], **node_parameters(path, 'simulator'))
+        sim = dict(_DEFAULTS['simulator'], **node_parameters(path, 'simulator'))
+        self.graph = Graph(int(sim['agents']), str(sim['topology']))
+        self.simulator = expand_per_agent(SIM_SPECS, sim, self.graph)
         self.monitor = dict(_DEFAULTS['monitor'], **node_parameters(path, 'monitor'))
         self.agents = {i: dict(_DEFAULTS['agent'], **node_parameters(path, f'agent{i}'),
                                agent_id=i)
-                       for i in (1, 2, 3)}
-        self.gains: FormationGains = gains_from(self.agents[2])
+                       for i in self.graph.agents}
+        paper = self.agents[1]['law'] in laws.PAPER_LAWS and self.graph.n == 3
+        self.controller = laws.build(self.agents[2 if paper else 1])
+        self.gains: FormationGains = getattr(self.controller, 'gains', None)
 
     @property
     def dt(self) -> float:

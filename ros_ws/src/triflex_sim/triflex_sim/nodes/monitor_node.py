@@ -1,9 +1,15 @@
 """The monitor: formation errors and inter-angle from ground truth, to a CSV.
 
 Subscribes to ``ground_truth`` (geometry_msgs/PoseArray from the simulator)
-and for every sample computes e1, e2, the third side and its error, the
-signed inter-angle from z1 to z2 and the formation's speed
-(triflex_core.metrics).  It publishes them on ``metrics``
+and for every sample computes, for the paper's three agents (laws flexible, biased,
+triangle), e1, e2, the third side and its error, the signed inter-angle from z1 to z2
+and the formation's speed; for a formation of ``agents`` agents on a ``topology`` under
+another law, an error per link, the angle at each agent that joins two links, the shape
+error against the desired shape of ``vertices`` and against its mirror image, and the
+speed (triflex_core.metrics; CSV columns :attr:`Target.columns
+<triflex_core.metrics.Target.columns>`).  Such a run has converged when the shape error
+stays within ``tolerance_m`` and the speed settles; the summary's ``outcome`` says where
+it ended: the desired shape, its mirror image, or neither.  It publishes them on ``metrics``
 (sensor_msgs/JointState, one named channel per metric), appends a row to
 ``<output_dir>/metrics.csv`` (one write per row; a new numbered file if one
 exists already), logs progress every ``log_period`` simulated seconds and,
@@ -53,8 +59,10 @@ from triflex_ros.params import CheckedNode, StartupError, declare
 from triflex_ros.runner import run_node
 from triflex_core.csvlog import (OUTPUT_FAILED, RESERVE_BYTES, LineFile, Reserve, numbered_files,
                                  write_whole)
-from triflex_core.metrics import (COLUMNS, HEADING_COLUMNS, METRIC_NAMES, ConvergenceTracker,
-                                  formation_metrics, heading_deg, third_side)
+from triflex_core import laws
+from triflex_core.control import ParameterError
+from triflex_core.metrics import (COLUMNS, METRIC_NAMES, ConvergenceTracker, formation_metrics,
+                                  formation_metrics_n, heading_deg, target_of, third_side)
 from triflex_core.specs.simulator import MONITOR_SPECS
 
 __all__ = ['MonitorNode', 'main']
@@ -90,14 +98,7 @@ class MonitorNode(CheckedNode):
         super().__init__(node_name, **kwargs)
         v = declare(self, MONITOR_SPECS)       # every one read-only: they belong to the run
         self.params = v
-        self.d1, self.d2 = v['d1'], v['d2']
-        self.d3_target = (third_side(self.d1, self.d2, v['target_angle_deg'])
-                          if math.isfinite(v['target_angle_deg']) else NAN)
-        tolerances = {'e1': v['tolerance_m'], 'e2': v['tolerance_m'],
-                      'angle_deg': v['tolerance_angle_deg'], 'speed': v['tolerance_speed']}
-        self.expected = {'e1': v['expect_e1'], 'e2': v['expect_e2'],
-                         'angle_deg': v['expect_angle_deg'], 'speed': v['expect_speed']}
-        self.tracker = ConvergenceTracker(tolerances, self.expected, v['hold_time'])
+        self._read_formation(v)
         self.samples = 0
         self.out_of_order = 0
         self.gaps = []              # samples that never came: {'after_t', 'before_t', 'missing'}
@@ -141,8 +142,46 @@ class MonitorNode(CheckedNode):
         self._diag_sub = self.create_subscription(DiagnosticArray, DIAGNOSTICS,
                                                   self._on_diagnostics, DIAGNOSTICS_QOS)
         self.get_logger().info(
-            f'monitor up: d1={self.d1:g} m d2={self.d2:g} m d3*={self.d3_target:g} m'
+            (f'monitor up: d1={self.d1:g} m d2={self.d2:g} m d3*={self.d3_target:g} m'
+             if self.paper else
+             f'monitor up: {self.graph.n} agents on a {self.graph.topology}, law '
+             f'{v["law"]}, desired side lengths '
+             + ' '.join(f'{d:.4g}' for d in self.target.distances) + ' m')
             + (f', writing {self.csv_path}' if self.csv_path else ''))
+
+    def _read_formation(self, v) -> None:
+        """Read the graph and what the formation should reach: the metrics and their band."""
+        try:
+            self.graph = laws.graph_of(v)
+            self.paper = v['law'] in laws.PAPER_LAWS
+            if self.paper and self.graph != laws.PaperController.graph:
+                raise ParameterError(f"law {v['law']!r} is the paper's three agents on a "
+                                     f'chain, not {self.graph.n} on a {self.graph.topology}')
+            self.target = None if self.paper else target_of(self.graph, laws.desired_shape(v))
+        except ParameterError as exc:
+            raise StartupError(str(exc)) from None
+        self.d1, self.d2 = v['d1'], v['d2']
+        self.d3_target = (third_side(self.d1, self.d2, v['target_angle_deg'])
+                          if math.isfinite(v['target_angle_deg']) else NAN)
+        if self.paper:
+            self.names, columns = METRIC_NAMES, COLUMNS
+            tolerances = {'e1': v['tolerance_m'], 'e2': v['tolerance_m'],
+                          'angle_deg': v['tolerance_angle_deg'], 'speed': v['tolerance_speed']}
+            self.expected = {'e1': v['expect_e1'], 'e2': v['expect_e2'],
+                             'angle_deg': v['expect_angle_deg'], 'speed': v['expect_speed']}
+        else:
+            self.names, columns = self.target.names, self.target.columns
+            tolerances = {'shape_error': v['tolerance_m'], 'speed': v['tolerance_speed']}
+            self.expected = {'shape_error': 0.0, 'speed': v['expect_speed']}
+        self.columns = columns + (tuple(f'psi{j}_deg' for j in self.graph.agents)
+                                  if v['headings'] else ())
+        self.tracker = ConvergenceTracker(tolerances, self.expected, v['hold_time'])
+
+    def _metrics(self, xy, speed) -> dict:
+        """Return the metrics of one sample of positions ``xy`` (m) and ``speed`` (m/s)."""
+        if self.paper:
+            return formation_metrics(xy, self.d1, self.d2, self.d3_target, speed)
+        return formation_metrics_n(xy, self.target, speed)
 
     def _subscribe_truth(self) -> None:
         self._sub = self.create_subscription(PoseArray, GROUND_TRUTH, self._on_truth, TRUTH_QOS)
@@ -168,8 +207,8 @@ class MonitorNode(CheckedNode):
     def _open_output(self, folder: str) -> None:
         """Create the CSV (with its header) and the reserve, or refuse the folder."""
         try:
-            columns = COLUMNS + (HEADING_COLUMNS if self.headings else ())
-            self._csv = LineFile.create_numbered(folder, 'metrics', header=','.join(columns))
+            self._csv = LineFile.create_numbered(folder, 'metrics',
+                                                 header=','.join(self.columns))
             self.csv_path = self._csv.path
             name = os.path.basename(self.csv_path)
             self._reserve = Reserve(os.path.join(folder, f'.{name}.reserve'), RESERVE_BYTES)
@@ -229,8 +268,9 @@ class MonitorNode(CheckedNode):
         """
         if self.summary is not None:
             return
-        if len(msg.poses) != 3:
-            raise ValueError(f'ground truth has {len(msg.poses)} poses, expected 3')
+        n = self.graph.n
+        if len(msg.poses) != n:
+            raise ValueError(f'ground truth has {len(msg.poses)} poses, expected {n}')
         t_ns = stamp_to_ns(msg.header.stamp)
         t = t_ns * 1e-9
         if self._prev is not None and t_ns <= self._prev[0]:
@@ -239,22 +279,26 @@ class MonitorNode(CheckedNode):
         if self._prev is not None:
             self._note_gap(self._prev[0], t_ns)
         xy = [(p.position.x, p.position.y) for p in msg.poses]
-        cx = (xy[0][0] + xy[1][0] + xy[2][0]) / 3.0
-        cy = (xy[0][1] + xy[1][1] + xy[2][1]) / 3.0
+        if n == 3:
+            cx = (xy[0][0] + xy[1][0] + xy[2][0]) / 3.0
+            cy = (xy[0][1] + xy[1][1] + xy[2][1]) / 3.0
+        else:
+            cx = math.fsum(p[0] for p in xy) / n
+            cy = math.fsum(p[1] for p in xy) / n
         speed = NAN
         if self._prev is not None:
             dt = (t_ns - self._prev[0]) * 1e-9
             speed = math.hypot(cx - self._prev[1], cy - self._prev[2]) / dt
         self._prev = (t_ns, cx, cy)
-        m = formation_metrics(xy, self.d1, self.d2, self.d3_target, speed)
-        values = [m[k] for k in METRIC_NAMES]
+        m = self._metrics(xy, speed)
+        values = [m[k] for k in self.names]
         psi = ([heading_deg(p.orientation.z, p.orientation.w) for p in msg.poses]
                if self.headings else [])
         # The sample is recorded (CSV row, count, latest values) before it is
         # published: a publish that fails while the process shuts down must
         # not leave a sample counted in the summary but missing from the CSV.
         if self._csv is not None:
-            row = (t, *xy[0], *xy[1], *xy[2], *values, *psi)
+            row = (t, *(c for p in xy for c in p), *values, *psi)
             # One write per row, straight to the file: a row is on disk (and whole)
             # before the next sample is handled; a row that does not fit is undone.
             try:
@@ -273,7 +317,7 @@ class MonitorNode(CheckedNode):
 
         if self._pub.get_subscription_count() > 0:     # nobody listening: skip the serialisation
             self._msg.header.stamp = msg.header.stamp
-            self._pub.publish(fill_named(self._msg, METRIC_NAMES, values))
+            self._pub.publish(fill_named(self._msg, self.names, values))
 
         if self.params['log_period'] > 0 and t >= self._next_log:
             self._log_progress(t, m)
@@ -294,6 +338,12 @@ class MonitorNode(CheckedNode):
     def _log_progress(self, t: float, m: dict) -> None:
         """Log the metrics ``m`` at ``t``; the next line is due ``log_period`` later."""
         self._next_log = t + self.params['log_period']
+        if not self.paper:
+            worst = max(abs(m[f'e{k}']) for k in range(1, len(self.target.links) + 1))
+            self.get_logger().info(
+                f't={t:8.2f} s  shape error={m["shape_error"]:.4f} m  (mirror '
+                f'{m["mirror_error"]:.4f} m)  max |e_k|={worst:.4f} m  speed={m["speed"]:.4f} m/s')
+            return
         self.get_logger().info(
             f't={t:8.2f} s  e1={m["e1"]:+.4f} m  e2={m["e2"]:+.4f} m  '
             f'angle={m["angle_deg"]:+8.3f} deg  speed={m["speed"]:.4f} m/s')
@@ -332,7 +382,11 @@ class MonitorNode(CheckedNode):
             'out_of_order': self.out_of_order,
             'missing_samples': sum(g['missing'] for g in self.gaps),
             'gaps': self.gaps,
-            'final': {k: self.last.get(k, NAN) for k in METRIC_NAMES},
+            'agents': self.graph.n,
+            'topology': self.graph.topology,
+            **({} if self.paper else {'law': self.params['law'],
+                                      'outcome': self._outcome()}),
+            'final': {k: self.last.get(k, NAN) for k in self.names},
             'final_positions': self.last_positions,
             **({'final_headings_deg': self.last_headings} if self.headings else {}),
             'expected': {k: x for k, x in self.expected.items() if math.isfinite(x)},
@@ -350,9 +404,12 @@ class MonitorNode(CheckedNode):
                    + (' (output failed)' if self.output_error else ''))
         f = self.summary['final']
         timeouts = self.summary['lockstep_timeouts']
+        final = (f'final e1={f["e1"]:+.6f} m e2={f["e2"]:+.6f} m d3={f["d3"]:.6f} m '
+                 f'angle={f["angle_deg"]:+.4f} deg speed={f["speed"]:.6f} m/s' if self.paper else
+                 f'{self.summary["outcome"]}: final shape error {f["shape_error"]:.6f} m '
+                 f'(mirror image {f["mirror_error"]:.6f} m) speed={f["speed"]:.6f} m/s')
         self.get_logger().info(
-            f'summary: {verdict}; final e1={f["e1"]:+.6f} m e2={f["e2"]:+.6f} m '
-            f'd3={f["d3"]:.6f} m angle={f["angle_deg"]:+.4f} deg speed={f["speed"]:.6f} m/s; '
+            f'summary: {verdict}; {final}; '
             f'{self.samples} samples' + (f'; CSV {self.csv_path}' if self.csv_path else '')
             + (f'; {timeouts} lockstep timeouts' if timeouts else ''))
         if self.csv_path is not None:
@@ -361,6 +418,17 @@ class MonitorNode(CheckedNode):
             self.done.set_result(self.summary)
         if (self.params['exit_on_done'] or self.output_error) and not self.finished.done():
             self.finished.set_result(self.summary)
+
+    def _outcome(self) -> str:
+        """Say where an n-agent formation ended: its desired shape, the mirror image, neither."""
+        tol = self.params['tolerance_m']
+        if not self.last:
+            return 'no sample'
+        if self.last['shape_error'] <= tol:
+            return 'the desired shape'
+        if self.last['mirror_error'] <= tol:
+            return 'the mirror image of the desired shape'
+        return 'neither the desired shape nor its mirror image'
 
     def _write_summary(self) -> None:
         """Write summary.json beside the CSV, in the reserve's room; log if it cannot."""

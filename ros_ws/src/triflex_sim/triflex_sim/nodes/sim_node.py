@@ -44,7 +44,7 @@ waits only for the agents that were sent a measurement.
 
 Topics (relative names): publishes ``agent<i>/range_bearing``
 (sensor_msgs/JointState, agent i's frame), ``ground_truth``
-(geometry_msgs/PoseArray, frame ``world``, agents 1, 2, 3 in order),
+(geometry_msgs/PoseArray, frame ``world``, agents 1 .. n in order),
 ``diagnostics`` (diagnostic_msgs/DiagnosticArray: steps, lockstep timeouts,
 held agents, rejoins, resends, rejected commands, lost and sent messages; once a
 second and at once when an agent is held or released) and ``/clock``;
@@ -76,7 +76,7 @@ from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
-from triflex_ros.interface import (AGENTS, CLOCK, CLOCK_QOS, DIAGNOSTICS, DIAGNOSTICS_QOS,
+from triflex_ros.interface import (CLOCK, CLOCK_QOS, DIAGNOSTICS, DIAGNOSTICS_QOS,
                                    GROUND_TRUTH, MONITOR, SIMULATOR, TRUTH_QOS, WORLD_FRAME,
                                    cmd_vel_topic, frame_name, link_event_callbacks, link_qos,
                                    link_qos_of, range_bearing_topic)
@@ -84,6 +84,9 @@ from triflex_ros.messages import (diagnostics_message, encode_range_bearing, ns_
                                   stamp_to_ns)
 from triflex_ros.params import CheckedNode, StartupError, declare
 from triflex_ros.runner import FinalReport, run_node
+from triflex_core.control import ParameterError
+from triflex_core.formation import Graph
+from triflex_core.specs.agent import expand_per_agent
 from triflex_core.specs.simulator import SIM_SPECS
 from triflex_core.stepping import Stepper
 from triflex_core.timing import Ring, percentiles
@@ -98,25 +101,26 @@ _REPORT_AT_ONCE = frozenset({'timeout', 'rejoin', 'silent', 'speaks'})
 WAITING_REPORT = 5.0
 
 
-def _robots(values):
-    """Return the robots and initial headings (rad) of the parameters."""
+def _robots(values, n: int):
+    """Return the robots and initial headings (rad) of the parameters, for ``n`` agents."""
     robots = tuple(RobotModel(kind, ell, vmax, wmax) for kind, ell, vmax, wmax in zip(
         values['robot_models'], values['robot_lookahead'], values['robot_max_speed'],
         values['robot_max_turn_rate']))
-    drawn = random_headings(values['heading_seed'])
+    drawn = random_headings(values['heading_seed'], n)
     headings = tuple(d if math.isnan(g) else math.radians(g)
                      for g, d in zip(values['initial_headings_deg'], drawn))
     return robots, headings
 
 
-def _frames(values):
+def _frames(values, n: int):
+    """Return the ``n`` agents' local frames that ``frame_mode`` names."""
     mode = values['frame_mode']
     if mode == 'random':
-        return random_frames(values['frame_seed'])
+        return random_frames(values['frame_seed'], n=n)
     if mode == 'identity':
-        return tuple(LocalFrame() for _ in AGENTS)
+        return tuple(LocalFrame() for _ in range(n))
     rot, tr = values['frame_rotation_deg'], values['frame_translation']
-    return tuple(LocalFrame(math.radians(rot[i]), (tr[2 * i], tr[2 * i + 1])) for i in range(3))
+    return tuple(LocalFrame(math.radians(rot[i]), (tr[2 * i], tr[2 * i + 1])) for i in range(n))
 
 
 class SimulatorNode(FinalReport, CheckedNode):
@@ -140,6 +144,7 @@ class SimulatorNode(FinalReport, CheckedNode):
     def __init__(self, node_name: str = SIMULATOR, **kwargs):
         super().__init__(node_name, **kwargs)
         values = declare(self, SIM_SPECS)      # every one read-only: the world exists from t = 0
+        values = self._read_graph(values)
         self._build_world(values)
         self._read_stepping(values)
         self._init_counters(values)
@@ -150,16 +155,29 @@ class SimulatorNode(FinalReport, CheckedNode):
         self._log_start(values)
 
     # -- construction, in the order __init__ takes the steps -----------------------
+    def _read_graph(self, values):
+        """Read who measures whom (``agents``, ``topology``); return the per-agent arrays
+        checked against it, one-for-all values repeated for every agent."""
+        try:
+            self.graph = Graph(values['agents'], values['topology'])
+            values = expand_per_agent(SIM_SPECS, values, self.graph)
+        except ParameterError as exc:
+            raise StartupError(str(exc)) from None
+        self.agents = self.graph.agents
+        return values
+
     def _build_world(self, values) -> None:
         """Build :attr:`world` (robots, frames, sensors) from the parameters."""
+        n = self.graph.n
         try:
-            robots, headings = _robots(values)
+            robots, headings = _robots(values, n)
             self.world = World(
-                values['initial_positions'], _frames(values), values['dt'],
+                values['initial_positions'], _frames(values, n), values['dt'],
                 SensorModel(values['range_noise_std'],
                             math.radians(values['bearing_noise_std_deg']),
                             values['range_bias'], values['noise_seed']),
-                robots=robots, headings=headings, sense=values['sensed_point'])
+                robots=robots, headings=headings, sense=values['sensed_point'],
+                graph=self.graph)
         except WorldError as exc:
             raise StartupError(str(exc)) from None
 
@@ -178,7 +196,7 @@ class SimulatorNode(FinalReport, CheckedNode):
         self._resend_after = values['resend_after']
         self._lockstep_timeout = values['lockstep_timeout']
         self.stepper = Stepper(
-            AGENTS, self.mode, delay_steps=values['delay_steps'],
+            self.agents, self.mode, delay_steps=values['delay_steps'],
             drop_probability=values['drop_probability'], link_seed=values['link_seed'],
             resend_after=self._resend_after,
             command_timeout_ns=int(values['command_timeout'] * 1e9),
@@ -200,12 +218,12 @@ class SimulatorNode(FinalReport, CheckedNode):
 
     def _make_messages(self) -> None:
         """Make the messages every step fills in again (measurements, ground truth, clock)."""
-        self._meas_msgs = [JointState() for _ in AGENTS]
-        for i, msg in zip(AGENTS, self._meas_msgs):
+        self._meas_msgs = [JointState() for _ in self.agents]
+        for i, msg in zip(self.agents, self._meas_msgs):
             msg.header.frame_id = frame_name(i)
         self._truth = PoseArray()
         self._truth.header.frame_id = WORLD_FRAME
-        self._truth.poses = [Pose() for _ in AGENTS]
+        self._truth.poses = [Pose() for _ in self.agents]
         self._unicycle = [r.unicycle for r in self.world.robots]
         self._clock_msg = ClockMsg()
 
@@ -214,11 +232,11 @@ class SimulatorNode(FinalReport, CheckedNode):
         qos, log, kind = link_qos(self.link_qos), self.get_logger(), self.link_qos
         self._meas_pubs = [self.create_publisher(
             JointState, range_bearing_topic(i), qos, event_callbacks=link_event_callbacks(
-                log, range_bearing_topic(i), kind, publisher=True)) for i in AGENTS]
+                log, range_bearing_topic(i), kind, publisher=True)) for i in self.agents]
         self._cmd_subs = [self.create_subscription(
             TwistStamped, cmd_vel_topic(i), lambda msg, i=i: self._on_command(i, msg), qos,
             event_callbacks=link_event_callbacks(log, cmd_vel_topic(i), kind, publisher=False))
-            for i in AGENTS]
+            for i in self.agents]
 
     def _make_publishers(self, values) -> None:
         """Make the publishers of ground truth, ``/clock`` (if ``publish_clock``), diagnostics."""
@@ -257,7 +275,7 @@ class SimulatorNode(FinalReport, CheckedNode):
             f'{math.degrees(psi):.1f} deg' if r.unicycle else
             f'agent{i}: {math.degrees(f.angle):.1f} deg, '
             f'tau=({f.translation[0]:.2f}, {f.translation[1]:.2f}) m'
-            for i, f, r, psi in zip(AGENTS, self.world.frames, self.world.robots,
+            for i, f, r, psi in zip(self.agents, self.world.frames, self.world.robots,
                                     self.world.headings))
         if any(self._unicycle):
             frames += f'; sensing {values["sensed_point"]} points'
@@ -301,7 +319,7 @@ class SimulatorNode(FinalReport, CheckedNode):
         monitor while it does not read ground truth.
         """
         out = []
-        for i, pub, sub in zip(AGENTS, self._meas_pubs, self._cmd_subs):
+        for i, pub, sub in zip(self.agents, self._meas_pubs, self._cmd_subs):
             lacks = [what for what, ok in (('no reader of its range_bearing',
                                             pub.get_subscription_count() > 0),
                                            ('no writer of its cmd_vel',
@@ -549,7 +567,7 @@ class SimulatorNode(FinalReport, CheckedNode):
     def diagnostics(self) -> dict:
         """Counters of this node, by name: the stepper's and the messages sent to each agent."""
         return {'steps': self.step, **self.stepper.counters(),
-                **{f'sent agent{i}': self.sent[i] for i in AGENTS},
+                **{f'sent agent{i}': self.sent[i] for i in self.agents},
                 'sent ground truth': self.truth_sent}
 
     def _publish_diagnostics(self) -> None:
