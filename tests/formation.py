@@ -1,6 +1,7 @@
 """Test helper: the five triflex nodes of a scenario in one process.
 
-The nodes read the scenario's YAML exactly as the processes of
+The nodes (the simulator, one agent per agent of its graph, the monitor) read the
+scenario's YAML exactly as the processes of
 scripts/run.sh do (``--params-file``), and ``overrides`` change single
 parameters per node: ``Formation(ctx, yaml, simulator={'dt': 0.02})``.
 """
@@ -20,7 +21,7 @@ def _params(values):
 
 
 class Formation:
-    """Simulator, agents 1-3 and monitor on one executor."""
+    """Simulator, agents 1 .. n (the simulator's ``agents``) and monitor on one executor."""
 
     def __init__(self, context, yaml_path, simulator=None, agents=None, agent2=None, monitor=None,
                  namespace=''):
@@ -29,7 +30,7 @@ class Formation:
         self.context = context
         self.sim = SimulatorNode(parameter_overrides=_params(simulator), **kw)
         self.agents = []
-        for i in (1, 2, 3):
+        for i in self.sim.agents:
             # the simulator's link QoS, as the launcher gives it (processes.link_qos)
             values = dict({'link_qos': self.sim.link_qos}, **(agents or {}), agent_id=i,
                           use_sim_time=True)

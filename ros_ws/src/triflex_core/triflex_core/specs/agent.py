@@ -268,7 +268,7 @@ def expand_per_agent(specs, values: Mapping[str, Any], graph: Graph) -> Dict[str
         if problem is not None:
             raise ParameterError(problem)
         value, want = list(values[spec.name]), _per_count(spec, graph)
-        if len(value) < want and spec.broadcast and not (spec.allow_nan and len(value) == 1):
+        if len(value) < want and spec.broadcast:
             value = value * (want // len(value))
         out[spec.name] = value
     return out

@@ -44,20 +44,20 @@ SIM_SPECS = tuple(ParamSpec(**{**s.__dict__, 'read_only': True})
           choices=('random', 'given', 'identity')),
     fixed('frame_seed', 1, '', 'Seed of the random local frames (rotation uniform in '
           '(-180, 180] deg, translation uniform in [-50, 50] m per axis)', bounds=SEED),
-    fixed('frame_rotation_deg', [0.0, 0.0, 0.0], 'deg',
+    fixed('frame_rotation_deg', [0.0], 'deg',
           'Rotation of each agent frame from the world (frame_mode given)',
           bounds=(-360.0, 360.0), per='agent'),
-    fixed('frame_translation', [0.0, 0.0, 0.0, 0.0, 0.0, 0.0], 'm',
+    fixed('frame_translation', [0.0, 0.0], 'm',
           'Translation tau_i of each agent frame, x1 y1 .. xn yn (frame_mode given)',
           bounds=(-1e6, 1e6), per='xy'),
-    fixed('robot_models', [HOLONOMIC] * 3, '', 'Robot of each agent: holonomic (a point, '
+    fixed('robot_models', [HOLONOMIC], '', 'Robot of each agent: holonomic (a point, '
           "p' = u) or unicycle (axle centre and heading; its position is the point "
           "robot_lookahead ahead of the axle, its frame its body frame; docs/robots.md); "
           "each must be that agent's kinematics", choices=KINEMATICS, per='agent'),
-    fixed('robot_lookahead', [0.2] * 3, 'm', 'Unicycles: distance l of the controlled point '
+    fixed('robot_lookahead', [0.2], 'm', 'Unicycles: distance l of the controlled point '
           "ahead of the axle centre (each must be that agent's lookahead)",
           bounds=(0.0, MAX_LOOKAHEAD), open_low=True, per='agent'),
-    fixed('initial_headings_deg', [NAN] * 3, 'deg', 'Unicycles: headings at t = 0 '
+    fixed('initial_headings_deg', [NAN], 'deg', 'Unicycles: headings at t = 0 '
           '(counter-clockwise from the world x axis); nan: drawn uniform in [-180, 180) deg '
           'from heading_seed', bounds=(-360.0, 360.0), allow_nan=True, per='agent'),
     fixed('heading_seed', 1, '', 'Seed of the headings initial_headings_deg leaves nan',
@@ -66,16 +66,16 @@ SIM_SPECS = tuple(ParamSpec(**{**s.__dict__, 'read_only': True})
           'neighbour: controlled (its controlled point: the law is exact) or axle (its axle '
           "centre, from the robot's own axle centre: the formation ends within 2 l of the "
           'target, docs/robots.md)', choices=('controlled', 'axle')),
-    fixed('robot_max_speed', [0.0] * 3, 'm/s', 'Physics: each robot moves at most this fast '
+    fixed('robot_max_speed', [0.0], 'm/s', 'Physics: each robot moves at most this fast '
           '(holonomic |u|, unicycle |v|; a faster command is scaled down, its direction or '
           'curvature kept); 0 for no limit', bounds=(0.0, MAX_LIMIT), per='agent'),
-    fixed('robot_max_turn_rate', [0.0] * 3, 'rad/s', 'Physics: each unicycle turns at most '
+    fixed('robot_max_turn_rate', [0.0], 'rad/s', 'Physics: each unicycle turns at most '
           'this fast (|omega|, curvature kept); 0 for no limit', bounds=(0.0, MAX_LIMIT),
           per='agent'),
     fixed('range_noise_std', 0.0, 'm', 'Std. dev. of Gaussian range noise', bounds=(0.0, 1e3)),
     fixed('bearing_noise_std_deg', 0.0, 'deg', 'Std. dev. of Gaussian bearing noise',
           bounds=(0.0, 180.0)),
-    fixed('range_bias', [0.0, 0.0, 0.0, 0.0], 'm',
+    fixed('range_bias', [0.0], 'm',
           'Constant range bias of each measured (agent, neighbour) pair, agent by agent, its '
           'neighbour before it first: for three agents 1->2, 2->1, 2->3, 3->2 '
           '(eqs. ukib, ukjb)', bounds=(-1e3, 1e3), per='pair'),
