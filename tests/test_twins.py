@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from triflex_core.control import FormationGains, agent_command, formation_velocity, wrap_angle
+from triflex_core.laws import PAPER_LAWS, REGISTRY, ShapeError, build
 from triflex_core.studies.analysis import random_initial_positions
 from triflex_core.metrics import batch_metrics, formation_metrics, wrap_deg
 from triflex_core.reference import integrate_batch
@@ -88,3 +89,52 @@ def test_one_angle_wrap_for_scalars_and_arrays():
     assert np.all((w > -180.0) & (w <= 180.0))
     np.testing.assert_allclose(np.cos(np.radians(w)), np.cos(np.radians(x)), atol=1e-9)
     np.testing.assert_allclose([wrap_deg(float(v)) for v in x], w, atol=1e-9)
+
+
+def _registry_case(name):
+    """Return parameter values of law ``name`` of the registry: a formation it runs."""
+    from triflex_core.studies.shapes import random_nonconvex_polygon
+    rng = np.random.default_rng(sorted(REGISTRY).index(name))
+    base = dict(d1=30.0, d2=10.0, c=1.5, mu1=0.3, mu2=-0.7, theta_deg=120.0, shape_gain=1.0,
+                scale_gain=0.3, agents=3, topology='chain', law=name)
+    if name in PAPER_LAWS:
+        return base
+    vertices = random_nonconvex_polygon(6, rng).reshape(-1).tolist()
+    base.update(agents=6, topology='ring', vertices=vertices)
+    if name == 'scale_free':
+        base['d1'] = float(np.hypot(vertices[0] - vertices[2], vertices[1] - vertices[3]))
+    return base
+
+
+
+@pytest.mark.parametrize('name', sorted(REGISTRY))
+@pytest.mark.parametrize('bias', ['none', 'per-pair'])
+def test_every_registered_law_is_the_same_law_in_each_agents_frame_and_in_the_world(name,
+                                                                                     bias):
+    """The registry's twin test, one per law: each agent's scalar form on its own (biased)
+    readings in its own random frame, rotated back, equals the law's world-frame batch form
+    with the same biases, to 1e-11 m/s over 30 random formations (a ten-agent chain for
+    ``distance`` besides its six-agent ring).  A law added to the registry is tested here."""
+    values = _registry_case(name)
+    chains = [values] + ([dict(values, agents=10, topology='chain',
+                               vertices=np.random.default_rng(5).uniform(-30, 30, 20).tolist())]
+                         if name == 'distance' else [])
+    for k, vals in enumerate(chains):
+        law = build(vals)
+        graph = law.graph
+        rng = np.random.default_rng(k)
+        b = (None if bias == 'none'
+             else rng.uniform(-0.3, 0.3, len(graph.measured_pairs)).tolist())
+        sensors = SensorModel(range_bias=b or (0.0,) * len(graph.measured_pairs))
+        try:
+            centre = law.shape()
+        except ShapeError:                      # flexible, biased: a free angle
+            centre = np.zeros((graph.n, 2))
+        for trial in range(30):
+            p = centre + rng.normal(0.0, 10.0, (graph.n, 2))
+            world = World(p, random_frames(trial, n=graph.n), 0.01, sensors, graph=graph)
+            meas = world.measure()
+            local = [law.agent_velocity(j, {i: (r, br) for i, r, br in meas[j]})
+                     for j in graph.agents]
+            np.testing.assert_allclose(world.world_velocities(local), law.velocity(p, b),
+                                       rtol=0, atol=1e-11)
