@@ -292,3 +292,44 @@ def test_random_starts_end_in_the_desired_ring_and_the_times_are_recorded():
     assert study['desired'] + study['mirror'] + study['other'] + study['moving'] == 40
     assert study['desired'] >= 20, study
     assert 0.0 < study['median_time'] <= study['p95_time'] <= 300.0
+
+
+#: Fixed shapes (the shipped scenarios' and two more): law values -> the check's verdict.
+FIXED_SHAPES = {
+    'chain5 (stable)': dict(agents=5, topology='chain', law='distance', c=3.0,
+                            vertices=[0, 0, 10, 0, 16, 8, 26, 8, 32, 0]),
+    'chain5_unstable': dict(agents=5, topology='chain', law='distance', c=1.0,
+                            vertices=[0, 0, 10, 0, 21, -1, 18, -14, 7, -7]),
+    'another unstable 5-chain': dict(agents=5, topology='chain', law='distance', c=1.0,
+                                     vertices=[0, 0, 14, 0, 17, 8, 9, 14, 8, 2]),
+    'chain5_unstable closed into a ring': dict(agents=5, topology='ring', law='distance', c=1.0,
+                                               vertices=[0, 0, 10, 0, 21, -1, 18, -14, 7, -7]),
+    'nonconvex_ring, scale gain -0.3': dict(agents=6, topology='ring', law='scale_free', c=5.0,
+                                            d1=20.0, shape_gain=1.0, scale_gain=-0.3,
+                                            vertices=[0, 0, 20, 0, 20, -5, 30, 5, 20, 15, 20, 10]),
+    'nonconvex_ring, scale gain +0.3': dict(agents=6, topology='ring', law='scale_free', c=5.0,
+                                            d1=20.0, shape_gain=1.0, scale_gain=0.3,
+                                            vertices=[0, 0, 20, 0, 20, -5, 30, 5, 20, 15, 20, 10]),
+}
+EXPECTED_STABLE = {'chain5 (stable)': True, 'chain5_unstable': False,
+                   'another unstable 5-chain': False, 'chain5_unstable closed into a ring': True,
+                   'nonconvex_ring, scale gain -0.3': True, 'nonconvex_ring, scale gain +0.3': False}
+
+
+@pytest.mark.parametrize('name', sorted(FIXED_SHAPES))
+def test_the_checks_verdict_agrees_with_a_run_of_the_law_itself(name):
+    """The law itself (not its linearisation) from the desired shape moved by 1e-3 of its
+    size, Euler 0.05 s for six time constants of the slowest mode (at most 1200 s): over the
+    second half the shape error falls for a shape the check calls stable and grows for one
+    it calls unstable (studies.rings.perturbed_run)."""
+    from triflex_core import laws
+    from triflex_core.studies.rings import perturbed_run
+    values = dict(d1=30.0, d2=10.0, mu1=0.0, mu2=0.0, theta_deg=60.0, shape_gain=1.0,
+                  scale_gain=0.3)
+    values.update({k: [float(x) for x in v] if k == 'vertices' else v
+                   for k, v in FIXED_SHAPES[name].items()})
+    law = laws.build(values)
+    verdict = check(law)
+    assert verdict.stable == EXPECTED_STABLE[name], verdict.describe()
+    start, middle, end, t_end = perturbed_run(law, verdict.rate)
+    assert (end < middle) == verdict.stable, (name, start, middle, end, t_end)

@@ -13,9 +13,11 @@ import pytest
 from rclpy.parameter import Parameter
 
 from triflex_bringup import processes as launch
-from triflex_bringup.node import role_name
+from triflex_bringup.node import role_name, size_problem
 from triflex_ros.params import StartupError
 from triflex_core.relay import ZERO, Relay
+
+from conftest import SCENARIOS
 
 pytestmark = [pytest.mark.graph, pytest.mark.timeout(60)]
 
@@ -87,7 +89,7 @@ def test_the_relay_node_passes_twists_on_drops_non_finite_and_stops_a_silent_age
         peer.destroy_node()
 
 
-@pytest.mark.parametrize('name,value', [('agent_id', 4), ('timeout', -1.0),
+@pytest.mark.parametrize('name,value', [('agent_id', 4), ('agent_id', 101), ('timeout', -1.0),
                                         ('timeout', math.inf), ('link_qos', 'fast')])
 def test_the_relay_refuses_bad_start_up_values_naming_the_parameter(ros_context, name, value):
     from triflex_agents.relay_node import RelayNode
@@ -99,8 +101,10 @@ def test_the_relay_refuses_bad_start_up_values_naming_the_parameter(ros_context,
 @pytest.mark.pure
 def test_node_sh_starts_a_relay_with_its_agent_and_the_links_qos(tmp_path):
     assert role_name('relay', '2') == role_name('relay2') == 'relay2'
-    with pytest.raises(ValueError, match='relay 1|2|3'):
-        role_name('relay', '4')
+    with pytest.raises(ValueError, match='relay K'):
+        role_name('relay', '0')
+    assert 'the scenario has 3 agents' in size_problem(role_name('relay', '4'),
+                                                       SCENARIOS / 'fig4_triangle.yaml')
     free = launch.write_overrides(tmp_path / 'free.yaml', 'simulator', {'mode': 'free'})
     argv = launch.node_command('relay2', [str(free)])
     assert argv[0].endswith('/triflex_agents/relay')

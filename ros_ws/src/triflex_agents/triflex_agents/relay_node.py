@@ -20,7 +20,7 @@ from rclpy.qos import QoSProfile
 from triflex_ros.interface import (DIAGNOSTICS, DIAGNOSTICS_QOS, cmd_vel_topic, frame_name,
                                    link_event_callbacks, link_qos)
 from triflex_ros.messages import diagnostics_message
-from triflex_ros.params import CheckedNode, declare
+from triflex_ros.params import CheckedNode, StartupError, declare
 from triflex_core.relay import Relay
 from triflex_ros.runner import FinalReport, run_node
 from triflex_core.specs.agent import RELAY_SPECS
@@ -44,6 +44,9 @@ class RelayNode(FinalReport, CheckedNode):
         super().__init__(node_name, **kwargs)
         values = declare(self, RELAY_SPECS)
         self.agent_id = int(values['agent_id'])
+        if self.agent_id > values['agents']:
+            raise StartupError(f"agent_id {self.agent_id} is not in a formation of "
+                               f"{values['agents']} agents (agents)")
         self.relay = Relay(values['timeout'])
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.link_qos = values['link_qos']

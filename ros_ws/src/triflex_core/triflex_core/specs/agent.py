@@ -374,7 +374,7 @@ def gains_from(values: Mapping[str, Any]) -> FormationGains:
 
 
 #: Parameters of the relay to a base that takes an unstamped Twist (triflex_agents.relay_node).
-RELAY_SPECS = (
+RELAY_SPECS = graph_specs('the relay passes on one agent of')[:1] + (
     ParamSpec('agent_id', 1, '', "Whose commands to pass on: agent<agent_id>/cmd_vel",
               bounds=(1, MAX_AGENTS), read_only=True),
     ParamSpec('timeout', 0.5, 's', 'Send one zero Twist when no command came for this long '

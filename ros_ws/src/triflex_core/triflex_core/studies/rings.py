@@ -18,7 +18,7 @@ import numpy as np
 
 from triflex_core.metrics import as_complex, shape_error
 
-__all__ = ['shape_error', 'Batch', 'integrate', 'random_starts', 'basin_study']
+__all__ = ['shape_error', 'Batch', 'integrate', 'random_starts', 'basin_study', 'perturbed_run']
 
 
 @dataclass
@@ -109,3 +109,27 @@ def basin_study(law, count: int = 200, seed: int = 0, dt: float = 0.05,
             'other': int(other.sum()), 'moving': int((~desired_end & ~mirror & ~other).sum()),
             'median_time': float(np.median(times)) if times.size else float('nan'),
             'p95_time': float(np.percentile(times, 95)) if times.size else float('nan')}
+
+
+def perturbed_run(law, rate: float, fraction: float = 1e-3, seed: int = 0,
+                  dt: float = 0.05, t_max: float = 1200.0):
+    """Return ``(start, middle, end, t_end)``: a run of ``law`` from its desired shape perturbed.
+
+    Every agent is moved by a random vector of RMS length ``fraction`` of the shape's
+    largest radius; the law is integrated with Euler steps ``dt`` for ``t_end = 6 / |rate|``
+    seconds (at most ``t_max``), ``rate`` the stability check's slowest rate (1/s): six
+    time constants of the slowest mode, growing or decaying.  The three errors are the
+    shape errors (:func:`shape_error`, m) at 0, ``t_end / 2`` and ``t_end``.  Once the
+    faster modes have died (by the middle), a stable shape's error still falls and an
+    unstable one's grows: ``end < middle`` or ``end > middle``.
+    """
+    desired = np.asarray(law.shape(), dtype=float)
+    rng = np.random.default_rng(seed)
+    radius = float(np.abs(as_complex(desired) - as_complex(desired).mean()).max())
+    kick = rng.normal(0.0, 1.0, desired.shape)
+    kick *= fraction * radius / np.sqrt(np.mean(np.sum(kick ** 2, axis=-1)))
+    half = 0.5 * min(6.0 / max(abs(rate), 1e-9), t_max)
+    first = integrate(law, (desired + kick)[None], dt, half, tol_m=0.0, check_every=10 ** 9)
+    second = integrate(law, first.final, dt, half, tol_m=0.0, check_every=10 ** 9)
+    return (float(shape_error(desired + kick, desired)), float(first.error[0]),
+            float(second.error[0]), first.t_end + second.t_end)
