@@ -244,6 +244,63 @@ def test_law_gives_a_finite_command_or_refuses():
     assert seen['missing neighbour'] > 20, seen
 
 
+#: A formation of each registered law of any size, for the fuzz of the laws (laws.build).
+N_AGENT_FORMATIONS = {
+    'distance chain of 5': dict(law='distance', agents=5, topology='chain', c=3.0,
+                                vertices=[0.0, 0.0, 10.0, 0.0, 16.0, 8.0, 26.0, 8.0, 32.0, 0.0]),
+    'distance ring of 6': dict(law='distance', agents=6, topology='ring', c=1.0,
+                               vertices=[10.0, 0.0, 5.0, 8.7, -5.0, 8.7, -10.0, 0.0, -5.0, -8.7,
+                                         5.0, -8.7]),
+    'scale-free ring of 6': dict(law='scale_free', agents=6, topology='ring', c=5.0, d1=20.0,
+                                 shape_gain=1.0, scale_gain=-0.3,
+                                 vertices=[0.0, 0.0, 20.0, 0.0, 20.0, -5.0, 30.0, 5.0, 20.0,
+                                           15.0, 20.0, 10.0]),
+}
+
+
+@st.composite
+def n_law_inputs(draw):
+    from triflex_core import laws
+    law = laws.build(N_AGENT_FORMATIONS[draw(st.sampled_from(sorted(N_AGENT_FORMATIONS)))])
+    agent = draw(st.integers(1, law.graph.n))
+    expected = law.graph.neighbours(agent)
+    if draw(st.booleans()):
+        m = {j: draw(st.tuples(ranges, bearings)) for j in expected}
+    else:
+        m = draw(st.dictionaries(st.integers(-1, 8), st.tuples(ranges, bearings), max_size=4))
+    return law, agent, expected, m
+
+
+@pytest.mark.pure
+def test_every_n_agent_law_gives_a_finite_command_or_refuses():
+    """The same for the laws of any size (a five-agent distance chain, a six-agent distance
+    ring, a six-agent scale-free ring: every agent of each): a finite command, or
+    MeasurementError with a documented kind; with the right neighbours and ranges up to
+    1e300 m, always a command."""
+    seen = Counter()
+
+    @PROPERTY
+    @given(n_law_inputs())
+    def check(inputs):
+        law, agent, expected, m = inputs
+        try:
+            u = law.agent_velocity(agent, m)
+        except MeasurementError as exc:
+            assert exc.kind in LAW_KINDS, exc.kind
+            assert not (set(m) == set(expected) and all(r <= 1e300 for r, _ in m.values())), \
+                (m, exc)
+            seen[exc.kind] += 1
+            return
+        assert set(m) == set(expected)
+        assert len(u) == 2 and all(isinstance(x, float) and math.isfinite(x) for x in u), u
+        seen['command'] += 1
+
+    check()
+    print(f'laws of any size: {sum(seen.values())} cases: {dict(sorted(seen.items()))}')
+    assert seen['command'] > 300 and seen['unexpected neighbour'] > 20, seen
+    assert seen['missing neighbour'] > 20, seen
+
+
 # -- 3. an agent's whole callback, called with each message ---------------------------------
 
 def test_agent_callback_counts_every_message(ros_context):

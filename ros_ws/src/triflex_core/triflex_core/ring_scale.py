@@ -47,7 +47,8 @@ from typing import Mapping, Sequence, Tuple
 
 import numpy as np
 
-from triflex_core.control import MAX_DISTANCE, MAX_GAIN, MeasurementError, ParameterError
+from triflex_core.control import (MAX_DISTANCE, MAX_GAIN, MeasurementError, ParameterError,
+                                  link_from_range_bearing)
 from triflex_core.formation import CLOSURE_TOLERANCE, Graph, ShapeError
 
 __all__ = ['ScaleFreeRing', 'ring_of_polygon', 'design', 'SCALE_GAINS', 'ANGLE_GAINS']
@@ -189,13 +190,16 @@ class ScaleFreeRing:
         MeasurementError
             If a neighbour is missing or unexpected, or a value is not finite.
         """
+        if not (isinstance(j, int) and 1 <= j <= self.n):
+            raise ParameterError(f'agent_id must be 1 .. {self.n}, got {j!r}')
         before, after = (j - 2) % self.n + 1, j % self.n + 1
         if set(measurements) != {before, after}:
+            extra = set(measurements) - {before, after}
             raise MeasurementError(f'agent {j} needs measurements of {sorted({before, after})},'
-                                   f' got {sorted(measurements)}', 'missing neighbour')
-        (rb, sb), (ra, sa) = measurements[before], measurements[after]
-        if not all(math.isfinite(x) for x in (rb, sb, ra, sa)) or rb < 0.0 or ra < 0.0:
-            raise MeasurementError('non-finite or negative measurement', 'non-finite')
+                                   f' got {sorted(measurements)}',
+                                   'unexpected neighbour' if extra else 'missing neighbour')
+        (_, rb), (_, ra) = (link_from_range_bearing(*measurements[k]) for k in (before, after))
+        sb, sa = float(measurements[before][1]), float(measurements[after][1])
         a = cmath.rect(rb, sb)
         b = cmath.rect(ra, sa)
         lam = 1.0 / (1.0 + self.ratios[j - 1] * cmath.exp(1j * self.angles[j - 1]))
@@ -208,6 +212,9 @@ class ScaleFreeRing:
         h_lead = -cmath.rect(1.0, sa) if ra > 0.0 else 0j   # h_j: away from j + 1
         half = cmath.exp(0.5j * self.angles[j - 1])
         u += self.angle_gain * (half * h_end - half.conjugate() * h_lead)
+        if not (math.isfinite(u.real) and math.isfinite(u.imag)):
+            raise MeasurementError(f'the command overflows: ranges {rb!r} m and {ra!r} m',
+                                   'non-finite')
         return (u.real, u.imag)
 
 
