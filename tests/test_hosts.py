@@ -256,3 +256,47 @@ def test_node_sh_refuses_bad_input_and_stops_on_sigint(scenario):
     assert 'profile scripts/lib/fastdds_localhost.xml' in text, text
     assert 'agent1: stopped (SIGINT' in text, text
     assert "agent1: clock this machine's wall clock (no simulator)" in text, text
+
+
+@pytest.fixture(scope='module')
+def square_short(tmp_path_factory):
+    """The shipped ``square`` (four agents on a ring) with ``max_time`` 10 s simulated."""
+    text = (ROOT / 'ros_ws' / 'src' / 'triflex_bringup' / 'scenarios' / 'square.yaml').read_text()
+    assert 'max_time: 200.0' in text
+    path = tmp_path_factory.mktemp('square') / 'square_short.yaml'
+    path.write_text(text.replace('max_time: 200.0', 'max_time: 10.0'))
+    return path
+
+
+@hosts_needed
+def test_four_agents_on_six_hosts_follow_the_reference(square_short, tmp_path):
+    """A formation of four, one node per host (simulator, agent 1 .. 4, monitor on hosts 1 to
+    6), each started as on a robot (``scripts/node.sh agent K square``): lockstep over UDP
+    between namespaces follows the centralised reference of the ring's law to 1e-9 m."""
+    import numpy as np
+    from triflex_core import scenario as scenario_values
+    from triflex_core.reference import simulate
+    roles = [('simulator',)] + [('agent', str(k)) for k in range(1, 5)] + [('monitor',)]
+    names = ['simulator'] + [f'agent{k}' for k in range(1, 5)] + ['monitor']
+    out = tmp_path / 'run'
+    with netns.Hosts(6) as hosts, Graph(square_short, tmp_path / 'logs', env=base_env()) as graph:
+        t0 = time.monotonic()
+        for n, role in enumerate(roles, start=1):
+            argv = [NODE_SH, *role, str(square_short), '--network', 'lan']
+            if role[0] == 'monitor':
+                argv += ['--out', str(out)]
+            graph.spawn(names[n - 1], hosts.prefix_argv(n, argv))
+        assert wait_monitor(graph, 60) == 0, graph.tail('monitor')
+        wall = time.monotonic() - t0
+    sc = scenario_values.load(str(square_short))
+    rows = (out / 'metrics.csv').read_text().splitlines()
+    header = rows[0].split(',')
+    data = np.array([[float(x) for x in r.split(',')] for r in rows[1:]])
+    assert len(data) == SAMPLES
+    got = np.stack([data[:, [header.index(f'x{j}'), header.index(f'y{j}')]]
+                    for j in range(1, 5)], axis=1)
+    dev = float(np.abs(got - simulate(sc.initial_positions, sc.controller, sc.dt,
+                                      SAMPLES - 1)).max())
+    assert dev < 1e-9, dev
+    print(f'four agents on six hosts: {SAMPLES} samples in {wall:.1f} s wall, largest '
+          f'deviation from the reference {dev:.1e} m')
