@@ -104,3 +104,31 @@ def test_an_agent_beyond_the_formation_is_refused(ros_context):
     with pytest.raises(StartupError, match='agent_id 5 is not in a formation of 4 agents'):
         AgentNode('agent5', context=ros_context, cli_args=args,
                   parameter_overrides=[Parameter('agent_id', value=5)])
+
+
+def test_speed_limited_unicycles_hold_a_ring_as_the_reference_does(formation, tmp_path):
+    """``unicycle_ring``: four unicycles (l = 0.2 m) on the distance ring, each limited to
+    0.5 m/s and 1 rad/s by its agent and by physics: every row of the first 20 s (controlled
+    points and headings) is the centralised robot reference's (reference.simulate_robots
+    of the same law and limits) to 1e-9 m and 1e-9 rad, the limits bind (the fastest
+    law asks for more than 2 m/s at the start), and the square forms."""
+    from triflex_core.reference import simulate_robots
+    f = formation('unicycle_ring', monitor={'output_dir': str(tmp_path), 'max_time': 20.0,
+                                            'hold_time': 1e6})
+    world = f.sim.world
+    headings0 = world.headings.copy()
+    assert all(r.unicycle and r.max_speed == 0.5 and r.max_turn_rate == 1.0
+               for r in world.robots)
+    s = f.run(timeout_sec=90)
+    sc = scenario.load(str(SCENARIOS / 'unicycle_ring.yaml'))
+    t, q, rows = positions(s['csv'], 4)
+    psi = np.radians([[float(r[f'psi{j}_deg']) for j in range(1, 5)] for r in rows])
+    ref, ref_psi = simulate_robots(sc.initial_positions, sc.controller, sc.dt, len(rows) - 1,
+                                   world.robots, headings0)
+    assert np.max(np.abs(q - ref)) < 1e-9, np.max(np.abs(q - ref))
+    turn = np.angle(np.exp(1j * (psi - ref_psi)))
+    assert np.max(np.abs(turn)) < 1e-9
+    wanted = np.linalg.norm(sc.controller.velocity(q[0]), axis=-1).max()
+    speed = np.linalg.norm(np.diff(q, axis=0), axis=-1).max() / sc.dt
+    assert wanted > 2.0 and speed <= 0.5 + 0.2 * 1.0 + 1e-9   # |v| <= 0.5, |l omega| <= 0.2
+    assert s['final']['shape_error'] < 0.5
