@@ -23,9 +23,8 @@ import tempfile
 from pathlib import Path
 from typing import List, Optional, Sequence
 
-from tools.paths import ROOT
+from tools.paths import ROOT, SCENARIOS
 
-SCENARIOS = ROOT / 'ros_ws' / 'src' / 'triflex_bringup' / 'scenarios'
 DEFAULT = ('chain5', 'chain5_unstable', 'square', 'hexagon', 'ring10', 'nonconvex_ring',
            'unicycle_triangle', 'unicycle_ring')
 
