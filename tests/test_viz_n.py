@@ -4,6 +4,8 @@ the markers scene of their graph.  Synthetic runs in the monitor's n-agent layou
 (triflex_core.metrics.Target.columns): no ROS graph."""
 
 import csv
+import math
+import time
 
 import numpy as np
 import pytest
@@ -144,3 +146,138 @@ def test_a_run_of_n_agents_becomes_an_animation_of_its_links(tmp_path):
     assert green.mean() > 1e-3
     for i in range(1, 7):
         assert colour_fraction(last, agent_rgba(i), tol=0.05) > 1e-5, i
+
+
+# -- the markers ------------------------------------------------------------------------------
+
+@pytest.mark.parametrize('n, topology, links', [(6, 'ring', 6), (6, 'chain', 5),
+                                                (10, 'ring', 10), (2, 'chain', 1)])
+def test_the_scene_of_n_agents_has_an_agent_each_and_a_segment_per_link(n, topology, links):
+    from triflex_core.formation import Graph
+    from triflex_sim.viz.markers import Trail, build_formation_scene, marker_ids
+    graph = Graph(n, topology)
+    p = forming(n)[0]
+    trails = [Trail(5, 0.0) for _ in range(n)]
+    shapes = build_formation_scene(p, graph, polygon(n), trails)
+    assert [(s.ns, s.id) for s in shapes] == list(marker_ids(graph, True))
+    agents = [s for s in shapes if s.ns == 'agents']
+    assert [s.id for s in agents] == list(range(1, n + 1))
+    assert [s.colour for s in agents] == [agent_rgba(j) for j in range(1, n + 1)]
+    segments = [s for s in shapes if s.ns == 'links']
+    assert len(segments) == links == len(graph.links)
+    for s, (a, b) in zip(segments, graph.links):
+        assert s.points == (tuple(p[a - 1]), tuple(p[b - 1])) and len(s.points) == 2
+    if topology == 'ring':
+        assert segments[-1].points == (tuple(p[n - 1]), tuple(p[0]))     # closed
+    corners = [s.id for s in shapes if s.ns == 'angle']
+    assert corners == [j for j in graph.agents if graph.inner(j)]
+    target, = [s for s in shapes if s.ns == 'target']
+    assert len(target.points) == n + (1 if topology == 'ring' else 0)
+
+
+def test_the_links_follow_their_errors_and_the_target_fits_the_formation():
+    from triflex_core.formation import Graph
+    from triflex_core.metrics import shape_error
+    from triflex_sim.viz.markers import (build_formation_scene, desired_shape, error_colour,
+                                         placed_shape)
+    graph, goal = Graph(6, 'ring'), target(6, 'ring')
+    start, end = forming(6)[0], goal.shape + (3.0, -4.0)
+    by_key = {(s.ns, s.id): s for s in build_formation_scene(start, graph, goal.shape)}
+    m = formation_metrics_n(start, goal)
+    for k in range(1, 7):
+        assert by_key['links', k].colour == error_colour(m[f'e{k}'], 5.0)
+        assert by_key['links', k].text == f'e{k} = {m[f"e{k}"]:+.3f} m'
+    assert by_key['angle', 2].text.startswith(f'{m["angle2_deg"]:+.1f} deg (target +60.0')
+    q = np.array(placed_shape(start, goal.shape))
+    assert np.sqrt(np.mean(np.sum((q - start) ** 2, axis=1))) == pytest.approx(
+        shape_error(start, goal.shape))
+    on_target = {(s.ns, s.id): s for s in build_formation_scene(end, graph, goal.shape)}
+    assert all(on_target['links', k].colour[:2] == pytest.approx((0.0, 1.0), abs=1e-9)
+               for k in range(1, 7))
+    assert np.allclose(on_target['target', 0].points, np.vstack([end, end[:1]]))
+    # Without a desired shape: grey links, no target, the current angles.
+    bare = build_formation_scene(start, graph)
+    assert {s.colour for s in bare if s.ns == 'links'} == {error_colour(math.nan, 5.0)}
+    assert all(s.ns != 'target' for s in bare)
+    assert desired_shape([math.nan], 6) is None
+    assert desired_shape(list(goal.shape.ravel()), 6).shape == (6, 2)
+    with pytest.raises(ValueError, match='12 finite'):
+        desired_shape([1.0, 2.0], 6)
+    with pytest.raises(ValueError, match='positions'):
+        build_formation_scene(start[:5], graph)
+
+
+def test_headings_and_trails_of_n_agents():
+    from triflex_core.formation import Graph
+    from triflex_sim.viz.markers import Trail, build_formation_scene
+    p = forming(7)[0]
+    shapes = build_formation_scene(p, Graph(7, 'chain'), trails=[Trail(3, 0.0)] * 7,
+                                   headings=[0.1 * j for j in range(7)])
+    assert [s.id for s in shapes if s.ns == 'headings'] == list(range(1, 8))
+    assert [s.id for s in shapes if s.ns == 'trails'] == list(range(1, 8))
+
+
+# -- the nodes, over real DDS -----------------------------------------------------------------
+
+def pose_array(positions, t):
+    from geometry_msgs.msg import Pose, PoseArray
+    msg = PoseArray()
+    msg.header.frame_id = 'world'
+    msg.header.stamp.sec, msg.header.stamp.nanosec = int(t), int(round((t % 1) * 1e9))
+    for x, y in positions:
+        pose = Pose()
+        pose.position.x, pose.position.y = float(x), float(y)
+        pose.orientation.w = 1.0
+        msg.poses.append(pose)
+    return msg
+
+
+@pytest.mark.graph
+@pytest.mark.parametrize('topology', ['ring', 'chain'])
+def test_the_markers_node_draws_the_links_of_n_agents(ros_context, topology):
+    """agents 6 on a ring or a chain, the hexagon as vertices: the MarkerArray has six agents
+    and a segment per link, the links green once the formation holds the hexagon; a sample
+    of the wrong size is not drawn."""
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from geometry_msgs.msg import PoseArray
+    from visualization_msgs.msg import MarkerArray
+
+    from triflex_ros.runner import make_executor
+    from triflex_sim.nodes.markers_node import MarkersNode
+    from triflex_sim.viz.markers import marker_ids
+    node = MarkersNode(context=ros_context, parameter_overrides=[
+        Parameter('rate_hz', value=50.0), Parameter('agents', value=6),
+        Parameter('topology', value=topology),
+        Parameter('vertices', value=[float(v) for v in polygon(6).ravel()])])
+    peer = Node('markers_n_peer', context=ros_context)
+    got = []
+    pub = peer.create_publisher(PoseArray, 'ground_truth',
+                                QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+    peer.create_subscription(MarkerArray, 'markers', got.append, 10)
+    ex = make_executor(ros_context)
+    for n in (node, peer):
+        ex.add_node(n)
+
+    def spin_until(cond, timeout=20.0):
+        deadline = time.monotonic() + timeout
+        while not cond() and time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.02)
+        return cond()
+    try:
+        assert spin_until(lambda: pub.get_subscription_count() > 0)
+        pub.publish(pose_array(forming(5)[0], 0.0))              # five poses: refused
+        pub.publish(pose_array(polygon(6) + (2.0, 1.0), 0.5))
+        assert spin_until(lambda: got and got[-1].markers[0].header.stamp.nanosec > 0)
+        markers = got[-1].markers
+        assert [(m.ns, m.id) for m in markers] == list(marker_ids(node.graph, True))
+        assert sum(m.ns == 'agents' for m in markers) == 6
+        links = [m for m in markers if m.ns == 'links']
+        assert len(links) == (6 if topology == 'ring' else 5)
+        assert all(len(m.points) == 2 and m.color.g == 1.0 for m in links)
+        assert all(m.color.r == pytest.approx(0.0, abs=1e-6) for m in links)
+    finally:
+        ex.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        peer.destroy_node()

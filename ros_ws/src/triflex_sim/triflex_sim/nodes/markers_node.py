@@ -12,6 +12,13 @@ least ``trail_period`` of simulated time after its last point.  Headings are dra
 the first sample whose poses carry an orientation other than the identity (unicycle
 agents) on.
 
+The formation is ``agents`` agents on a ``topology`` (chain or ring): the paper's three on
+a chain without a desired shape (``vertices``) are drawn by
+:func:`~triflex_sim.viz.markers.build_scene` (d1, d2, target_angle_deg), any other by
+:func:`~triflex_sim.viz.markers.build_formation_scene` (every link of the graph, coloured
+against ``vertices`` when given).  A ground-truth sample without one pose per agent is
+logged and not drawn.
+
 Ground truth is for the simulator, the monitor and the viewers: no agent reads it.
 """
 
@@ -27,11 +34,14 @@ from rclpy.serialization import deserialize_message
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
-from triflex_ros.interface import GROUND_TRUTH, WORLD_FRAME
-from triflex_ros.params import CheckedNode, declare
-from triflex_ros.runner import run_node
-from triflex_sim.viz.markers import MARKERS_TOPIC, Shape, Trail, build_scene, is_identity, yaw_of
+from triflex_core.control import ParameterError
+from triflex_core.formation import Graph
 from triflex_core.specs.view import MARKERS_SPECS
+from triflex_ros.interface import GROUND_TRUTH, WORLD_FRAME
+from triflex_ros.params import CheckedNode, StartupError, declare
+from triflex_ros.runner import run_node
+from triflex_sim.viz.markers import (MARKERS_TOPIC, PAPER_GRAPH, Shape, Trail, build_scene,
+                                     build_formation_scene, desired_shape, is_identity, yaw_of)
 
 __all__ = ['MARKERS', 'MARKERS_QOS', 'VIEW_TRUTH_QOS', 'MarkersNode',
            'to_marker_array', 'main']
@@ -89,13 +99,23 @@ class MarkersNode(CheckedNode):
         MarkerArray messages published.
     trails : list of Trail
         Each agent's trail.
+    graph : triflex_core.formation.Graph
+        The formation's agents and links (``agents``, ``topology``).
+    shape : ndarray (n, 2) or None
+        The desired shape (``vertices``), m, or None.
     """
 
     def __init__(self, node_name: str = 'markers', **kwargs):
         super().__init__(node_name, **kwargs)
         v = declare(self, MARKERS_SPECS)
         self.params = v
-        self.trails = [Trail(v['trail_length'], v['trail_period']) for _ in range(3)]
+        try:
+            self.graph = Graph(v['agents'], v['topology'])
+            self.shape = desired_shape(v['vertices'], self.graph.n)
+        except (ParameterError, ValueError) as exc:
+            raise StartupError(f'markers: {exc}') from None
+        self._paper = self.graph == PAPER_GRAPH and self.shape is None
+        self.trails = [Trail(v['trail_length'], v['trail_period']) for _ in self.graph.agents]
         self.samples = 0
         self.published = 0
         self._latest: Optional[PoseArray] = None
@@ -107,9 +127,12 @@ class MarkersNode(CheckedNode):
         # Wall time: a viewer wants a steady rate whether the run steps fast or not at all.
         self._timer = self.create_timer(1.0 / v['rate_hz'], self._publish,
                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
+        what = (f"d1={v['d1']:g} m d2={v['d2']:g} m target angle "
+                f"{v['target_angle_deg']:g} deg" if self._paper else
+                f"{self.graph.n} agents on a {self.graph.topology}, "
+                + ('a desired shape' if self.shape is not None else 'no desired shape'))
         self.get_logger().info(
-            f"markers up: {v['rate_hz']:g} Hz on {MARKERS} in frame {WORLD_FRAME}, "
-            f"d1={v['d1']:g} m d2={v['d2']:g} m target angle {v['target_angle_deg']:g} deg")
+            f"markers up: {v['rate_hz']:g} Hz on {MARKERS} in frame {WORLD_FRAME}, {what}")
 
     def _on_raw(self, data: bytes) -> None:
         self._raw = data
@@ -123,8 +146,9 @@ class MarkersNode(CheckedNode):
 
     def _on_truth(self, msg: PoseArray) -> None:
         try:
-            if len(msg.poses) != 3:
-                raise ValueError(f'ground truth has {len(msg.poses)} poses, expected 3')
+            if len(msg.poses) != self.graph.n:
+                raise ValueError(f'ground truth has {len(msg.poses)} poses, expected '
+                                 f'{self.graph.n}')
             t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
             for trail, pose in zip(self.trails, msg.poses):
                 trail.add(t, (pose.position.x, pose.position.y))
@@ -143,8 +167,11 @@ class MarkersNode(CheckedNode):
         v = self.params
         xy = [(p.position.x, p.position.y) for p in msg.poses]
         headings = ([yaw_of(_quaternion(p)) for p in msg.poses] if self._headings else None)
-        return build_scene(xy, v['d1'], v['d2'], v['target_angle_deg'], self.trails,
-                           v['error_full_m'], headings)
+        if self._paper:
+            return build_scene(xy, v['d1'], v['d2'], v['target_angle_deg'], self.trails,
+                               v['error_full_m'], headings)
+        return build_formation_scene(xy, self.graph, self.shape, self.trails,
+                                     v['error_full_m'], headings)
 
     def _publish(self) -> None:
         try:

@@ -26,6 +26,30 @@ of ``error_full_m``, red from ``error_full_m`` on.  The target triangle has side
 inter-angle when the run has none: the flexible laws keep any angle), with its
 centroid on the formation's centroid.  Sizes scale with ``(d1 + d2) / 40``: 1 m
 spheres for the paper's d1 = 30 m, d2 = 10 m.
+
+A formation of any size, ``n`` agents on the chain or ring of a
+:class:`triflex_core.formation.Graph`, has :func:`build_formation_scene` instead (its ids in
+:func:`marker_ids`):
+
+=============  ======  ============  =================================================
+namespace      ids     kind          what
+=============  ======  ============  =================================================
+``agents``     1-n     sphere        agent j at p_j in its colour (:func:`triflex_sim.viz.
+                                     style.agent_rgba`)
+``labels``     1-n     text          ``j`` above each agent
+``links``      1-L     line strip    z_k = p_k - p_{k+1} (z_n = p_n - p_1 closes a ring),
+                                     coloured by e_k against the desired shape; grey
+                                     without one
+``target``     0       line strip    the desired shape placed best on the formation
+                                     (turned and moved, :func:`placed_shape`), if given
+``angle``      j       text          the angle from z_{j-1} to z_j at each agent j that
+                                     joins two links, deg (and its target)
+``trails``     1-n     line strip    each agent's recent path
+``headings``   1-n     arrow         each agent's heading, once ground truth carries one
+=============  ======  ============  =================================================
+
+Its sizes scale with the mean desired link length (the current one without a desired
+shape) over 20, as the paper's do.
 """
 
 from __future__ import annotations
@@ -35,12 +59,17 @@ from collections import deque
 from dataclasses import dataclass
 from typing import Deque, List, Optional, Sequence, Tuple
 
-from triflex_core.metrics import inter_angle_deg
-from triflex_sim.viz.style import AGENT_RGBA, RGBA, TARGET_RGBA, TEXT_RGBA, THIRD_SIDE_RGBA
+import numpy as np
+
+from triflex_core.formation import Graph
+from triflex_core.metrics import as_complex, inter_angle_deg
+from triflex_sim.viz.style import (AGENT_RGBA, RGBA, TARGET_RGBA, TEXT_RGBA, THIRD_SIDE_RGBA,
+                                   agent_rgba)
 
 __all__ = ['MARKERS_TOPIC', 'MARKERS_TYPE', 'Shape', 'Trail',
            'error_colour', 'target_triangle', 'yaw_of', 'is_identity', 'build_scene',
-           'MARKER_IDS']
+           'MARKER_IDS', 'PAPER_GRAPH', 'desired_shape', 'placed_shape', 'marker_ids',
+           'build_formation_scene']
 
 #: The markers node's topic (relative) and its type.
 MARKERS_TOPIC = 'markers'
@@ -51,6 +80,8 @@ MARKERS_TYPE = 'visualization_msgs/msg/MarkerArray'
 MARKER_IDS = (tuple(('agents', i) for i in (1, 2, 3)) + tuple(('labels', i) for i in (1, 2, 3))
               + (('links', 1), ('links', 2), ('links', 3), ('target', 0), ('angle', 0))
               + tuple(('trails', i) for i in (1, 2, 3)))
+#: The paper's graph: three agents on a chain (:func:`build_scene`).
+PAPER_GRAPH = Graph(3, 'chain')
 
 
 @dataclass(frozen=True)
@@ -203,16 +234,150 @@ def build_scene(positions: Sequence[Tuple[float, float]], d1: float, d2: float,
                                    else '')
     out.append(Shape('angle', 0, 'text', ((p[1][0], p[1][1] - 2.5 * s),), TEXT_RGBA,
                      1.5 * s, label))
-    for i, trail in enumerate(trails, start=1):
-        colour = AGENT_RGBA[i - 1][:3] + (0.6,)
-        pts = tuple(trail.points) or (p[i - 1],)
+    out += _trails_and_headings(p, trails, headings, s)
+    return out
+
+
+# -- a formation of any size ------------------------------------------------------------------
+
+def desired_shape(vertices: Sequence[float], n: int) -> Optional[np.ndarray]:
+    """Return the desired shape ``x1 y1 .. xn yn`` (m) as (n, 2), or None for ``[nan]``.
+
+    Raises
+    ------
+    ValueError
+        Unless it is ``[nan]`` or ``2 n`` finite numbers.
+    """
+    flat = [float(v) for v in vertices]
+    if len(flat) == 1 and math.isnan(flat[0]):
+        return None
+    if len(flat) != 2 * n or not all(math.isfinite(v) for v in flat):
+        raise ValueError(f'the desired shape of {n} agents is x1 y1 .. x{n} y{n}: '
+                         f'{2 * n} finite numbers (m), got {len(flat)} values')
+    return np.array(flat).reshape(n, 2)
+
+
+def placed_shape(positions, shape) -> Tuple[Tuple[float, float], ...]:
+    """Return the desired ``shape`` (n, 2) turned and moved to fit ``positions`` best, m.
+
+    The least-squares fit of :func:`triflex_core.metrics.shape_error` (no scaling, no
+    mirroring): the shape's centroid on the formation's, turned by the best angle (none
+    when the formation has no extent).
+    """
+    q = as_complex(positions)
+    d = as_complex(shape)
+    q0, d0 = q.mean(), d.mean()
+    turn = np.sum((q - q0) * np.conj(d - d0))
+    unit = turn / abs(turn) if abs(turn) > 0.0 else 1.0
+    placed = unit * (d - d0) + q0
+    return tuple((float(z.real), float(z.imag)) for z in placed)
+
+
+def marker_ids(graph: Graph, shape: bool) -> Tuple[Tuple[str, int], ...]:
+    """Return the (namespace, id) of every marker of :func:`build_formation_scene`.
+
+    In its order, headings left out; ``shape`` tells whether a desired shape is drawn.
+    """
+    agents = graph.agents
+    return (tuple(('agents', j) for j in agents) + tuple(('labels', j) for j in agents)
+            + tuple(('links', k) for k in range(1, graph.link_count + 1))
+            + ((('target', 0),) if shape else ())
+            + tuple(('angle', j) for j in agents if graph.inner(j))
+            + tuple(('trails', j) for j in agents))
+
+
+def _corner_angle(p, graph: Graph, j: int) -> float:
+    """Return the angle from z_{j-1} to z_j at agent ``j``, deg."""
+    (bx, by), (x, y), (ax, ay) = p[graph.before(j) - 1], p[j - 1], p[graph.after(j) - 1]
+    return inter_angle_deg((bx - x, by - y), (x - ax, y - ay))
+
+
+def _links(p, graph: Graph, shape, s: float, error_full_m: float) -> List[Shape]:
+    """Return the link markers: each coloured by its error against ``shape`` (grey without)."""
+    out = []
+    for k, (a, b) in enumerate(graph.links, start=1):
+        e = (math.dist(p[a - 1], p[b - 1]) - math.dist(shape[a - 1], shape[b - 1])
+             if shape is not None else math.nan)
+        out.append(Shape('links', k, 'line_strip', (p[a - 1], p[b - 1]),
+                         error_colour(e, error_full_m), 0.3 * s,
+                         f'e{k} = {e:+.3f} m' if shape is not None else ''))
+    return out
+
+
+def _angles(p, graph: Graph, shape, s: float) -> List[Shape]:
+    """Return the corner markers: each inner agent's angle (and its target), deg."""
+    out = []
+    for j in (j for j in graph.agents if graph.inner(j)):
+        label = f'{_corner_angle(p, graph, j):+.1f} deg'
+        if shape is not None:
+            label += f' (target {_corner_angle(shape, graph, j):+.1f})'
+        out.append(Shape('angle', j, 'text', ((p[j - 1][0], p[j - 1][1] - 2.5 * s),),
+                         TEXT_RGBA, s, label))
+    return out
+
+
+def _size(p, graph: Graph, shape) -> float:
+    """Return the scene's scale, m: the mean desired (else current) link length over 20."""
+    ref = p if shape is None else shape
+    mean = sum(math.dist(ref[a - 1], ref[b - 1]) for a, b in graph.links) / graph.link_count
+    return mean / 20.0 if mean > 0.0 else 1.0
+
+
+def build_formation_scene(positions: Sequence[Tuple[float, float]], graph: Graph,
+                          shape=None, trails: Sequence[Trail] = (),
+                          error_full_m: float = 5.0,
+                          headings: Optional[Sequence[float]] = None) -> List[Shape]:
+    """Return the markers of a formation of any size (see the module docstring).
+
+    Parameters
+    ----------
+    positions : n (x, y)
+        p1 .. pn in the world frame, m.
+    graph : triflex_core.formation.Graph
+        Its agents and links (a chain, or a ring closed by z_n = p_n - p_1).
+    shape : array (n, 2), optional
+        The desired shape, m (:func:`desired_shape`): the link errors and the target
+        drawn from it; without, the links are grey and no target is drawn.
+    trails : n Trail, optional
+        The agents' trails (none drawn without).
+    error_full_m : float
+        Error from which a link is drawn red, m.
+    headings : n float, optional
+        Yaw of each agent, rad; arrows drawn when given.
+
+    Raises
+    ------
+    ValueError
+        If the positions are not one per agent of ``graph``.
+    """
+    p = [(float(x), float(y)) for x, y in positions]
+    if len(p) != graph.n:
+        raise ValueError(f'{len(p)} positions for the {graph.n} agents of the {graph.topology}')
+    s = _size(p, graph, shape)
+    out = [Shape('agents', j, 'sphere', (p[j - 1],), agent_rgba(j), s) for j in graph.agents]
+    out += [Shape('labels', j, 'text', ((p[j - 1][0], p[j - 1][1] + 1.5 * s),),
+                  agent_rgba(j), 1.5 * s, str(j)) for j in graph.agents]
+    out += _links(p, graph, shape, s, error_full_m)
+    if shape is not None:
+        q = placed_shape(p, shape)
+        order = q + ((q[0],) if graph.topology == 'ring' else ())
+        out.append(Shape('target', 0, 'line_strip', order, TARGET_RGBA, 0.1 * s))
+    out += _angles(p, graph, shape, s)
+    out += _trails_and_headings(p, trails, headings, s)
+    return out
+
+
+def _trails_and_headings(p, trails: Sequence[Trail], headings: Optional[Sequence[float]],
+                         s: float) -> List[Shape]:
+    """Return each agent's trail and, when given, its heading arrow."""
+    out = []
+    for j, trail in enumerate(trails, start=1):
+        pts = tuple(trail.points) or (p[j - 1],)
         if len(pts) == 1:
             pts = pts + pts          # a line strip needs two points
-        out.append(Shape('trails', i, 'line_strip', pts, colour, 0.1 * s))
-    if headings is not None:
-        for i, yaw in enumerate(headings, start=1):
-            x, y = p[i - 1]
-            tip = (x + 3.0 * s * math.cos(yaw), y + 3.0 * s * math.sin(yaw))
-            out.append(Shape('headings', i, 'arrow', ((x, y), tip), AGENT_RGBA[i - 1],
-                             0.3 * s))
+        out.append(Shape('trails', j, 'line_strip', pts, agent_rgba(j)[:3] + (0.6,), 0.1 * s))
+    for j, yaw in enumerate(headings if headings is not None else (), start=1):
+        x, y = p[j - 1]
+        tip = (x + 3.0 * s * math.cos(yaw), y + 3.0 * s * math.sin(yaw))
+        out.append(Shape('headings', j, 'arrow', ((x, y), tip), agent_rgba(j), 0.3 * s))
     return out
