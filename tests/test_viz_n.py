@@ -217,6 +217,22 @@ def test_headings_and_trails_of_n_agents():
     assert [s.id for s in shapes if s.ns == 'trails'] == list(range(1, 8))
 
 
+# -- topics, the viewers' parameters, a bag ---------------------------------------------------
+
+def test_the_topics_of_n_agents():
+    from triflex_ros.interface import AGENTS, TOPIC_TYPES, topic_types
+    from triflex_sim.viz.live import live_topics
+    assert TOPIC_TYPES == topic_types(3) == topic_types(len(AGENTS))
+    ten = topic_types(10)
+    assert 'agent10/range_bearing' in ten and 'agent10/cmd_vel' in ten
+    assert 'agent11/cmd_vel' not in ten
+    assert len(ten) == 4 + 2 * 10
+    assert set(live_topics(10)) == set(ten) | {'markers'}
+    assert live_topics() == live_topics(3)
+    with pytest.raises(ValueError):
+        topic_types(0)
+
+
 # -- the nodes, over real DDS -----------------------------------------------------------------
 
 def pose_array(positions, t):
@@ -281,3 +297,26 @@ def test_the_markers_node_draws_the_links_of_n_agents(ros_context, topology):
         ex.shutdown(timeout_sec=1.0)
         node.destroy_node()
         peer.destroy_node()
+
+
+@pytest.mark.graph
+def test_the_live_view_and_the_recorder_take_the_topics_of_n_agents(ros_context, tmp_path):
+    from rclpy.parameter import Parameter
+
+    from triflex_sim.nodes.live_node import LiveNode
+    from triflex_sim.nodes.recorder_node import RecorderNode
+    live = LiveNode(context=ros_context, parameter_overrides=[
+        Parameter('port', value=0), Parameter('agents', value=5)])
+    try:
+        assert '/agent5/cmd_vel' in live.forwarded and '/agent5/range_bearing' in live.forwarded
+        assert '/agent6/cmd_vel' not in live.forwarded and '/markers' in live.forwarded
+    finally:
+        live.destroy_node()
+    recorder = RecorderNode(context=ros_context, parameter_overrides=[
+        Parameter('output_dir', value=str(tmp_path)), Parameter('agents', value=5)])
+    try:
+        assert {f'/agent{i}/{t}' for i in range(1, 6) for t in ('cmd_vel', 'range_bearing')} \
+            <= set(recorder.received)
+        assert '/agent6/cmd_vel' not in recorder.received
+    finally:
+        recorder.destroy_node()

@@ -19,7 +19,7 @@ topic                      type                             frame
 
 from __future__ import annotations
 
-from typing import Iterable, List
+from typing import Dict, Iterable, List
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -27,14 +27,16 @@ from triflex_core.specs.agent import LINK_QOS_KINDS, MODE_LINK_QOS, link_qos_of
 
 __all__ = [
     'AGENTS', 'SIMULATOR', 'MONITOR', 'WORLD_FRAME', 'GROUND_TRUTH', 'METRICS', 'DIAGNOSTICS',
-    'CLOCK', 'TOPIC_TYPES', 'agent_name', 'frame_name', 'range_bearing_topic', 'cmd_vel_topic',
+    'CLOCK', 'TOPIC_TYPES', 'topic_types', 'agent_name', 'frame_name', 'range_bearing_topic',
+    'cmd_vel_topic',
     'range_channel', 'bearing_channel', 'range_bearing_names', 'parse_channel',
     'LINK_QOS', 'SENSOR_LINK_QOS', 'LINK_QOS_KINDS', 'MODE_LINK_QOS', 'link_qos',
     'link_qos_of', 'STOP_STAMP_NS', 'link_event_callbacks',
     'TRUTH_QOS', 'METRICS_QOS', 'DIAGNOSTICS_QOS', 'CLOCK_QOS',
 ]
 
-#: Agent ids, in the order of every per-agent list (positions, frames, poses).
+#: Agent ids of the paper's three-agent formation (the default), in the order of every
+#: per-agent list (positions, frames, poses); a formation of ``n`` has 1 .. n.
 AGENTS = (1, 2, 3)
 #: Node names.
 SIMULATOR = 'simulator'
@@ -106,17 +108,30 @@ def parse_channel(name: str):
     return int(digits), kind
 
 
-def _topic_types():
+def topic_types(n: int = len(AGENTS)) -> Dict[str, str]:
+    """Return every topic of a formation of ``n`` agents and its type.
+
+    The names are relative to the formation's namespace (but ``/clock``): ground truth,
+    metrics, diagnostics, the clock, then ``agent<i>/range_bearing`` and
+    ``agent<i>/cmd_vel`` of agents 1 .. n.
+
+    Raises
+    ------
+    ValueError
+        For fewer than one agent.
+    """
+    if not isinstance(n, int) or isinstance(n, bool) or n < 1:
+        raise ValueError(f'a formation has 1 agent or more, got {n!r}')
     out = {GROUND_TRUTH: 'geometry_msgs/msg/PoseArray', METRICS: 'sensor_msgs/msg/JointState',
            DIAGNOSTICS: 'diagnostic_msgs/msg/DiagnosticArray', CLOCK: 'rosgraph_msgs/msg/Clock'}
-    for i in AGENTS:
+    for i in range(1, n + 1):
         out[range_bearing_topic(i)] = 'sensor_msgs/msg/JointState'
         out[cmd_vel_topic(i)] = 'geometry_msgs/msg/TwistStamped'
     return out
 
 
-#: Every topic of one formation and its type (names relative to the formation's namespace).
-TOPIC_TYPES = _topic_types()
+#: Every topic of the paper's three-agent formation and its type (:func:`topic_types`).
+TOPIC_TYPES = topic_types(len(AGENTS))
 
 #: Measurements and commands, ``reliable``: every sample delivered, in order, so lockstep
 #: never loses a step (the default, and lockstep's).

@@ -2,17 +2,19 @@
 
 Kept apart from :data:`triflex_core.specs.simulator.NODE_SPECS`: the recorder is not a node of the
 formation's scenario (a scenario's sections do not set it), and ``scripts/run.sh`` starts it
-with ``output_dir`` and ``link_qos`` only.
+with ``output_dir`` and ``link_qos`` only; it reads the formation's graph (``agents``,
+``topology``: :func:`triflex_core.specs.agent.graph_specs`) from the scenario's ``/**``
+values, as every node of the formation does.
 """
 
 from __future__ import annotations
 
-from triflex_core.specs.agent import LINK_QOS_KINDS
+from triflex_core.specs.agent import LINK_QOS_KINDS, graph_specs
 from triflex_core.specs.simulator import fixed
 
 __all__ = ['RECORDER_SPECS']
 
-RECORDER_SPECS = (
+RECORDER_SPECS = graph_specs('the recorder') + (
     fixed('output_dir', '', '', 'Folder of the bag: <output_dir>/bag (bag-1... if it exists); '
           'empty: the working directory'),
     fixed('discovery_period', 0.2, 's', 'Wall time between two looks for new topics',

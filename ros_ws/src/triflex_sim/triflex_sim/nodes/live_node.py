@@ -2,7 +2,7 @@
 
 Starts a Foxglove WebSocket server (the ``foxglove-sdk`` package) on ``host:port``
 (``ws://127.0.0.1:8765`` by default, what the Foxglove app's "Open connection" offers)
-and forwards every topic of the formation and the markers
+and forwards every topic of the formation of ``agents`` agents and the markers
 (:func:`triflex_sim.viz.live.live_topics`) to it unchanged: subscribed raw (best effort: a
 slow viewer never holds the run), each channel advertised with its ROS type as schema
 name, ``ros2msg`` schema (:func:`triflex_sim.viz.live.ros2msg_definition`) and ``cdr``
@@ -57,7 +57,7 @@ class LiveNode(CheckedNode):
         self._throttles: Dict[str, Throttle] = {}
         self._pending: Dict[str, Tuple[bytes, int]] = {}
         self._subs = []
-        for topic, type_name in live_topics().items():
+        for topic, type_name in live_topics(v['agents']).items():
             sub = self.create_subscription(message_class(type_name), topic,
                                            self._forwarder(topic), LIVE_QOS, raw=True)
             full = sub.topic_name

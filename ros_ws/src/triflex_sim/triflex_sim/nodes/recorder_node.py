@@ -1,10 +1,11 @@
 """The recorder: every topic of the formation, unchanged, into a rosbag2 bag (MCAP storage).
 
-At start it subscribes to the formation's topics (:data:`triflex_ros.interface.
-TOPIC_TYPES`, in this node's namespace, and ``/clock``), so that a recorder started before
-the simulator has the run from its first step; then every ``discovery_period`` it looks at the
-graph (``get_topic_names_and_types``) and subscribes to any other topic that appears in its
-namespace, or ``/rosout``, as ``ros2 bag record`` does for new topics.  Subscriptions take the
+At start it subscribes to the formation's topics (:func:`triflex_ros.interface.
+topic_types` of its ``agents`` agents, in this node's namespace, and ``/clock``), so that a
+recorder started before the simulator has the run from its first step; then every
+``discovery_period`` it looks at the graph (``get_topic_names_and_types``) and subscribes
+to any other topic that appears in its namespace, or ``/rosout``, as ``ros2 bag record``
+does for new topics.  Subscriptions take the
 serialized messages (``raw=True``): what goes into the bag is what came off the wire.  The
 subscription QoS follows the publishers' offers (reliable when every publisher is, as rosbag2
 adapts it) with a deep queue (``depth``), so a busy moment does not lose messages; the links'
@@ -40,9 +41,8 @@ from typing import Dict, List, Tuple
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from triflex_ros.interface import (AGENTS, CLOCK, LATCHED_QOS, RECORDER, RECORDER_MATCHED,
-                                   TOPIC_TYPES, cmd_vel_topic, link_qos,
-                                   range_bearing_topic)
+from triflex_ros.interface import (CLOCK, LATCHED_QOS, RECORDER, RECORDER_MATCHED,
+                                   cmd_vel_topic, link_qos, range_bearing_topic, topic_types)
 from triflex_ros.messages import message_class
 from triflex_ros.params import CheckedNode, StartupError, declare
 from triflex_sim.io.bag import BagWriter, bag_folder, qos_profile
@@ -112,9 +112,10 @@ class RecorderNode(CheckedNode):
         ns = self.get_namespace().rstrip('/')
         self._prefix = ns + '/'
         #: The measurement and command topics (the links).
-        self._links = {f'{ns}/{t(i)}' for i in AGENTS for t in (range_bearing_topic,
+        agents = range(1, v['agents'] + 1)
+        self._links = {f'{ns}/{t(i)}' for i in agents for t in (range_bearing_topic,
                                                                 cmd_vel_topic)}
-        for name, msgtype in TOPIC_TYPES.items():
+        for name, msgtype in topic_types(v['agents']).items():
             self._subscribe(name if name.startswith('/') else f'{ns}/{name}', msgtype)
         # What its readers have matched (they drop data from a writer they have not matched,
         # even one that has matched them): the monitor waits for its metrics to be listed.

@@ -16,7 +16,7 @@ import json
 import os
 from typing import Callable, Dict, Optional
 
-from triflex_ros.interface import TOPIC_TYPES
+from triflex_ros.interface import AGENTS, topic_types
 from triflex_sim.viz.markers import MARKERS_TOPIC, MARKERS_TYPE
 
 __all__ = ['SEPARATOR', 'live_topics', 'share_of',
@@ -26,12 +26,12 @@ __all__ = ['SEPARATOR', 'live_topics', 'share_of',
 SEPARATOR = '=' * 80
 
 
-def live_topics() -> Dict[str, str]:
-    """Return ``{topic: type}`` of every topic of a formation and of the markers.
+def live_topics(n: int = len(AGENTS)) -> Dict[str, str]:
+    """Return ``{topic: type}`` of every topic of a formation of ``n`` agents and the markers.
 
-    Names are relative, but ``/clock``.
+    Names are relative, but ``/clock`` (:func:`triflex_ros.interface.topic_types`).
     """
-    return {**TOPIC_TYPES, MARKERS_TOPIC: MARKERS_TYPE}
+    return {**topic_types(n), MARKERS_TOPIC: MARKERS_TYPE}
 
 
 def share_of(package: str) -> str:
