@@ -233,6 +233,96 @@ def test_the_topics_of_n_agents():
         topic_types(0)
 
 
+HEXAGON_SCENARIO = """\
+/**:
+  ros__parameters:
+    agents: 6
+    topology: ring
+    law: {law}
+    d1: {d1}
+    vertices: {vertices}
+"""
+
+
+def scenario_file(path, law='distance', d1=10.0):
+    """Write a scenario of six agents on a ring holding the hexagon (side 10 m)."""
+    path.write_text(HEXAGON_SCENARIO.format(law=law, d1=d1,
+                                            vertices=[float(v) for v in polygon(6).ravel()]))
+    return path
+
+
+def test_the_viewers_get_the_graph_and_the_monitors_shape_of_a_formation(tmp_path):
+    from triflex_bringup.inputs import view_params
+    from triflex_sim.io.runs import scenario_target
+    params = view_params(scenario_file(tmp_path / 'hexagon.yaml'))
+    markers = params['markers']
+    assert (markers['agents'], markers['topology']) == (6, 'ring')
+    assert params['live'] == {'agents': 6, 'topology': 'ring'}
+    shape = np.array(markers['vertices']).reshape(6, 2)
+    assert target(6, 'ring').links == scenario_target(tmp_path / 'hexagon.yaml').links
+    for a, b in target(6, 'ring').links:
+        assert np.hypot(*(shape[a - 1] - shape[b - 1])) == pytest.approx(10.0)
+    # scale_free holds the hexagon's shape at the size d1: the markers get that size
+    big = view_params(scenario_file(tmp_path / 'big.yaml', 'scale_free', 20.0))['markers']
+    shape = np.array(big['vertices']).reshape(6, 2)
+    assert np.hypot(*(shape[0] - shape[1])) == pytest.approx(20.0)
+    assert scenario_target(tmp_path / 'none.yaml') is None
+
+
+def write_bag(folder, n, topology, samples=10, metrics=True):
+    """Write a bag of ``n`` agents forming their polygon: ground truth (and metrics)."""
+    from triflex_sim.io.bag import BagWriter, typestore
+    types = typestore().types
+    goal, out = target(n, topology), BagWriter(folder / 'bag')
+    store = typestore()
+    for k, p in enumerate(forming(n, samples)):
+        stamp = types['builtin_interfaces/msg/Time'](sec=k // 10, nanosec=(k % 10) * 10**8)
+        header = types['std_msgs/msg/Header'](stamp=stamp, frame_id='world')
+        poses = [types['geometry_msgs/msg/Pose'](
+            position=types['geometry_msgs/msg/Point'](x=float(x), y=float(y), z=0.0),
+            orientation=types['geometry_msgs/msg/Quaternion'](x=0.0, y=0.0, z=0.0, w=1.0))
+            for x, y in p]
+        truth = types['geometry_msgs/msg/PoseArray'](header=header, poses=poses)
+        out.write('/ground_truth', 'geometry_msgs/msg/PoseArray', k * 10**7,
+                  store.serialize_cdr(truth, 'geometry_msgs/msg/PoseArray'))
+        if metrics:
+            m = formation_metrics_n(p, goal, speed=0.0)
+            msg = types['sensor_msgs/msg/JointState'](
+                header=header, name=list(goal.names),
+                position=np.array([m[k] for k in goal.names]), velocity=np.zeros(0),
+                effort=np.zeros(0))
+            out.write('/metrics', 'sensor_msgs/msg/JointState', k * 10**7 + 1,
+                      store.serialize_cdr(msg, 'sensor_msgs/msg/JointState'))
+    out.close()
+    return folder / 'bag'
+
+
+@pytest.mark.parametrize('metrics', [True, False])
+def test_a_bag_of_n_agents_reads_as_their_csv_and_is_drawn(tmp_path, metrics):
+    from triflex_sim.io.bag import bag_columns
+    from triflex_sim.viz.plotting import plot_run
+    scenario_file(tmp_path / 'scenario.yaml')
+    bag = write_bag(tmp_path, 6, 'ring', metrics=metrics)
+    d = bag_columns(bag)
+    goal = target(6, 'ring')
+    assert tuple(d) == goal.columns
+    layout = layout_of(d)
+    assert (layout.n, layout.topology, layout.paper) == (6, 'ring', False)
+    p = forming(6, 10)
+    assert np.allclose(d['x6'], p[:, 5, 0]) and np.allclose(d['y1'], p[:, 0, 1])
+    assert np.allclose(d['shape_error'], [formation_metrics_n(q, goal)['shape_error']
+                                          for q in p])
+    assert plot_run(str(bag), str(tmp_path / 'bag.png'), title='bag')
+    assert (tmp_path / 'bag.png').stat().st_size > 10000
+
+
+def test_a_bag_of_n_agents_without_metrics_needs_their_scenario(tmp_path):
+    from triflex_sim.io.bag import bag_columns
+    bag = write_bag(tmp_path, 6, 'ring', metrics=False)
+    with pytest.raises(ValueError, match='desired shape of 6 agents'):
+        bag_columns(bag)
+
+
 # -- the nodes, over real DDS -----------------------------------------------------------------
 
 def pose_array(positions, t):

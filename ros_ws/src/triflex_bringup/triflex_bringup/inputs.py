@@ -2,7 +2,7 @@
 
 :func:`find_scenario` resolves a name among the installed scenarios
 (:data:`triflex_bringup.paths.SCENARIOS`) or a file path; :func:`view_params` reads the
-markers node's values from a scenario; :data:`LIVE_PORT` is the live view's default port.
+viewing nodes' values from a scenario; :data:`LIVE_PORT` is the live view's default port.
 ``run``, ``node``, ``view`` and ``check`` share them.
 """
 
@@ -45,11 +45,15 @@ VIEW_ROLES = ('markers', 'live')
 
 
 def view_params(scenario) -> Dict[str, Dict[str, object]]:
-    """Read the markers node's parameters from a scenario file.
+    """Read the viewing nodes' parameters from a scenario file.
 
     ``{'markers': {...}}``: the d1, d2 and target angle of a scenario file for the
     markers node (the monitor's values; ``target_angle_deg`` left out when NaN), as
     :class:`triflex_bringup.processes.Graph` takes them; empty if the file cannot be read.
+    A formation of any size adds its graph (the monitor's ``agents`` and ``topology``, where
+    the file sets them) for the markers and ``'live'``, and the monitor's desired shape as
+    the markers' ``vertices`` (:func:`triflex_sim.io.runs.scenario_target`: the polygon at
+    the size the monitor holds it to).
     """
     from triflex_core.scenario import node_parameters
     try:
@@ -59,7 +63,22 @@ def view_params(scenario) -> Dict[str, Dict[str, object]]:
     values = {k: float(monitor[k]) for k in ('d1', 'd2', 'target_angle_deg')
               if isinstance(monitor.get(k), (int, float)) and not isinstance(monitor[k], bool)
               and math.isfinite(monitor[k])}
-    return {'markers': values} if values else {}
+    graph = {k: monitor[k] for k in ('agents', 'topology') if k in monitor}
+    values.update(graph)
+    values.update(_desired_vertices(scenario))
+    out = {'markers': values} if values else {}
+    if graph:
+        out['live'] = dict(graph)
+    return out
+
+
+def _desired_vertices(scenario) -> Dict[str, List[float]]:
+    """Return ``{'vertices': x1 y1 .. xn yn}`` of the monitor's target (m), or nothing."""
+    from triflex_sim.io.runs import scenario_target
+    target = scenario_target(scenario)
+    if target is None:
+        return {}
+    return {'vertices': [float(v) for v in target.shape.ravel()]}
 
 
 #: The live view's port unless ``--live PORT`` says: the live node's own default

@@ -3,8 +3,9 @@
 ``scripts/view.sh [SCENARIO] [--live] [--port P] [--host H] [--no-markers]`` (``ros2 run
 triflex_bringup view``): on ``ROS_DOMAIN_ID`` (which must be set: the domain a run or a
 replay printed) it starts the markers node (with the scenario's ``d1``, ``d2`` and the monitor's
-``target_angle_deg``, :func:`view_params`) and, with ``--live``, the Foxglove WebSocket
-server, then waits for Ctrl-C and stops them.  ``scripts/run.sh --markers`` / ``--live``
+``target_angle_deg``, or a formation's ``agents``, ``topology`` and desired shape:
+:func:`view_params`) and, with ``--live``, the Foxglove WebSocket server (the topics of
+that many agents), then waits for Ctrl-C and stops them.  ``scripts/run.sh --markers`` / ``--live``
 start the same nodes inside a run (:mod:`triflex_bringup.run`).
 """
 
@@ -103,7 +104,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         say('[triflex] error: nothing to start (--no-markers without --live)', err=True)
         return 2
     params = view_params(scenario)
-    params['live'] = {'port': args.port, 'host': args.host}
+    params.setdefault('live', {}).update(port=args.port, host=args.host)
     logs = Path(tempfile.mkdtemp(prefix='triflex-view-'))
     interrupted: List[int] = []
     handlers = {s: signal.signal(s, lambda signum, _frame: interrupted.append(signum))

@@ -26,7 +26,7 @@ from __future__ import annotations
 import os
 import re
 from pathlib import Path
-from typing import Dict, Iterable, Iterator, List, Mapping, Optional, Tuple
+from typing import Dict, Iterable, Iterator, List, Mapping, Optional, Sequence, Tuple
 
 __all__ = ['BAG_VERSION', 'ROS_DISTRO', 'BAG_STEM', 'INFINITE_NS', 'qos_profile',
            'BagWriter', 'bag_folder', 'is_bag', 'read_messages', 'ground_truth', 'bag_columns',
@@ -262,7 +262,8 @@ def _topic(path, suffix: str, namespace: str = '') -> Optional[str]:
 def ground_truth(path, namespace: str = '') -> List[Tuple[int, List[Tuple[float, float]], int]]:
     """Return the ground-truth samples of the bag, in the order received.
 
-    Each is ``(stamp ns, [(x1, y1), (x2, y2), (x3, y3)] in m, receive time ns)``.
+    Each is ``(stamp ns, [(x1, y1), .., (xn, yn)] in m, receive time ns)``, one position per
+    agent of the formation.
 
     The topic is ``<namespace>/ground_truth`` (default: the bag's only or first one).
     """
@@ -278,64 +279,135 @@ def ground_truth(path, namespace: str = '') -> List[Tuple[int, List[Tuple[float,
     return out
 
 
-def bag_columns(path, namespace: str = '', d1: Optional[float] = None,
-                d2: Optional[float] = None) -> Dict[str, 'object']:
-    """Return the monitor CSV's columns (:data:`triflex_core.metrics.COLUMNS`) from a bag.
+def _bag_metrics(path, namespace: str) -> Tuple[Dict[int, Dict[str, float]], Tuple[str, ...]]:
+    """Return the bag's ``metrics`` by stamp (ns), and the names its first message carries."""
+    topic = _topic(path, 'metrics', namespace)
+    metrics: Dict[int, Dict[str, float]] = {}
+    names: Tuple[str, ...] = ()
+    if topic is None:
+        return metrics, names
+    store = typestore()
+    for _, msgtype, _, data in read_messages(path, [topic]):
+        msg = store.deserialize_cdr(data, msgtype)
+        stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+        metrics[stamp] = dict(zip(msg.name, (float(v) for v in msg.position)))
+        names = names or tuple(msg.name)
+    return metrics, names
 
-    The columns are float arrays, one row per ground-truth sample (the first of a repeated
-    stamp).
 
-    Positions come from ``ground_truth``; the metrics from the ``metrics`` messages of the
-    same stamp when the bag has them, else they are computed (:mod:`triflex_core.metrics`)
-    with ``d1``, ``d2`` (m; default from ``scenario.yaml`` beside the bag's folder).
+def _paper_metrics(path, d1: Optional[float], d2: Optional[float], missing: int):
+    """Return ``metrics(xy, speed)`` of the paper's three agents against d1, d2 (m).
+
+    The distances are the scenario's beside the bag unless both are given.
+    """
+    import math
+
+    from triflex_core.metrics import formation_metrics, third_side
+    if d1 is None or d2 is None:
+        d1, d2, theta = _scenario_distances(_bag_dir(path).parent)
+    else:
+        theta = math.nan
+    if d1 is None:
+        raise ValueError(f'{path}: metrics of {missing} samples are not in the bag, '
+                         'and no scenario.yaml beside it gives d1 and d2')
+    d3 = third_side(d1, d2, theta) if math.isfinite(theta) else math.nan
+    return lambda xy, speed: formation_metrics(xy, d1, d2, d3, speed)
+
+
+def _formation_target(path, n: int, missing: int):
+    """Return the Target of the ``n`` agents of the scenario beside the bag.
 
     Raises
     ------
     ValueError
-        If metrics must be computed and the distances are not known.
+        If no ``scenario.yaml`` beside the bag holds ``n`` agents to a shape.
+    """
+    from triflex_sim.io.runs import scenario_target
+    target = scenario_target(_bag_dir(path).parent / 'scenario.yaml')
+    if target is None or target.n != n:
+        raise ValueError(f'{path}: metrics of {missing} samples are not in the bag, and no '
+                         f'scenario.yaml beside it gives the desired shape of {n} agents')
+    return target
+
+
+def _is_paper(path, n: int, names: Sequence[str]) -> bool:
+    """Tell whether the bag is of the paper's three agents (their metrics, else their law)."""
+    if n != 3:
+        return False
+    if names:
+        return 'angle_deg' in names
+    from triflex_sim.io.runs import scenario_target
+    return scenario_target(_bag_dir(path).parent / 'scenario.yaml') is None
+
+
+def _layout(path, n: int, names: Sequence[str], d1: Optional[float], d2: Optional[float],
+            missing: int):
+    """Return the metric names, the columns and ``metrics(xy, speed)`` of the bag's rows.
+
+    ``metrics`` is for the samples the bag has no metrics of (None when there are none).
+    """
+    from triflex_core.metrics import COLUMNS, METRIC_NAMES, formation_metrics_n, position_columns
+    if _is_paper(path, n, names):
+        return METRIC_NAMES, COLUMNS, (_paper_metrics(path, d1, d2, missing) if missing
+                                       else None)
+    columns = ('t',) + position_columns(n)
+    if not missing:
+        return tuple(names), columns + tuple(names), None
+    target = _formation_target(path, n, missing)
+    names = tuple(names or target.names)
+
+    def compute(xy, speed):
+        return formation_metrics_n(xy, target, speed)
+    return names, columns + names, compute
+
+
+def bag_columns(path, namespace: str = '', d1: Optional[float] = None,
+                d2: Optional[float] = None) -> Dict[str, 'object']:
+    """Return the monitor CSV's columns from a bag, in the layout the run's CSV has.
+
+    The paper's three agents get :data:`triflex_core.metrics.COLUMNS`; ``n`` agents ``t``,
+    their positions and the names of the bag's metrics messages (else those of the
+    scenario's :class:`~triflex_core.metrics.Target`), as :func:`triflex_sim.io.runs.
+    layout_of` reads them.  ``n`` is the number of poses of ground truth.  The columns are
+    float arrays, one row per ground-truth sample (the first of a repeated stamp).
+
+    Positions come from ``ground_truth``; the metrics from the ``metrics`` messages of the
+    same stamp when the bag has them, else they are computed (:mod:`triflex_core.metrics`):
+    the paper's with ``d1``, ``d2`` (m; default from ``scenario.yaml`` beside the bag's
+    folder), any other formation's against the desired shape of that ``scenario.yaml``.
+
+    Raises
+    ------
+    ValueError
+        If metrics must be computed and the distances or the shape are not known.
     """
     import math
 
     import numpy as np
 
-    from triflex_core.metrics import COLUMNS, METRIC_NAMES, formation_metrics, third_side
     samples, seen = [], set()
     for stamp, xy, _ in ground_truth(path, namespace):
         if stamp not in seen:
             seen.add(stamp)
             samples.append((stamp, xy))
-    metrics = {}
-    topic = _topic(path, 'metrics', namespace)
-    if topic is not None:
-        store = typestore()
-        for _, msgtype, _, data in read_messages(path, [topic]):
-            msg = store.deserialize_cdr(data, msgtype)
-            stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
-            metrics[stamp] = dict(zip(msg.name, (float(v) for v in msg.position)))
-    rows = []
-    missing = [s for s, _ in samples if s not in metrics]
-    if missing:
-        if d1 is None or d2 is None:
-            d1, d2, theta = _scenario_distances(_bag_dir(path).parent)
-        else:
-            theta = math.nan
-        if d1 is None:
-            raise ValueError(f'{path}: metrics of {len(missing)} samples are not in the bag, '
-                             'and no scenario.yaml beside it gives d1 and d2')
-        d3 = third_side(d1, d2, theta) if math.isfinite(theta) else math.nan
-    prev = None
+    n = len(samples[0][1]) if samples else 3
+    samples = [(stamp, xy) for stamp, xy in samples if len(xy) == n]
+    metrics, names = _bag_metrics(path, namespace)
+    missing = sum(1 for s, _ in samples if s not in metrics)
+    names, columns, compute = _layout(path, n, names, d1, d2, missing)
+    rows, prev = [], None
     for stamp, xy in samples:
         m = metrics.get(stamp)
-        cx, cy = sum(p[0] for p in xy) / 3.0, sum(p[1] for p in xy) / 3.0
+        cx, cy = sum(p[0] for p in xy) / len(xy), sum(p[1] for p in xy) / len(xy)
         if m is None:
             speed = (math.hypot(cx - prev[1], cy - prev[2]) / ((stamp - prev[0]) * 1e-9)
                      if prev is not None else math.nan)
-            m = formation_metrics(xy, d1, d2, d3, speed)
+            m = compute(xy, speed)
         prev = (stamp, cx, cy)
-        rows.append([stamp * 1e-9, *xy[0], *xy[1], *xy[2],
-                     *(m.get(k, math.nan) for k in METRIC_NAMES)])
-    data = np.array(rows, dtype=float).reshape(-1, len(COLUMNS))
-    return {name: data[:, k] for k, name in enumerate(COLUMNS)}
+        rows.append([stamp * 1e-9, *(c for p in xy for c in p),
+                     *(m.get(k, math.nan) for k in names)])
+    data = np.array(rows, dtype=float).reshape(-1, len(columns))
+    return {name: data[:, k] for k, name in enumerate(columns)}
 
 
 def _scenario_distances(folder: Path):

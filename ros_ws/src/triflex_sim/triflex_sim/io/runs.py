@@ -27,8 +27,9 @@ from typing import Dict, Iterable, Optional, Tuple
 import numpy as np
 
 from triflex_core.formation import Graph
+from triflex_core.metrics import Target
 
-__all__ = ['is_bag_path', 'run_folder', 'load_run', 'Layout', 'layout_of']
+__all__ = ['is_bag_path', 'run_folder', 'load_run', 'Layout', 'layout_of', 'scenario_target']
 
 #: The columns that only the paper's three-agent layout has.
 PAPER_MARKS = ('d3', 'angle_deg')
@@ -114,6 +115,31 @@ def layout_of(columns: Iterable[str]) -> Layout:
     topology = 'ring' if len(ks) == n else 'chain'
     corners = tuple(j for j in _numbered(names, r'angle(\d+)_deg') if 1 <= j <= n)
     return Layout(n, topology, False, tuple(f'e{k}' for k in ks), corners, headings)
+
+
+def scenario_target(scenario) -> Optional[Target]:
+    """Return what the monitor of a scenario file holds a formation of any size to, or None.
+
+    The :class:`triflex_core.metrics.Target` of the monitor's ``law``, ``agents``,
+    ``topology``, ``vertices`` and ``d1`` (:func:`triflex_core.metrics.target_of`); None
+    for the paper's three-agent laws, and when the file cannot be read or holds no single
+    shape.
+    """
+    from triflex_core import laws
+    from triflex_core.metrics import target_of
+    from triflex_core.scenario import node_parameters
+    from triflex_core.specs.agent import AGENT_SPECS
+    try:
+        monitor = node_parameters(str(scenario), 'monitor')
+    except (OSError, ValueError, TypeError):
+        return None
+    if monitor.get('law') not in laws.N_AGENT_LAWS:
+        return None
+    values = {**{spec.name: spec.default for spec in AGENT_SPECS}, **monitor}
+    try:
+        return target_of(laws.build(values))
+    except (ValueError, TypeError):         # ParameterError and ShapeError among them
+        return None
 
 
 def is_bag_path(path: str) -> bool:
