@@ -214,7 +214,7 @@ def _formation(context):
     extras += ['live'] if flags['live'] else []
     params = view_params(yaml) if any(r in VIEW_ROLES for r in extras) else {}
     if flags['live']:
-        params['live'] = {'port': int(given['live_port'])}
+        params.setdefault('live', {})['port'] = int(given['live_port'])
     params['monitor'] = {'shape_check': run.shape_check(yaml)}
     if flags['bag']:
         params['monitor']['wait_for_recorder'] = True

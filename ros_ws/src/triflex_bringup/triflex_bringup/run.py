@@ -424,7 +424,7 @@ def _run_graph(run_dir: Path, yaml: Path, roles: Sequence[RunRole],
     """
     params = view_params(yaml) if any(r.name in VIEW_ROLES for r in roles) else {}
     if live_port is not None:
-        params['live'] = {'port': live_port}
+        params.setdefault('live', {})['port'] = live_port
     params['monitor'] = {'shape_check': shape}
     return Graph(run_dir / 'scenario.yaml', run_dir, out=run_dir,
                  domain_id=os.environ.get('ROS_DOMAIN_ID') or None,
