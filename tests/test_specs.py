@@ -12,7 +12,9 @@ import sys
 import pytest
 
 from triflex_core.control import FormationGains, ParameterError
-from triflex_core.specs.agent import AGENT_SPECS, GAIN_NAMES, LIMIT_NAMES, by_name, gains_from
+from triflex_core.formation import Graph
+from triflex_core.specs.agent import (AGENT_SPECS, GAIN_NAMES, LIMIT_NAMES, by_name,
+                                      expand_per_agent, gains_from, per_agent_problem)
 from triflex_core.specs.simulator import MONITOR_SPECS, NODE_SPECS, SIM_SPECS
 
 pytestmark = pytest.mark.pure
@@ -83,9 +85,37 @@ def test_refusals_name_the_parameter_and_what_is_allowed():
     assert 'one of flexible, biased, triangle' in AGENT['law'].check('rigid')
     assert 'an integer' in AGENT['agent_id'].check(2.0)
     sim = by_name(SIM_SPECS)
-    assert 'needs 6 values' in sim['initial_positions'].check([1.0, 2.0])
     assert 'a list of numbers' in sim['initial_positions'].check(1.0)
     assert 'must be finite' in sim['initial_positions'].check([0.0] * 5 + [math.inf])
+    # the length of a per-agent array is the graph's to say (per_agent_problem), not check's
+    assert sim['initial_positions'].check([1.0, 2.0]) is None
+
+
+def test_a_per_agent_arrays_length_follows_the_graph():
+    sim = by_name(SIM_SPECS)
+    paper, ring5 = Graph(3, 'chain'), Graph(5, 'ring')
+    assert per_agent_problem(sim['initial_positions'], [1.0, 2.0], paper) == (
+        "parameter 'initial_positions' needs 6 values for 3 agents (x y each) on a chain, got 2")
+    assert per_agent_problem(sim['initial_positions'], [0.0] * 10, ring5) is None
+    # a ring of five measures ten (agent, neighbour) pairs; one bias may stand for all
+    assert per_agent_problem(sim['range_bias'], [0.0] * 10, ring5) is None
+    assert per_agent_problem(sim['range_bias'], [0.1], ring5) is None
+    assert per_agent_problem(sim['range_bias'], [0.0] * 4, ring5) == (
+        "parameter 'range_bias' needs 10 values for 10 measured pairs of 5 agents on a ring or "
+        '1 for all, got 4')
+    assert per_agent_problem(sim['frame_translation'], [1.0, 2.0], ring5) is None
+    # the vertices are each agent's own: no one-for-all, but nan alone means not given
+    assert per_agent_problem(AGENT['vertices'], [math.nan], ring5) is None
+    assert 'needs 10 values' in per_agent_problem(AGENT['vertices'], [1.0, 2.0], ring5)
+    assert per_agent_problem(sim['dt'], 0.01, ring5) is None             # not per agent
+    assert expand_per_agent(SIM_SPECS, {'robot_models': ['unicycle'], 'dt': 0.01,
+                                        'frame_translation': [1.0, 2.0]}, ring5) == {
+        'robot_models': ['unicycle'] * 5, 'dt': 0.01, 'frame_translation': [1.0, 2.0] * 5}
+    with pytest.raises(ParameterError, match="'robot_lookahead' needs 5 values"):
+        expand_per_agent(SIM_SPECS, {'robot_lookahead': [0.2] * 3}, ring5)
+    assert sim['range_bias'].range_text() == (
+        '[-1000, 1000] m; one per measured (agent, neighbour) pair or one for all')
+    assert AGENT['vertices'].range_text().endswith('or nan for none; x y of each agent')
 
 
 def test_an_integer_is_that_number_for_a_floating_point_parameter():

@@ -246,9 +246,10 @@ def per_agent_problem(spec: ParamSpec, value, graph: Graph) -> Optional[str]:
     if spec.allow_nan and len(value) == 1 and isinstance(value[0], float) \
             and math.isnan(value[0]):
         return None
-    what = {'agent': 'agents', 'xy': 'agents (x y each)', 'pair': 'measured pairs'}[spec.per]
+    what = {'agent': f'{graph.n} agents', 'xy': f'{graph.n} agents (x y each)',
+            'pair': f'{want} measured pairs of {graph.n} agents'}[spec.per]
     also = f' or {one} for all' if spec.broadcast else ''
-    return (f'parameter {spec.name!r} needs {want} values for {graph.n} {what} on a '
+    return (f'parameter {spec.name!r} needs {want} values for {what} on a '
             f'{graph.topology}{also}, got {len(value)}')
 
 
