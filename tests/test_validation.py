@@ -23,8 +23,10 @@ import yaml
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from triflex_core.specs.agent import AGENT_SPECS
 from triflex_core import scenario
+from triflex_core.formation import Graph
+from triflex_core.laws import PAPER_LAWS
+from triflex_core.specs.agent import AGENT_SPECS, per_agent_problem
 from triflex_core.specs.simulator import MONITOR_SPECS, NODE_SPECS, SIM_SPECS
 from triflex_core.validate import (NODES, SECTIONS, Problem, format_problem, node_values, read,
                                    read_text, scalar_value, shape_of, validate, validate_text)
@@ -55,8 +57,21 @@ def base(**sections):
     return doc
 
 
+class _Dumper(yaml.SafeDumper):
+    """Writes each list on one line (``[1.0, 2.0]``), as a scenario is written."""
+
+
+_Dumper.add_representer(list, lambda dumper, data: dumper.represent_sequence(
+    'tag:yaml.org,2002:seq', data, flow_style=True))
+
+
+def text_of(doc):
+    """A scenario as data written as a file: in order, each list on one line."""
+    return yaml.dump(doc, Dumper=_Dumper, sort_keys=False, width=1000)
+
+
 def problems_of(doc, launcher=True):
-    return validate_text(yaml.safe_dump(doc, sort_keys=False), launcher)
+    return validate_text(text_of(doc), launcher)
 
 
 def one(doc, launcher=True):
@@ -142,11 +157,18 @@ def test_an_empty_file_is_the_defaults_and_an_unreadable_one_a_problem(tmp_path)
 
 @pytest.mark.parametrize('section, nearest', [
     ('/**/agnet2', '/**/agent2'), ('/**/Monitor', '/**/monitor'), ('/*', '/**'),
-    ('agent4', 'agent3'), ('/**/simulater', '/**/simulator')])
+    ('/agnet3', '/agent3'), ('/**/simulater', '/**/simulator'), ('agent12x', 'agent12')])
 def test_an_unknown_section_is_refused_with_the_nearest_known_one(section, nearest):
     p = one(base(**{section: {'d1': 30.0}}))
     assert p.message.startswith(f'section {section!r} is not one triflex reads')
     assert f'did you mean {nearest!r}' in p.message
+
+
+@pytest.mark.parametrize('section', ['/**/agent0', 'agent07', '/agent101'])
+def test_an_agent_section_triflex_never_reads_says_which_agents_there_are(section):
+    p = one(base(**{section: {'d1': 30.0}}))
+    assert p.message == (f'section {section!r} is not one triflex reads: the agents are '
+                         'agent1 .. agent100, with no leading zero'), p
 
 
 def test_sections_need_ros__parameters_as_a_mapping():
@@ -202,9 +224,9 @@ def test_rclpys_own_parameters_are_allowed_by_name_and_type_checked():
 @pytest.mark.parametrize('section, name, value', [
     ('/**/agent2', 'theta_deg', 200.0), ('/**/agent2', 'law', 'triangel'),
     ('/**/agent2', 'c', 'fast'), ('/**', 'd1', -1.0), ('/**/simulator', 'dt', 0),
-    ('/**/simulator', 'initial_positions', [0.0, 1.0]), ('/**/simulator', 'frame_seed', 1.5),
-    ('/**/monitor', 'expect_e1', math.inf), ('/**/simulator', 'mode', 'Lockstep'),
-    ('/**/simulator', 'noise_seed', True)])
+    ('/**/simulator', 'initial_positions', [0.0, 1.0, 2.0, 3.0, 4.0, math.inf]),
+    ('/**/simulator', 'frame_seed', 1.5), ('/**/monitor', 'expect_e1', math.inf),
+    ('/**/simulator', 'mode', 'Lockstep'), ('/**/simulator', 'noise_seed', True)])
 def test_a_bad_value_gets_the_message_the_node_would_give(section, name, value):
     """The message is the spec's own check, the one the node logs when it refuses."""
     p = one(base(**{section: {name: value}}))
@@ -301,8 +323,9 @@ def test_scenario_values_are_read_the_same_way(tmp_path):
 
 def test_the_distances_must_agree_between_the_agents_and_the_monitor():
     p = one(base(**{'/**/monitor': {'d1': 20.0}}))
-    assert p.node == 'monitor' and p.message.startswith('d1 differs between the nodes')
-    assert 'monitor 20 m' in p.message and 'agent1 30 m' in p.message
+    assert p.node == 'monitor' and p.message == (
+        'd1 differs between the nodes (agent1 .. agent3 30 m (line 3); monitor 20 m (line '
+        f'{p.line})): every agent and the monitor need the same d1')
 
 
 @pytest.mark.parametrize('simulator, agent, words', [
@@ -400,7 +423,7 @@ def test_what_the_launcher_sets_and_agents_1_and_3_ignore_is_refused():
         '(line ' if '(line ' in p.message.split(':')[0] else '') for p in got)
     assert words == sorted([
         'agent1 runs eq. 3flex whatever its theta_deg', 'agent_id 2 in a section of agent1',
-        "agent_id is each agent's own (1, 2, 3 from its node name agent<i>)",
+        "agent_id is each agent's own (1 .. agents, from its node name agent<i>)",
         'output_dir is the run folder, which scripts/run.sh sets (--out)',
         'use_sim_time false', 'exit_on_done false',
         "duration 100 s stops the simulator before the monitor's max_time 300 s (line "]), got
@@ -409,6 +432,198 @@ def test_what_the_launcher_sets_and_agents_1_and_3_ignore_is_refused():
                                                   'use_sim_time': False},
                                   '/**/simulator': {'duration': 100.0}}), launcher=False)
     assert by_hand == []
+
+
+# -- formations of any size -------------------------------------------------------------
+
+HEXAGON = [10.0, 0.0, 5.0, 8.66, -5.0, 8.66, -10.0, 0.0, -5.0, -8.66, 5.0, -8.66]
+#: |p1 - p2| of the hexagon, m: the size a scale_free ring of it needs as d1.
+HEXAGON_SIDE = math.hypot(5.0, 8.66)
+#: A 5-agent chain the check finds stable (slowest rate 0.0241 1/s), and one it finds
+#: unstable (eigenvalue +0.00816 1/s; the same vertices closed into a ring are stable).
+ZIGZAG = [0.0, 0.0, 10.0, 10.0, 20.0, 0.0, 30.0, 10.0, 40.0, 0.0]
+SPIRAL = [0.0, 0.0, 20.0, 0.0, 20.0, 20.0, 0.0, 20.0, 0.0, 10.0]
+
+
+def n_agents(vertices, topology='chain', law='distance', **sections):
+    """A formation of ``len(vertices) / 2`` agents holding ``vertices``, as data: the graph
+    and the law in ``/**``, the agents started 1 m off their corners."""
+    n = len(vertices) // 2
+    doc = {'/**': {'ros__parameters': {'agents': n, 'topology': topology, 'law': law,
+                                       'vertices': list(vertices), 'c': 1.0}},
+           '/**/simulator': {'ros__parameters': {
+               'initial_positions': [x + (1.0 if k % 3 == 0 else -0.5)
+                                     for k, x in enumerate(vertices)]}},
+           '/**/monitor': {'ros__parameters': {'scenario': 'n_agents', 'max_time': 300.0}}}
+    for section, params in sections.items():
+        doc.setdefault(section, {'ros__parameters': {}})['ros__parameters'].update(params)
+    return doc
+
+
+def test_a_five_agent_chain_the_check_finds_stable_validates(tmp_path):
+    doc = n_agents(ZIGZAG)
+    assert problems_of(doc) == [] and problems_of(doc, launcher=False) == []
+    f = tmp_path / 'zigzag.yaml'
+    f.write_text(text_of(doc))
+    shape = shape_of(str(f))
+    assert shape.verdict.stable and shape.text.startswith(
+        'locally exponentially stable: slowest rate 0.0241 1/s'), shape
+    assert shape.line == 6 and shape.node == '/**' and shape.advice == ''
+
+
+def test_an_unstable_five_agent_chain_is_refused_with_its_eigenvalue_and_what_holds_it():
+    """The check's eigenvalue, and what it finds stable: the chain closed into a ring (the
+    distance ring of the same vertices); no angle gain of TRY_GAINS holds the chain."""
+    (p,) = problems_of(n_agents(SPIRAL))
+    assert (p.line, p.node) == (6, '/**'), p
+    assert p.message == (
+        'the desired shape is not locally exponentially stable: eigenvalue +0.00816 1/s has '
+        'real part above 0: the formation would leave it; the check finds it stable with '
+        'topology: ring (the chain closed, agent5 and agent1 measuring each other), at a '
+        'slowest rate of 0.129 1/s; not with c: 0.3 or c: 3 or c: 10 (scripts/check.sh FILE '
+        'shows the verdict), or run it anyway with --allow-unstable'), p.message
+    text = text_of(n_agents(SPIRAL))
+    assert validate_text(text, allow_unstable=True) == []
+    assert validate_text(text.replace('topology: chain', 'topology: ring')) == []
+
+
+def test_a_six_agent_distance_ring_and_a_scale_free_ring_validate():
+    assert problems_of(n_agents(HEXAGON, 'ring')) == []
+    assert problems_of(n_agents(HEXAGON, 'ring', 'scale_free', **{
+        '/**': {'d1': HEXAGON_SIDE}})) == []
+    # three agents on a ring, or a chain of two, run the distance law too
+    assert problems_of(n_agents([0.0, 0.0, 10.0, 0.0, 5.0, 8.0], 'ring')) == []
+    assert problems_of(n_agents([0.0, 0.0, 10.0, 0.0])) == []
+
+
+def test_a_scale_free_ring_needs_d1_the_size_of_its_vertices():
+    (p,) = problems_of(n_agents(HEXAGON, 'ring', 'scale_free'))
+    assert p == Problem(6, 'd1 is the size: the vertices (line 6) give |p1 - p2| = '
+                           '9.99977999758 m, not the d1 30 m (default); set d1: 9.99977999758',
+                        '/**'), p
+    near = HEXAGON_SIDE * (1.0 + 5e-10)
+    assert problems_of(n_agents(HEXAGON, 'ring', 'scale_free', **{'/**': {'d1': near}})) == []
+    (p,) = problems_of(n_agents(HEXAGON, 'ring', 'scale_free', **{'/**': {'d1': 10.0}}))
+    assert p.line == 8 and 'set d1: 9.99977999758' in p.message
+
+
+def test_an_unstable_scale_free_ring_is_refused_with_the_gains_the_design_finds():
+    (p,) = problems_of(n_agents(HEXAGON, 'ring', 'scale_free', **{
+        '/**': {'d1': HEXAGON_SIDE, 'scale_gain': -0.3}}))
+    assert p.message.startswith('the desired shape is not locally exponentially stable: '
+                                'eigenvalue +0.0762 1/s has real part above 0'), p
+    assert 'the check finds it stable with scale_gain: 1, at a slowest rate of 0.0731 1/s' \
+        in p.message, p
+
+
+@pytest.mark.parametrize('section, name, value', [
+    ('/**/simulator', 'initial_positions', [0.0] * 6),
+    ('/**/simulator', 'robot_models', ['holonomic'] * 3),
+    ('/**/simulator', 'range_bias', [0.0] * 4),
+    ('/**/simulator', 'robot_lookahead', [0.2, 0.2]),
+    ('/**', 'vertices', [0.0, 0.0, 1.0, 1.0]),
+    ('/**/monitor', 'vertices', HEXAGON + [1.0, 2.0])])
+def test_an_array_of_the_wrong_length_for_the_graph_gets_the_nodes_message(section, name,
+                                                                           value):
+    doc = n_agents(HEXAGON, 'ring', **{section: {name: value}})
+    kind = {'/**/simulator': 'simulator', '/**/monitor': 'monitor'}.get(section, 'agent')
+    spec = {s.name: s for s in NODE_SPECS[kind]}[name]
+    want = per_agent_problem(spec, value, Graph(6, 'ring'))
+    got = problems_of(doc)
+    assert want is not None and want in [p.message for p in got], (want, got)
+    if name == 'range_bias':
+        assert want == ("parameter 'range_bias' needs 12 values for 12 measured pairs of 6 "
+                        'agents on a ring or 1 for all, got 4')
+
+
+def test_one_value_for_all_agents_is_taken_where_the_node_takes_it():
+    doc = n_agents(HEXAGON, 'ring', **{'/**/simulator': {
+        'robot_models': ['unicycle'], 'robot_lookahead': [0.3], 'range_bias': [0.1]},
+        '/**': {'kinematics': 'unicycle', 'lookahead': 0.3}, '/**/monitor': {'headings': True}})
+    assert problems_of(doc) == []
+    p = one(n_agents(HEXAGON, 'ring', **{'/**': {'vertices': [1.0, 2.0]}}))
+    assert p.message == ("parameter 'vertices' needs 12 values for 6 agents (x y each) on a "
+                         'ring, got 2')
+    # a default for the paper's three agents that is one value for all stands for any n;
+    # the paper's initial positions do not
+    doc = n_agents(HEXAGON, 'ring')
+    del doc['/**/simulator']
+    p = one(doc)
+    assert p.node == 'simulator' and p.message == (
+        "initial_positions is not given, and its default is for the paper's 3 agents: give "
+        'it for the 6 agents on a ring (x y of each agent)')
+
+
+def test_the_nodes_must_agree_on_agents_and_topology():
+    (p,) = problems_of(n_agents(ZIGZAG, **{'/**/agent3': {'agents': 6}}))
+    assert p == Problem(p.line, 'agents 6 for agent3 (line %d), but 5 for the simulator (line '
+                                '3): every node of a formation needs the same agents; give it '
+                                'once, in /**' % p.line, 'agent3'), p
+    got = problems_of(n_agents(HEXAGON, 'ring', **{'/**/simulator': {'topology': 'chain'}}))
+    assert [p.message for p in got] == [
+        'topology ring for agent1 .. agent6, monitor (line 4), but chain for the simulator '
+        '(line 11): every node of a formation needs the same topology; give it once, in /**']
+    p = one(base(**{'/**/simulator': {'agents': 4}}))
+    assert p.message.startswith('agents 3 for agent1 .. agent4, monitor (default), but 4 for '
+                                'the simulator (line'), p
+
+
+def test_a_section_for_an_agent_beyond_the_formation_is_refused():
+    doc = n_agents(ZIGZAG, **{'/**/agent7': {'c': 2.0}, '/**/agent5': {'c': 1.0}})
+    (p,) = problems_of(doc)
+    assert p.node == 'agent7' and p.message == (
+        "section '/**/agent7' is for agent7, but agents is 5 (line 3): the formation has no "
+        'agent7; set agents: 7 or more, or delete the section'), p
+    p = one(base(agent4={'c': 1.0}))
+    assert p.message.startswith("section 'agent4' is for agent4, but agents is 3 (default)")
+
+
+@pytest.mark.parametrize('doc, words', [
+    (base(**{'/**': {'agents': 5}, '/**/simulator': {'initial_positions': ZIGZAG}}),
+     "law 'triangle' runs 3 agents on a chain, not 5 on a chain (the paper's three agents, "
+     'agent 2 on eq. 3flexW3): for 5 agents on a chain set law: distance, with the vertices '
+     'of the desired shape'),
+    (n_agents(ZIGZAG, 'chain', 'scale_free'), "law 'scale_free' runs 3 or more agents on a "
+     'ring, not 5 on a chain'),
+    (n_agents([0.0, 0.0, 10.0, 0.0, 10.0, 10.0, 0.0, 0.0], 'ring'),
+     'vertices 4 and 1 coincide: link z4 has no length; move one of them'),
+    (n_agents([0.0, 0.0, 10.0, 0.0], 'ring'), 'a ring has at least 3 agents, got 2: give '
+     'agents: 3 or more, or topology: chain'),
+    (n_agents(ZIGZAG, law='triangle'), "law 'triangle' runs 3 agents on a chain, not 5"),
+])
+def test_a_law_the_graph_or_its_values_cannot_run_is_refused_with_the_reason(doc, words):
+    got = problems_of(doc)
+    assert any(words in p.message for p in got), got
+
+
+def test_with_a_law_of_any_size_every_agent_and_the_monitor_hold_its_values():
+    (p,) = problems_of(n_agents(HEXAGON, 'ring', **{'/**/agent4': {'c': 2.0}}))
+    assert p.node == 'agent4' and p.message == (
+        'c differs between the nodes (agent1 .. agent3, agent5, agent6 1 m/s (line 7); agent4 '
+        '2 m/s (line 17)): every agent needs the same c'), p
+    got = problems_of(n_agents(HEXAGON, 'ring', **{'/**/monitor': {'vertices': [0.0] * 12}}))
+    assert [p.node for p in got] == ['monitor'] and got[0].message.startswith(
+        'vertices differs between the nodes (agent1 .. agent6 [10, 0, 5, 8.66, -5, 8.66, ...] '
+        'm (line 6); monitor [0, 0, 0, 0, 0, 0, ...] m (line'), got
+    got = problems_of(n_agents(HEXAGON, 'ring', **{'/**/agent2': {'law': 'scale_free'}}))
+    assert any(p.message.startswith('law differs between the nodes') for p in got), got
+    # the rule that law, c, mu1, mu2, theta_deg are agent 2's is the paper's laws' only
+    assert problems_of(n_agents(HEXAGON, 'ring', **{'/**/agent1': {'theta_deg': 90.0}})) == []
+    p = one(base(**{'/**/monitor': {'law': 'distance'}}))
+    assert p.node == 'monitor' and p.message.startswith(
+        "the monitor's law is distance, but agent2 runs the paper's triangle (line")
+
+
+def test_shape_of_a_scenario_of_any_size(tmp_path):
+    f = tmp_path / 'hexagon.yaml'
+    f.write_text(text_of(n_agents(HEXAGON, 'ring', 'scale_free', **{
+        '/**': {'d1': HEXAGON_SIDE, 'scale_gain': -0.3}})))
+    shape = shape_of(str(f))
+    assert not shape.verdict.stable and shape.advice.startswith(
+        'the check finds it stable with scale_gain: 1'), shape
+    f.write_text(text_of(n_agents(ZIGZAG, law='triangle')))
+    shape = shape_of(str(f))
+    assert shape.verdict is None and shape.text.startswith("not checked: law 'triangle' runs")
 
 
 # -- property-based ---------------------------------------------------------------------
@@ -456,41 +671,75 @@ def test_the_validator_answers_any_mapping_with_problems(doc):
     assert validate_text(text, launcher=False) is not None
 
 
-def _valid_value(spec):
-    """A strategy of values the spec's check accepts (normal floats: a subnormal is a
-    string to rcl)."""
+#: The graph of the paper's three agents, the one the nodes of this tree run.
+PAPER = Graph(3, 'chain')
+#: Graphs of a few sizes: a chain of 2 or more, a ring of 3 or more.
+GRAPHS = st.integers(2, 8).map(lambda n: Graph(n, 'chain')) | st.integers(3, 8).map(
+    lambda n: Graph(n, 'ring'))
+
+
+def _per_count(spec, graph):
+    """How many values a per-agent array has on ``graph`` (one pair per agent for xy)."""
+    return {'agent': graph.n, 'xy': 2 * graph.n, 'pair': len(graph.measured_pairs)}[spec.per]
+
+
+def _suiting_lengths(spec, graph, one_for_all=True):
+    """The lengths of an array that suit ``graph``: one entry (pair) per agent or per
+    measured pair, and where the spec broadcasts, one (pair) for all."""
+    one = 2 if spec.per == 'xy' else 1
+    also = {one} if spec.broadcast and one_for_all else set()
+    return sorted({_per_count(spec, graph)} | also)
+
+
+def _element(spec):
+    """A strategy of the elements (or the value) the spec's check accepts."""
     kind = spec.type_name.split('_')[0]
     if kind == 'bool':
-        element = st.booleans()
-    elif kind == 'string':
-        element = (st.sampled_from(spec.choices) if spec.choices else st.just('')
-                   if spec.name in ('output_dir', 'stats_file') else
-                   st.text(string.ascii_lowercase + '_', min_size=2, max_size=10))
-    elif kind == 'integer':
-        lo, hi = spec.bounds
-        element = st.integers(int(lo), int(hi))
-    else:
-        lo, hi = spec.bounds
-        element = st.floats(lo, hi, exclude_min=spec.open_low, exclude_max=spec.open_high).filter(
-            lambda x: x == 0.0 or abs(x) >= sys.float_info.min)
-        if spec.allow_nan:
-            element = element | st.just(math.nan)
-    if spec.type_name.endswith('_array'):
-        return st.lists(element, min_size=spec.length, max_size=spec.length)
-    return element
+        return st.booleans()
+    if kind == 'string':
+        return (st.sampled_from(spec.choices) if spec.choices else st.just('')
+                if spec.name in ('output_dir', 'stats_file') else
+                st.text(string.ascii_lowercase + '_', min_size=2, max_size=10))
+    lo, hi = spec.bounds
+    if kind == 'integer':
+        return st.integers(int(lo), int(hi))
+    element = st.floats(lo, hi, exclude_min=spec.open_low, exclude_max=spec.open_high).filter(
+        lambda x: x == 0.0 or abs(x) >= sys.float_info.min)
+    return element | st.just(math.nan) if spec.allow_nan else element
+
+
+def _valid_value(spec, graph=PAPER, one_for_all=True):
+    """A strategy of values the spec's check accepts (normal floats: a subnormal is a
+    string to rcl); an array whose length follows the formation at a length that suits
+    ``graph`` (``one_for_all``: also one value for all, where the spec allows it)."""
+    element = _element(spec)
+    if not spec.type_name.endswith('_array'):
+        return element
+    if spec.per:
+        return st.sampled_from(_suiting_lengths(spec, graph, one_for_all)).flatmap(
+            lambda n: st.lists(element, min_size=n, max_size=n))
+    return st.lists(element, min_size=spec.length or 1, max_size=spec.length or 8)
 
 
 LAUNCHER_SET = {'agent_id', 'output_dir', 'd1', 'd2'}
+#: What the nodes of this tree run: the paper's three agents on a chain, each array at its
+#: full length (no one-for-all).
+PAPER_ONLY = {'law': st.sampled_from(PAPER_LAWS)}
+PAPER_ONLY_LEFT_OUT = ('agents', 'topology')
 
 
 def _section(specs, leave_out=()):
     return st.fixed_dictionaries({}, optional={
-        s.name: _valid_value(s) for s in specs if s.name not in LAUNCHER_SET | set(leave_out)})
+        s.name: PAPER_ONLY[s.name] if s.name in PAPER_ONLY else _valid_value(
+            s, PAPER, one_for_all=False)
+        for s in specs if s.name not in LAUNCHER_SET | set(leave_out) | set(
+            PAPER_ONLY_LEFT_OUT)})
 
 
+AGENT = {s.name: s for s in AGENT_SPECS}
 SCENARIOS = st.fixed_dictionaries({
-    '/**': st.fixed_dictionaries({'d1': _valid_value(AGENT_SPECS[1]),
-                                  'd2': _valid_value(AGENT_SPECS[2])}),
+    '/**': st.fixed_dictionaries({'d1': _valid_value(AGENT['d1']),
+                                  'd2': _valid_value(AGENT['d2'])}),
     '/**/simulator': _section(SIM_SPECS),
     '/**/agent1': _section(AGENT_SPECS, ('law', 'c', 'mu1', 'mu2', 'theta_deg')),
     '/**/agent2': _section(AGENT_SPECS),
@@ -540,6 +789,48 @@ def _repair(doc):
         for name in ('initial_headings_deg', 'heading_seed', 'sensed_point'):
             sim.pop(name, None)
     return doc
+
+
+#: Every array whose length follows the formation, with the section that gives it.
+PER_ARRAYS = [(f'/**/{kind}' if kind != 'agent' else '/**/agent1', s)
+              for kind, specs in NODE_SPECS.items() for s in specs if s.per]
+
+
+def _length_problems(problems):
+    """The problems that say an array's length does not suit the graph."""
+    return [p for p in problems if ' values for ' in p.message and ', got ' in p.message]
+
+
+@FEW
+@given(graph=GRAPHS, data=st.data())
+def test_arrays_of_lengths_that_suit_the_graph_are_taken(graph, data):
+    """Each per-agent array at a length that suits the graph (one entry per agent or per
+    measured pair, or one for all where the node takes that): no length problem."""
+    doc = {'/**': {'ros__parameters': {'agents': graph.n, 'topology': graph.topology}}}
+    for section, spec in PER_ARRAYS:
+        if data.draw(st.booleans(), label=f'give {spec.name} in {section}'):
+            value = data.draw(_valid_value(spec, graph), label=f'{section} {spec.name}')
+            doc.setdefault(section, {'ros__parameters': {}})['ros__parameters'][
+                spec.name] = value
+    assert _length_problems(problems_of(doc)) == []
+
+
+@FEW
+@given(graph=GRAPHS, where=st.sampled_from(PER_ARRAYS), length=st.integers(1, 40),
+       data=st.data())
+def test_arrays_of_lengths_that_do_not_suit_the_graph_are_refused(graph, where, length,
+                                                                  data):
+    """Each per-agent array at any other length: refused, with the node's own message
+    (:func:`per_agent_problem`), on the array's line."""
+    section, spec = where
+    value = data.draw(st.lists(_element(spec), min_size=length, max_size=length))
+    reason = per_agent_problem(spec, value, graph)
+    assume(reason is not None)
+    assert length not in _suiting_lengths(spec, graph)
+    doc = {'/**': {'ros__parameters': {'agents': graph.n, 'topology': graph.topology}},
+           section: {'ros__parameters': {spec.name: value}}}
+    got = _length_problems(problems_of(doc))
+    assert [(p.line, p.message) for p in got] == [(7, reason)], (got, reason)
 
 
 def _start_nodes(ctx, path, tmp_path):

@@ -11,14 +11,19 @@ each as one :class:`Problem` with its line:
 * YAML syntax (the line of yaml's mark), and what rcl refuses besides:
   aliases, empty values and lists, lists of mixed types or of lists;
 * sections: ``/**`` and, for each node (``simulator``, ``agent1`` to
-  ``agent3``, ``monitor``), ``/**/<node>``, ``<node>`` or ``/<node>``; each
-  a mapping with ``ros__parameters``, itself a mapping;
+  ``agent<n>``, ``monitor``; ``n`` the formation's ``agents``), ``/**/<node>``,
+  ``<node>`` or ``/<node>``; each a mapping with ``ros__parameters``, itself a
+  mapping;
 * parameter names: a name a node does not declare is refused, with the
   nearest known one (a name in ``/**`` must be one at least one node
   declares); the parameters rclpy declares on every node
   (:data:`RCLPY_SPECS`, and the ``qos_overrides.`` ones) are allowed;
 * each value with the spec's own check, so the message is the node's;
-* rules across parameters a user can get wrong (:func:`cross_problems`).
+* the formation's graph (``agents`` and ``topology``, the same on every node), every
+  per-agent array against it, and each agent's law built on it (:mod:`triflex_core.laws`);
+* rules across parameters a user can get wrong (:func:`cross_problems`);
+* last, the desired shape's stability (:func:`shape_of`), with what to change when it is
+  not stable.
 
 Values are read as rcl reads them, not as PyYAML does (``1e5`` is a number,
 ``~`` and ``1_000`` are strings, ``!!str`` makes a string, an octal ``010`` is
@@ -34,27 +39,81 @@ import math
 import re
 import sys
 from dataclasses import dataclass
-from typing import Any, Callable, Dict, Iterable, Iterator, List, NamedTuple, Optional, Tuple
+from typing import (Any, Callable, Dict, Iterable, Iterator, List, NamedTuple, Optional,
+                    Sequence, Tuple)
 
 import yaml
 
+from triflex_core import laws
 from triflex_core.control import ParameterError
-from triflex_core.formation import roster_of_gains
-from triflex_core.specs.agent import GAIN_NAMES, ParamSpec, by_name, gains_from, link_qos_of
+from triflex_core.formation import Graph
+from triflex_core.ring_scale import ANGLE_GAINS, SCALE_GAINS, design
+from triflex_core.specs.agent import (AGENT_SPECS, GAIN_NAMES, MAX_AGENTS, ParamSpec, by_name,
+                                      coerce, expand_per_agent, link_qos_of, per_agent_problem)
 from triflex_core.stability import ShapeError, Verdict, check
 from triflex_core.specs.simulator import NODE_SPECS
 
 __all__ = ['Problem', 'Value', 'ParamFile', 'NODES', 'SECTIONS', 'RCLPY_SPECS', 'read',
-           'read_text', 'node_values', 'validate', 'validate_text', 'cross_problems',
-           'format_problem', 'Shape', 'shape_of', 'ALLOW_UNSTABLE']
+           'read_text', 'node_values', 'node_kind', 'nodes_of', 'sections_of', 'section_node',
+           'validate', 'validate_text', 'cross_problems', 'format_problem', 'Shape',
+           'shape_of', 'ALLOW_UNSTABLE']
 
-#: The nodes of a formation and the kind of each (the key of ``NODE_SPECS``).
-NODES: Dict[str, str] = {'simulator': 'simulator', 'agent1': 'agent', 'agent2': 'agent',
-                         'agent3': 'agent', 'monitor': 'monitor'}
-#: Every section name triflex reads, and the nodes each applies to.
-SECTIONS: Dict[str, Tuple[str, ...]] = {'/**': tuple(NODES)}
-for _n in NODES:
-    SECTIONS.update({f'/**/{_n}': (_n,), _n: (_n,), f'/{_n}': (_n,)})
+_SIM, _MON = 'simulator', 'monitor'
+#: An agent's node name: agent1 .. agent100, no leading zero.
+_AGENT_NODE = re.compile(r'agent([1-9][0-9]*)\Z')
+
+
+def _agent_number(node: Optional[str]) -> Optional[int]:
+    """Return k of the node name ``agent<k>`` (1 .. :data:`MAX_AGENTS`), else None."""
+    m = _AGENT_NODE.match(node or '')
+    return int(m.group(1)) if m and int(m.group(1)) <= MAX_AGENTS else None
+
+
+def node_kind(node: str) -> Optional[str]:
+    """Return the kind of a node name (the key of ``NODE_SPECS``), or None if triflex has none.
+
+    ``simulator``, ``monitor``, and ``agent`` for ``agent1`` .. ``agent100``.
+    """
+    if node in (_SIM, _MON):
+        return node
+    return 'agent' if _agent_number(node) is not None else None
+
+
+def nodes_of(n: int) -> Tuple[str, ...]:
+    """Return the nodes of a formation of ``n`` agents: simulator, agent1 .. agent<n>, monitor."""
+    return (_SIM,) + tuple(f'agent{k}' for k in range(1, n + 1)) + (_MON,)
+
+
+def sections_of(n: int) -> Dict[str, Tuple[str, ...]]:
+    """Return every section name a formation of ``n`` agents reads, and the nodes each is for."""
+    nodes = nodes_of(n)
+    out: Dict[str, Tuple[str, ...]] = {'/**': nodes}
+    for node in nodes:
+        out.update({f'/**/{node}': (node,), node: (node,), f'/{node}': (node,)})
+    return out
+
+
+def section_node(section: str) -> Optional[str]:
+    """Return the node a section name is for (``agent7`` for ``/**/agent7``), or None.
+
+    ``/**`` (every node) is returned as itself; None: not a section triflex reads.
+    """
+    if section == '/**':
+        return section
+    for prefix in ('/**/', '/', ''):
+        if section.startswith(prefix) and node_kind(section[len(prefix):]) is not None:
+            return section[len(prefix):]
+    return None
+
+
+#: The nodes of the paper's formation (three agents) and the kind of each; a formation of
+#: ``n`` agents has the nodes :func:`nodes_of` ``(n)``.
+NODES: Dict[str, str] = {node: node_kind(node) for node in nodes_of(3)}
+#: The section names of the paper's formation and the nodes each applies to
+#: (:func:`sections_of` for ``n`` agents; :func:`section_node` for any name).
+SECTIONS: Dict[str, Tuple[str, ...]] = sections_of(3)
+#: Every section name of the largest formation, for the nearest one to a misspelt name.
+_SECTION_NAMES = tuple(sections_of(MAX_AGENTS))
 #: Parameters rclpy declares on every node (Jazzy: its time source and its
 #: type-description service); a value of another type would stop the node.
 RCLPY_SPECS = (
@@ -67,7 +126,9 @@ RCLPY_SPECS = (
 QOS_PREFIX = 'qos_overrides.'
 PARAMS_KEY = 'ros__parameters'
 _SPECS = {kind: {**by_name(specs), **by_name(RCLPY_SPECS)} for kind, specs in NODE_SPECS.items()}
-#: Agent 2's controller; agents 1 and 3 always run eq. 3flex and read none of these.
+#: Each kind's arrays whose length follows the formation (``ParamSpec.per``).
+_PER_SPECS = {kind: tuple(s for s in specs if s.per) for kind, specs in NODE_SPECS.items()}
+#: Agent 2's controller in the paper's laws; agents 1 and 3 run eq. 3flex and read none.
 _AGENT2_ONLY = ('law', 'c', 'mu1', 'mu2', 'theta_deg')
 #: Simulator parameters read in one mode or frame mode only.
 _MODE_ONLY = {'rate_hz': ('mode', 'free'), 'command_timeout': ('mode', 'free'),
@@ -377,11 +438,8 @@ def _read_sections(node: _Node, prefix: str, pf: ParamFile) -> bool:
                                                      "it (a section such as '/**:')"))
             elif key != PARAMS_KEY:
                 pf.problems.append(Problem(key_line, f'{key!r} is not {PARAMS_KEY!r}', where))
-            elif prefix not in SECTIONS:
-                pf.problems.append(Problem(
-                    key_line, f'section {prefix!r} is not one triflex reads'
-                    + (_near(prefix, SECTIONS) or '; sections are /**, /**/<node>, <node>, '
-                       '/<node> for the nodes ' + ', '.join(NODES))))
+            elif section_node(prefix) is None:
+                pf.problems.append(Problem(key_line, _unknown_section(prefix)))
             elif v.kind != 'map':
                 what = ('is empty' if v.kind == 'scalar' and v.value == '' and v.style is None
                         else 'must be a mapping of parameter names to values')
@@ -414,10 +472,20 @@ def _read_sections(node: _Node, prefix: str, pf: ParamFile) -> bool:
     return found
 
 
+def _unknown_section(section: str) -> str:
+    """Say why ``section`` is not one triflex reads, with the nearest one that is."""
+    head = f'section {section!r} is not one triflex reads'
+    name = section.rsplit('/', 1)[-1]
+    if re.match(r'agent[0-9]+\Z', name) and section[:-len(name)] in ('/**/', '/', ''):
+        return f'{head}: the agents are agent1 .. agent{MAX_AGENTS}, with no leading zero'
+    return head + (_near(section, _SECTION_NAMES) or '; sections are /**, /**/<node>, <node>, '
+                   '/<node> for the nodes simulator, agent1 .. agent<n> (n: agents), monitor')
+
+
 def _label(section: str) -> str:
     """Return the node a section is about (``agent2`` for ``/**/agent2``), or the section."""
-    nodes = SECTIONS.get(section)
-    return nodes[0] if nodes is not None and len(nodes) == 1 else section
+    node = section_node(section)
+    return node if node not in (None, '/**') else section
 
 
 def read_text(text: str) -> ParamFile:
@@ -456,7 +524,7 @@ def node_values(pf: ParamFile, node: str) -> Dict[str, Value]:
     """Return the values the file gives ``node`` (``agent2``, say), merged as rclpy does."""
     out: Dict[str, Value] = {}
     for section, params in pf.entries.items():
-        if node in SECTIONS.get(section, ()):
+        if section_node(section) in ('/**', node):
             out.update(params)
     return out
 
@@ -471,8 +539,8 @@ def _check_names_and_values(pf: ParamFile, launcher: bool) -> List[Problem]:
     problems = []
     all_names = {n for specs in _SPECS.values() for n in specs}
     for section, params in pf.entries.items():
-        nodes = SECTIONS[section]
-        kinds = sorted({NODES[n] for n in nodes})
+        node = section_node(section)
+        kinds = sorted(NODE_SPECS) if node == '/**' else [node_kind(node)]
         where = _label(section)
         for name, v in params.items():
             known = [k for k in kinds if _known(k, name)]
@@ -504,44 +572,149 @@ def _check_names_and_values(pf: ParamFile, launcher: bool) -> List[Problem]:
 
 def _placement(section: str, name: str, v: Value, launcher: bool) -> List[Problem]:
     """Values that are valid but wrong where they are given."""
-    nodes = SECTIONS[section]
+    node = section_node(section)
+    shared = node == '/**'
     where = _label(section)
     out = []
     if name == 'agent_id':
-        if len(nodes) > 1:
-            out.append(Problem(v.line, "agent_id is each agent's own (1, 2, 3 from its node "
+        if shared:
+            out.append(Problem(v.line, "agent_id is each agent's own (1 .. agents, from its node "
                                        'name agent<i>): it cannot be shared in /**', where))
-        elif v.value != int(nodes[0][5:]):
-            out.append(Problem(v.line, f'agent_id {v.value} in a section of {nodes[0]}: '
-                                       f'{nodes[0]} is agent {nodes[0][5:]}', where))
-    if name in _AGENT2_ONLY and len(nodes) == 1 and nodes[0] in ('agent1', 'agent3'):
-        out.append(Problem(v.line, f'{nodes[0]} runs eq. 3flex whatever its {name}: law, c, '
-                                   'mu1, mu2 and theta_deg are for agent2', where))
+        elif v.value != _agent_number(node):
+            out.append(Problem(v.line, f'agent_id {v.value} in a section of {node}: '
+                                       f'{node} is agent {_agent_number(node)}', where))
     if launcher and name == 'output_dir':
         out.append(Problem(v.line, 'output_dir is the run folder, which scripts/run.sh sets '
                                    '(--out): a scenario must not', where))
-    if launcher and name == 'use_sim_time' and v.value is False and len(nodes) == 1 \
-            and nodes[0] != 'simulator':
-        out.append(Problem(v.line, f'use_sim_time false: scripts/run.sh runs {nodes[0]} on the '
+    if launcher and name == 'use_sim_time' and v.value is False and not shared \
+            and node != _SIM:
+        out.append(Problem(v.line, f'use_sim_time false: scripts/run.sh runs {node} on the '
                                    "simulator's /clock, and on wall time it would drop every "
                                    'measurement as stale', where))
     return out
 
 
+#: The paper's formation: three agents on a chain.
+_PAPER_GRAPH = Graph(3, 'chain')
+#: What an agent's law is built from (:func:`triflex_core.laws.build`).
+_LAW_INPUTS = GAIN_NAMES + laws.GRAPH_PARAMETERS
+
+
+def _key(value):
+    """Return ``value`` as a key that compares NaN equal to NaN (a list as a tuple)."""
+    if isinstance(value, (list, tuple)):
+        return tuple(_key(x) for x in value)
+    return 'nan' if isinstance(value, float) and math.isnan(value) else value
+
+
+def _uniform(spec: ParamSpec, value) -> bool:
+    """Tell whether a per-agent array holds one value (one x y pair) for every agent."""
+    one = 2 if spec.per == 'xy' else 1
+    return len(value) >= one and all(_key(x) == _key(y) for x, y in zip(value, value[one:]))
+
+
+def _fitted(spec: ParamSpec, value, given: bool, graph: Graph):
+    """Return a per-agent array at the length of ``graph`` (one-for-all repeated), or None.
+
+    None: it does not suit the graph (:func:`per_agent_problem`).  A default that is one
+    value for every agent of the paper's three stands for every agent of any graph.
+    """
+    if not isinstance(value, (list, tuple)):
+        return None
+    if not given and per_agent_problem(spec, value, graph) is not None and spec.broadcast \
+            and _uniform(spec, value):
+        value = list(value[:2 if spec.per == 'xy' else 1])
+    try:
+        return expand_per_agent((spec,), {spec.name: value}, graph)[spec.name]
+    except ParameterError:
+        return None
+
+
+def _names(nodes: Sequence[str]) -> str:
+    """Name nodes in order, three or more consecutive agents as ``agent1 .. agent5``."""
+    parts: List[str] = []
+    run: List[str] = []
+    for node in list(nodes) + ['']:
+        k = _agent_number(node)
+        if k is not None and run and _agent_number(run[-1]) == k - 1:
+            run.append(node)
+            continue
+        parts += [f'{run[0]} .. {run[-1]}'] if len(run) >= 3 else run
+        run = [node] if k is not None else []
+        if k is None and node:
+            parts.append(node)
+    return ', '.join(parts)
+
+
+def _shown(spec: ParamSpec, value) -> str:
+    """Return a value as a message shows it, with its unit (a long list cut short)."""
+    if isinstance(value, (list, tuple)):
+        items = [f'{x:g}' if isinstance(x, float) else str(x) for x in value[:6]]
+        text = '[' + ', '.join(items) + (', ...' if len(value) > 6 else '') + ']'
+    else:
+        text = f'{value:g}' if isinstance(value, float) else str(value)
+    return text + (f' {spec.unit}' if spec.unit and not isinstance(value, str) else '')
+
+
 class _Merged:
-    """Each node's merged values over the defaults, for the rules across parameters."""
+    """Each node's merged values over the defaults, for the rules across parameters.
+
+    Attributes
+    ----------
+    pf : ParamFile
+    graph : Graph or None
+        The formation's graph (the simulator's ``agents`` and ``topology``), None when those
+        are refused or some node's differ (:attr:`graph_problems` says why).
+    agents : tuple of str
+        ``agent1`` .. ``agent<n>`` (n the simulator's ``agents``, 3 if it is refused).
+    values : dict
+        Node -> its values given in the file (:func:`node_values`).
+    law : str or None
+        The formation's law: a law of any size if an agent runs one, else agent 2's; None
+        if that is refused.
+    paper : bool
+        Whether that is one of the paper's laws (:data:`triflex_core.laws.PAPER_LAWS`).
+    """
 
     def __init__(self, pf: ParamFile):
-        self.values = {n: node_values(pf, n) for n in NODES}
+        self.pf = pf
+        self.graph: Optional[Graph] = None
+        self.graph_problems: List[Problem] = []
+        self.values = {n: node_values(pf, n) for n in (_SIM, _MON)}
+        n = self.get(_SIM, 'agents') if self.ok(_SIM, 'agents') else 3
+        self.agents = tuple(f'agent{k}' for k in range(1, n + 1))
+        self.values.update({a: node_values(pf, a) for a in self.agents})
+        self._learn_graph()
+        held = [self.get(a, 'law') for a in self.agents if self.ok(a, 'law')]
+        self.law = next((x for x in held if x in laws.N_AGENT_LAWS),
+                        self.get('agent2', 'law') if self.ok('agent2', 'law') else None)
+        self.paper = self.law in laws.PAPER_LAWS
+
+    def spec(self, node: str, name: str) -> ParamSpec:
+        return _SPECS[node_kind(node)][name]
 
     def get(self, node: str, name: str):
+        """Return the node's value (its default if not given), a per-agent array at length n."""
         v = self.values[node].get(name)
-        if v is not None:
-            return v.value
-        return _SPECS[NODES[node]][name].default
+        spec = self.spec(node, name)
+        value = coerce(spec, v.value) if v is not None else spec.default
+        if spec.per and self.graph is not None:
+            fitted = _fitted(spec, value, v is not None, self.graph)
+            value = value if fitted is None else fitted
+        return value
 
     def ok(self, node: str, *names: str) -> bool:
-        return all(self.values[node].get(n) is None or self.values[node][n].ok for n in names)
+        """Tell whether the node's values of ``names`` are accepted (and suit the graph)."""
+        for name in names:
+            v = self.values[node].get(name)
+            spec = self.spec(node, name)
+            if v is not None and (not v.ok or spec.check(v.value) is not None):
+                return False
+            if spec.per and (self.graph is None or _fitted(
+                    spec, spec.default if v is None else coerce(spec, v.value),
+                    v is not None, self.graph) is None):
+                return False
+        return True
 
     def line(self, node: str, name: str) -> Optional[int]:
         v = self.values[node].get(name)
@@ -551,35 +724,236 @@ class _Merged:
         line = self.line(node, name)
         return f' (line {line})' if line else ' (default)'
 
+    def label(self, node: str, name: str) -> str:
+        """Return who a problem with the node's ``name`` is for: its section's node, or ``/**``."""
+        v = self.values[node].get(name)
+        return _label(v.section) if v is not None else node
+
+    def agent_values(self, agent: str) -> Dict[str, Any]:
+        """Return every agent parameter's value for ``agent``, per-agent arrays at length n."""
+        return {s.name: self.get(agent, s.name) for s in AGENT_SPECS}
+
+    def _learn_graph(self) -> None:
+        if not self.ok(_SIM, *laws.GRAPH_PARAMETERS):
+            return
+        try:
+            graph = Graph(self.get(_SIM, 'agents'), self.get(_SIM, 'topology'))
+        except ParameterError as exc:
+            self.graph_problems.append(Problem(
+                _first_line(self.line(_SIM, 'topology'), self.line(_SIM, 'agents')),
+                f'{exc}: give agents: 3 or more, or topology: chain',
+                self.label(_SIM, 'topology')))
+            return
+        for name in laws.GRAPH_PARAMETERS:
+            self.graph_problems += self._differ_from_simulator(name)
+        if not self.graph_problems:
+            self.graph = graph
+
+    def _differ_from_simulator(self, name: str) -> List[Problem]:
+        """Refuse each node whose ``agents`` (``topology``) is not the simulator's."""
+        ref = self.get(_SIM, name)
+        groups: Dict[Tuple[Any, Optional[int]], List[str]] = {}
+        for node in self.agents + (_MON,):
+            if self.ok(node, name) and self.get(node, name) != ref:
+                groups.setdefault((self.get(node, name), self.line(node, name)), []).append(node)
+        return [Problem(_first_line(line, self.line(_SIM, name)),
+                        f'{name} {value} for {_names(nodes)}{self.where(nodes[0], name)}, but '
+                        f'{ref} for the simulator{self.where(_SIM, name)}: every node of a '
+                        f'formation needs the same {name}; give it once, in /**',
+                        self.label(nodes[0], name))
+                for (value, line), nodes in groups.items()]
+
 
 def _first_line(*lines: Optional[int]) -> int:
     return next((ln for ln in lines if ln), 0)
 
 
-#: The agents whose parameters the rules across nodes compare.
-_AGENTS = ('agent1', 'agent2', 'agent3')
-_SIM, _MON = 'simulator', 'monitor'
+def _graph_agrees(m: _Merged) -> Iterator[Problem]:
+    """Check the formation's graph: ``agents`` and ``topology`` the simulator's on every node.
+
+    And a ring of at least three agents; the graph is the simulator's (it builds the world).
+    """
+    yield from m.graph_problems
 
 
-def _distances_agree(m: _Merged) -> Iterator[Problem]:
-    """Check that every agent's and the monitor's ``d1`` agree, and ``d2``."""
-    for name in ('d1', 'd2'):
-        nodes = _AGENTS + (_MON,)
-        if not all(m.ok(n, name) for n in nodes):
+def _agents_in_the_formation(m: _Merged) -> Iterator[Problem]:
+    """Check that every agent section is for an agent of the formation (agent1 .. agent<n>)."""
+    if not m.ok(_SIM, 'agents'):
+        return
+    n = len(m.agents)
+    for section in m.pf.entries:
+        node = section_node(section)
+        k = _agent_number(node)
+        if k is not None and k > n:
+            yield Problem(m.pf.section_lines.get(section, 0),
+                          f'section {section!r} is for agent{k}, but agents is {n}'
+                          f'{m.where(_SIM, "agents")}: the formation has no agent{k}; set '
+                          f'agents: {k} or more, or delete the section', node)
+
+
+_PER_WORDS = {'agent': 'one per agent', 'xy': 'x y of each agent',
+              'pair': 'one per measured pair'}
+
+
+def _arrays_fit(m: _Merged) -> Iterator[Problem]:
+    """Check that every per-agent array suits the graph, with the node's own message.
+
+    One value per agent, an x y pair per agent or one per measured (agent, neighbour) pair,
+    or one for all where the parameter allows it (:func:`per_agent_problem`); an array left
+    at its default needs a default that suits (``initial_positions`` has one for three
+    agents only).
+    """
+    if m.graph is None:
+        return
+    graph = m.graph
+    for node, values in m.values.items():
+        for spec in _PER_SPECS[node_kind(node)]:
+            v = values.get(spec.name)
+            if v is None and not m.ok(node, spec.name):
+                yield Problem(_first_line(m.line(_SIM, 'agents'), m.line(_SIM, 'topology')),
+                              f'{spec.name} is not given, and its default is for the paper\'s '
+                              f'3 agents: give it for the {graph.n} agents on a '
+                              f'{graph.topology} ({_PER_WORDS[spec.per]})', node)
+            elif v is not None and v.ok and spec.check(v.value) is None:
+                reason = per_agent_problem(spec, coerce(spec, v.value), graph)
+                if reason is not None:
+                    yield Problem(v.line, reason, _label(v.section))
+
+
+def _formation_values_agree(m: _Merged) -> Iterator[Problem]:
+    """Check that the nodes agree on the formation's values.
+
+    With the paper's laws every agent's and the monitor's ``d1`` agree, and ``d2``, and the
+    monitor's law is one of the paper's (the same columns); with a law of any size every
+    agent's and the monitor's value of each parameter of the law
+    (:data:`triflex_core.laws.LAW_PARAMETERS`: ``law``, ``vertices``, ``c``; for
+    ``scale_free`` also ``d1``, ``shape_gain``, ``scale_gain``), the monitor's where it
+    reads one.
+    """
+    if m.law is None:
+        return
+    for name in ('d1', 'd2') if m.paper else laws.LAW_PARAMETERS[m.law]:
+        nodes = m.agents + ((_MON,) if name in _SPECS[_MON] else ())
+        problem = _disagreement(m, name, nodes)
+        if problem is not None:
+            yield problem
+    if m.paper and m.ok(_MON, 'law') and m.get(_MON, 'law') not in laws.PAPER_LAWS:
+        yield Problem(_first_line(m.line(_MON, 'law')),
+                      f"the monitor's law is {m.get(_MON, 'law')}, but agent2 runs the paper's "
+                      f'{m.law}{m.where("agent2", "law")}: the monitor would measure another '
+                      f"formation; give the monitor agent2's law (or none)", _MON)
+
+
+def _disagreement(m: _Merged, name: str, nodes: Sequence[str]) -> Optional[Problem]:
+    """Return the problem of ``nodes`` holding different values of ``name``, or None."""
+    if not all(m.ok(n, name) for n in nodes):
+        return None
+    keys = [_key(m.get(n, name)) for n in nodes]
+    if len(set(keys)) < 2:
+        return None
+    common = max(dict.fromkeys(keys), key=keys.count)
+    odd = next(n for n, k in zip(nodes, keys) if k != common)
+    groups: Dict[Tuple[Any, str], List[str]] = {}
+    for n, k in zip(nodes, keys):
+        groups.setdefault((k, m.where(n, name)), []).append(n)
+    listing = '; '.join(f'{_names(ns)} {_shown(m.spec(ns[0], name), m.get(ns[0], name))}{where}'
+                        for (_, where), ns in groups.items())
+    who = 'every agent and the monitor need' if _MON in nodes else 'every agent needs'
+    return Problem(_first_line(m.line(odd, name), m.line(nodes[0], name)),
+                   f'{name} differs between the nodes ({listing}): {who} the same {name}',
+                   m.label(odd, name))
+
+
+def _agent2_only(m: _Merged) -> Iterator[Problem]:
+    """Check that no section of agent 1 or 3 gives what only agent 2 reads.
+
+    With the paper's laws agents 1 and 3 run eq. 3flex whatever their ``law``, ``c``,
+    ``mu1``, ``mu2`` and ``theta_deg`` (``/**`` may hold them: agent 2 reads them).  A law
+    of any size reads ``law`` and ``c`` on every agent: the rule does not apply.
+    """
+    if not (m.paper and m.graph == _PAPER_GRAPH):
+        return
+    for section, params in m.pf.entries.items():
+        node = section_node(section)
+        if node not in ('agent1', 'agent3'):
             continue
-        values = [float(m.get(n, name)) for n in nodes]
-        if len(set(values)) > 1:
-            common = max(set(values), key=values.count)
-            odd = next(n for n, x in zip(nodes, values) if x != common)
-            listing = ', '.join(f'{n} {x:g} m{m.where(n, name)}' for n, x in zip(nodes, values))
-            yield Problem(_first_line(m.line(odd, name), m.line(nodes[0], name)),
-                          f'{name} differs between the nodes ({listing}): every agent and '
-                          f'the monitor need the same {name}', odd)
+        for name in _AGENT2_ONLY:
+            v = params.get(name)
+            if v is not None and v.ok:
+                yield Problem(v.line, f'{node} runs eq. 3flex whatever its {name}: law, c, '
+                                      'mu1, mu2 and theta_deg are for agent2', node)
+
+
+def _laws_build(m: _Merged) -> Iterator[Problem]:
+    """Check that each agent's law runs on the graph with its values.
+
+    :func:`triflex_core.laws.build`, as the agent builds it: the paper's laws run three
+    agents on a chain, ``scale_free`` a ring, ``distance`` and ``scale_free`` need the
+    ``vertices`` (no two on a link at one place); with ``scale_free``, ``d1`` is the size of
+    the polygon: ``|p1 - p2|`` of the vertices, to 1e-9 of it.
+    """
+    if m.graph is None or m.law is None:
+        return
+    found: Dict[Tuple[str, str, int], List[str]] = {}
+    done: Dict[Any, Optional[Tuple[str, str, int]]] = {}
+    for a in m.agents:
+        if not m.ok(a, *_LAW_INPUTS):
+            continue
+        values = m.agent_values(a)
+        key = _key(tuple(values[n] for n in _LAW_INPUTS))
+        if key not in done:
+            done[key] = _law_problem(m, a, values)
+        if done[key] is not None:
+            found.setdefault(done[key], []).append(a)
+    for (message, label, line), agents in found.items():
+        every = len(agents) == len(m.agents) and label not in m.agents
+        yield Problem(line, message if every or len(agents) == 1 else
+                      f'{_names(agents)}: {message}', label)
+
+
+def _law_problem(m: _Merged, a: str, values) -> Optional[Tuple[str, str, int]]:
+    """Return (message, node, line) of what refuses agent ``a``'s law, or None."""
+    try:
+        laws.build(values)
+    except ParameterError as exc:
+        reason = str(exc)
+        first = reason.split(' ', 1)[0]
+        names = ([first] if first in _SPECS['agent'] else []) + ['vertices', 'law', 'agents']
+        line = _first_line(*(m.line(a, n) for n in names), m.line(_SIM, 'agents'))
+        named = next((n for n in names if m.line(a, n)), 'law')
+        return _law_advice(reason, values, m.graph), m.label(a, named), line
+    if values['law'] != 'scale_free':
+        return None
+    v = values['vertices']
+    size, d1 = math.hypot(v[0] - v[2], v[1] - v[3]), float(values['d1'])
+    if abs(d1 - size) <= 1e-9 * size:
+        return None
+    exact = f'{size:.12g}' + ('' if any(c in f'{size:.12g}' for c in '.e') else '.0')
+    named = 'd1' if m.line(a, 'd1') else 'vertices'
+    return (f'd1 is the size: the vertices{m.where(a, "vertices")} give |p1 - p2| = {exact} m, '
+            f'not the d1 {d1:g} m{m.where(a, "d1")}; set d1: {exact}', m.label(a, named),
+            _first_line(m.line(a, named)))
+
+
+def _law_advice(reason: str, values, graph: Graph) -> str:
+    """Return a refusal of :func:`triflex_core.laws.build` with what to do."""
+    law = values['law']
+    if law in laws.PAPER_LAWS and graph != _PAPER_GRAPH:
+        other = 'distance or scale_free' if graph.topology == 'ring' else 'distance'
+        return (f'{reason}: for {graph.n} agents on a {graph.topology} set law: {other}, with '
+                'the vertices of the desired shape'
+                + (', or topology: chain' if graph.n == 3 else ''))
+    if law == 'scale_free' and graph.topology != 'ring':
+        return f'{reason}: set topology: ring, or law: distance'
+    if 'coincide' in reason:
+        return f'{reason}; move one of them'
+    return reason
 
 
 def _below(m: _Merged, name: str, span: float) -> List[str]:
     """Return the agents whose ``name`` is on and not above ``span``, smallest first."""
-    hit = [(m.get(a, name), a) for a in _AGENTS if m.ok(a, name) and 0 < m.get(a, name) <= span]
+    hit = [(m.get(a, name), a) for a in m.agents
+           if m.ok(a, name) and 0 < m.get(a, name) <= span]
     return [a for _, a in sorted(hit)]
 
 
@@ -613,7 +987,7 @@ def _clock_published(m: _Merged) -> Iterator[Problem]:
     """
     sim = _SIM
     if m.ok(sim, 'publish_clock') and not m.get(sim, 'publish_clock'):
-        checking = [a for a in _AGENTS if m.ok(a, 'max_future') and m.get(a, 'max_future') > 0]
+        checking = [a for a in m.agents if m.ok(a, 'max_future') and m.get(a, 'max_future') > 0]
         if checking:
             yield Problem(
                 _first_line(m.line(sim, 'publish_clock')),
@@ -656,7 +1030,7 @@ def _links_connect(m: _Merged) -> Iterator[Problem]:
                       f'{exc}: a lost measurement would stall the step until its '
                       'resend; use link_qos auto or reliable', sim)
         return
-    for a in _AGENTS:
+    for a in m.agents:
         v = m.values[a].get('link_qos')
         if v is not None and v.ok and v.value != kind:
             yield Problem(
@@ -691,6 +1065,8 @@ def _triangle_angle_reachable(m: _Merged) -> Iterator[Problem]:
     ``tolerance_angle_deg`` of ``theta_deg``.
     """
     sim, mon = _SIM, _MON
+    if not (m.paper and m.graph == _PAPER_GRAPH):
+        return
     if not (m.ok('agent2', 'law', 'c', 'theta_deg') and m.ok(sim, 'range_bias')
             and m.ok(mon, 'expect_angle_deg', 'tolerance_angle_deg')
             and m.get('agent2', 'law') == 'triangle'):
@@ -723,7 +1099,7 @@ def _robots_agree(m: _Merged) -> Iterator[Problem]:
     if not m.ok(sim, 'robot_models', 'robot_lookahead'):
         return
     models, looks = m.get(sim, 'robot_models'), m.get(sim, 'robot_lookahead')
-    for k, a in enumerate(_AGENTS):
+    for k, a in enumerate(m.agents):
         if not m.ok(a, 'kinematics', 'lookahead'):
             continue
         kin, ell = m.get(a, 'kinematics'), float(m.get(a, 'lookahead'))
@@ -797,7 +1173,12 @@ def _duration_covers_max_time(m: _Merged) -> Iterator[Problem]:
 #: with whether it holds only for a run of ``scripts/run.sh`` (``launcher``: the only
 #: simulator on its graph, the run ended by the monitor).
 CROSS_RULES: Tuple[Tuple[Callable[[_Merged], Iterator[Problem]], bool], ...] = (
-    (_distances_agree, False),
+    (_graph_agrees, False),
+    (_agents_in_the_formation, False),
+    (_arrays_fit, False),
+    (_formation_values_agree, False),
+    (_agent2_only, False),
+    (_laws_build, False),
     (_clock_within_max_future, False),
     (_clock_published, True),
     (_delay_within_max_age, False),
@@ -819,7 +1200,8 @@ def cross_problems(pf: ParamFile, launcher: bool = True) -> List[Problem]:
     are left out.
     """
     m = _Merged(pf)
-    return [p for rule, run_only in CROSS_RULES if launcher or not run_only for p in rule(m)]
+    return list(dict.fromkeys(p for rule, run_only in CROSS_RULES if launcher or not run_only
+                              for p in rule(m)))
 
 
 #: The option that runs a scenario whose desired shape is not stable.
@@ -838,13 +1220,21 @@ class Shape(NamedTuple):
     text : str
         The verdict in one line, or why there is none.
     line : int
-        The first line of agent 2's ``c`` and ``theta_deg`` in the file, else its ``law``'s
-        (0: all defaults).
+        The first line of the law's values in the file (agent 2's ``c`` and ``theta_deg``
+        with the paper's laws, agent 1's ``vertices`` and gains with a law of any size),
+        else its ``law``'s (0: all defaults).
+    advice : str
+        When the shape is not stable, what to change, as the check found it (empty else).
+    node : str
+        Who the shape's values are given for: the node of that line's section (``/**``
+        for a shared one), else the agent checked.
     """
 
     verdict: Optional[Verdict]
     text: str
     line: int
+    advice: str = ''
+    node: str = 'agent2'
 
 
 #: Why the laws that hold no single shape are not checked.
@@ -854,25 +1244,82 @@ _NO_SHAPE = {
     'biased': 'none to check: the biased law (eq. 3flexmu) ends collinear, at rest or '
               'travelling, not in a given shape (scripts/analysis.sh gives its equilibria)',
 }
+#: The angle gains c (m/s) tried on an unstable distance law, for the advice.
+TRY_GAINS = (0.3, 3.0, 10.0)
 
 
 def _shape(pf: ParamFile) -> Shape:
     m = _Merged(pf)
-    line = min((ln for ln in (m.line('agent2', n) for n in ('c', 'theta_deg')) if ln),
-               default=m.line('agent2', 'law') or 0)
-    if not m.ok('agent2', *GAIN_NAMES):
-        return Shape(None, 'not checked: agent2 has values the checks refuse', line)
-    law = m.get('agent2', 'law')
-    if law in _NO_SHAPE:
-        return Shape(None, _NO_SHAPE[law], line)
+    agent = 'agent2' if m.paper or m.law is None else 'agent1'
+    names = ('c', 'theta_deg') if m.paper else laws.LAW_PARAMETERS.get(m.law, ())
+    given = [(ln, n) for n in names if n != 'law' and (ln := m.line(agent, n))]
+    line, named = min(given) if given else (m.line(agent, 'law') or 0, 'law')
+    node = m.label(agent, named)
+    if m.graph is None:
+        return Shape(None, 'not checked: the nodes refuse agents or topology, or differ on '
+                           'them', line, node=node)
+    if m.law is None or not m.ok(agent, *_LAW_INPUTS):
+        return Shape(None, f'not checked: {agent} has values the checks refuse', line,
+                     node=node)
+    if m.law in _NO_SHAPE:
+        return Shape(None, _NO_SHAPE[m.law], line, node=node)
+    values = m.agent_values(agent)
     try:
-        roster = roster_of_gains(gains_from({n: m.get('agent2', n) for n in GAIN_NAMES}))
-        verdict = check(roster)
+        controller = laws.build(values)
+        verdict = check(controller)
     except ShapeError as exc:
-        return Shape(None, f'no single shape to check: {exc}', line)
+        return Shape(None, f'no single shape to check: {exc}', line, node=node)
     except ParameterError as exc:
-        return Shape(None, f'not checked: {exc}', line)
-    return Shape(verdict, verdict.describe(), line)
+        return Shape(None, f'not checked: {exc}', line, node=node)
+    advice = '' if verdict.stable else _advice(values, controller, m.graph)
+    return Shape(verdict, verdict.describe(), line, advice, node)
+
+
+def _advice(values: Dict[str, Any], controller, graph: Graph) -> str:
+    """Say what to change so that an unstable shape is stable, as the check finds it."""
+    if values['law'] == 'scale_free':
+        return _scale_free_advice(controller.ring)
+    if values['law'] == 'distance':
+        return _distance_advice(values, graph)
+    return "change agent2's c or theta_deg"
+
+
+def _scale_free_advice(ring) -> str:
+    """Suggest the scale and angle gains :func:`triflex_core.ring_scale.design` finds."""
+    best, verdict = design(ring)
+    if not verdict.stable:
+        return (f'no scale_gain of {", ".join(f"{g:g}" for g in SCALE_GAINS)} holds it, with '
+                f'c {ring.angle_gain:g} nor {" nor ".join(f"{c:g}" for c in ANGLE_GAINS)} '
+                'm/s: change the vertices')
+    change = f'scale_gain: {best.scale_gain:g}'
+    if best.angle_gain != ring.angle_gain:
+        change += f' and c: {best.angle_gain:g}'
+    return f'the check finds it stable with {change}, at a slowest rate of {verdict.rate:.3g} 1/s'
+
+
+def _distance_advice(values: Dict[str, Any], graph: Graph) -> str:
+    """Suggest the closed ring and the angle gains of :data:`TRY_GAINS` found stable."""
+    tries = []
+    if graph.topology == 'chain' and graph.n >= 3:
+        tries.append(('topology: ring', f'the chain closed, agent{graph.n} and agent1 '
+                                        'measuring each other', {'topology': 'ring'}))
+    tries += [(f'c: {c:g}', '', {'c': c}) for c in TRY_GAINS if c != float(values['c'])]
+    found, failed = [], []
+    for words, note, change in tries:
+        try:
+            verdict = check(laws.build(dict(values, **change)))
+        except (ParameterError, ShapeError):
+            continue                        # a ring the vertices cannot close: not offered
+        if verdict.stable:
+            found.append(f'{words}{f" ({note})" if note else ""}, at a slowest rate of '
+                         f'{verdict.rate:.3g} 1/s')
+        else:
+            failed.append(words)
+    if not found:
+        return ('the check finds it unstable with ' + ' and with '.join(failed) + ' too: '
+                if failed else '') + 'change the vertices'
+    return ('the check finds it stable with ' + ', or with '.join(found)
+            + (f'; not with {" or ".join(failed)}' if failed else ''))
 
 
 def shape_of(path: str) -> Shape:
@@ -885,9 +1332,8 @@ def _shape_problems(pf: ParamFile) -> List[Problem]:
     if shape.verdict is None or shape.verdict.stable:
         return []
     return [Problem(shape.line, f'the desired shape is {shape.text}: the formation would '
-                                'leave it; change agent2\'s c or theta_deg (scripts/check.sh '
-                                f'FILE shows the verdict), or run it anyway with {ALLOW_UNSTABLE}',
-                    'agent2')]
+                                f'leave it; {shape.advice} (scripts/check.sh FILE shows the '
+                                f'verdict), or run it anyway with {ALLOW_UNSTABLE}', shape.node)]
 
 
 def _validate(pf: ParamFile, launcher: bool, allow_unstable: bool = False) -> List[Problem]:
