@@ -33,12 +33,22 @@ prints the reason; the old value stays).  An integer is taken for a floating-poi
 parameter (`theta_deg:=90`).  *Read-only* parameters are fixed once the node runs; the
 others may change while the formation runs (`ros2 param set /agent2 theta_deg 90`).
 
-A scenario file sets them per node: `/**:` for every node (d1, d2), `/**/agent2:`,
-`/**/simulator:`, `/**/monitor:` for one node in any namespace.
+A scenario file sets them per node: `/**:` for every node (`agents`, `topology`, `d1`,
+`d2`, a law's `vertices`), `/**/agent2:`, `/**/simulator:`, `/**/monitor:` for one node in
+any namespace.  A formation of `agents` n has the nodes `agent1` .. `agent<n>`, and every
+node of it needs the same `agents` and `topology` (`scripts/check.sh` refuses a file whose
+nodes differ).
+
+An array with one entry per agent (an x y pair per agent, one value per measured (agent,
+neighbour) pair) follows the formation: its length must suit `agents` and `topology`, or,
+where the allowed column says *one for all*, be one value (one x y pair) for every agent; a
+node refuses any other length.  Those defaults that hold one value for all the paper's three
+agents stand for every agent of any formation; the default `initial_positions` places three
+agents only, so a formation of any other size gives its own.
 """
 
 SECTIONS = (
-    ('agent', 'agent (agent1, agent2, agent3)'),
+    ('agent', 'agent (agent1 .. agent<n>, n the formation\'s agents)'),
     ('simulator', 'simulator'),
     ('monitor', 'monitor'),
     ('recorder', 'recorder (scripts/run.sh starts it; not set by a scenario)'),

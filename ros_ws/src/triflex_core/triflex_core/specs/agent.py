@@ -283,8 +283,8 @@ def by_name(specs) -> Dict[str, ParamSpec]:
 def graph_specs(who: str):
     """Return the specs of ``agents`` and ``topology``, which every node of a formation reads."""
     return (
-        ParamSpec('agents', 3, '', f'Number of agents in the formation ({who} loops over '
-                  'agents 1 .. agents); the same on every node', bounds=(2, MAX_AGENTS),
+        ParamSpec('agents', 3, '', 'Number of agents in the formation, the nodes agent1 .. '
+                  f'agent<agents> ({who}); the same on every node', bounds=(2, MAX_AGENTS),
                   read_only=True),
         ParamSpec('topology', 'chain', '', 'The graph: chain (agent k measures k - 1 and '
                   'k + 1; links z_k = p_k - p_{k+1}) or ring (the chain closed: agent n '
@@ -293,7 +293,7 @@ def graph_specs(who: str):
     )
 
 
-AGENT_SPECS = graph_specs('the agent measures its neighbours in it') + (
+AGENT_SPECS = graph_specs('the agent measures its neighbours among them') + (
     ParamSpec('agent_id', 1, '', 'Which agent this node is: 1 .. agents',
               bounds=(1, MAX_AGENTS), read_only=True),
     ParamSpec('d1', 30.0, 'm', 'Desired length of link z1 = p1 - p2 (scale_free: the '

@@ -28,7 +28,7 @@ def fixed(*args, **kwargs) -> ParamSpec:
 
 
 SIM_SPECS = tuple(ParamSpec(**{**s.__dict__, 'read_only': True})
-                  for s in graph_specs('the simulator senses and moves')) + (
+                  for s in graph_specs('the simulator senses and moves them all')) + (
     fixed('mode', 'lockstep', '', 'lockstep: wait for every command of a step; '
           'free: step on a timer with the latest commands', choices=('lockstep', 'free')),
     fixed('dt', 0.01, 's', 'Integration step (simulated time per step)', bounds=(1e-6, 1.0)),
@@ -114,7 +114,7 @@ SIM_SPECS = tuple(ParamSpec(**{**s.__dict__, 'read_only': True})
 _AGENT = by_name(AGENT_SPECS)
 
 MONITOR_SPECS = tuple(ParamSpec(**{**s.__dict__, 'read_only': True})
-                      for s in graph_specs('the monitor logs')) + (
+                      for s in graph_specs('the monitor logs them all')) + (
     fixed('scenario', '', '', 'Name of the scenario, for the summary'),
     ParamSpec(**{**_AGENT['law'].__dict__, 'read_only': True, 'description':
                  "The agents' law (theirs: the paper's three give the columns e1 e2 d3 e3 "
