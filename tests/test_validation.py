@@ -656,7 +656,8 @@ def test_the_validator_answers_any_text_with_problems(text):
 
 
 NAMES = st.sampled_from(sorted({s.name for s in ALL_SPECS} | {'use_sim_time', 'x', 'd_1'}))
-SECTION_NAMES = st.sampled_from(sorted(SECTIONS) + ['/**/agent4', 'agent', '/*'])
+SECTION_NAMES = st.sampled_from(sorted(SECTIONS) + ['/**/agent4', '/**/agent7', 'agent100',
+                                                   'agent101', 'agent', '/*'])
 
 
 @FEW

@@ -887,16 +887,17 @@ def _agent2_only(m: _Merged) -> Iterator[Problem]:
 def _laws_build(m: _Merged) -> Iterator[Problem]:
     """Check that each agent's law runs on the graph with its values.
 
-    :func:`triflex_core.laws.build`, as the agent builds it: the paper's laws run three
-    agents on a chain, ``scale_free`` a ring, ``distance`` and ``scale_free`` need the
-    ``vertices`` (no two on a link at one place); with ``scale_free``, ``d1`` is the size of
-    the polygon: ``|p1 - p2|`` of the vertices, to 1e-9 of it.
+    :func:`triflex_core.laws.build`, as the agent builds it (agent 2's law, with the
+    paper's laws): the paper's laws run three agents on a chain, ``scale_free`` a ring,
+    ``distance`` and ``scale_free`` need the ``vertices`` (no two on a link at one place);
+    with ``scale_free``, ``d1`` is the size of the polygon: ``|p1 - p2|`` of the vertices,
+    to 1e-9 of it.
     """
     if m.graph is None or m.law is None:
         return
     found: Dict[Tuple[str, str, int], List[str]] = {}
     done: Dict[Any, Optional[Tuple[str, str, int]]] = {}
-    for a in m.agents:
+    for a in ('agent2',) if m.paper else m.agents:      # agents 1 and 3 run eq. 3flex
         if not m.ok(a, *_LAW_INPUTS):
             continue
         values = m.agent_values(a)
@@ -915,7 +916,7 @@ def _law_problem(m: _Merged, a: str, values) -> Optional[Tuple[str, str, int]]:
     """Return (message, node, line) of what refuses agent ``a``'s law, or None."""
     try:
         laws.build(values)
-    except ParameterError as exc:
+    except (ParameterError, ShapeError) as exc:
         reason = str(exc)
         first = reason.split(' ', 1)[0]
         names = ([first] if first in _SPECS['agent'] else []) + ['vertices', 'law', 'agents']
