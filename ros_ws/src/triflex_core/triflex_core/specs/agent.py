@@ -246,9 +246,10 @@ def per_agent_problem(spec: ParamSpec, value, graph: Graph) -> Optional[str]:
     if spec.allow_nan and len(value) == 1 and isinstance(value[0], float) \
             and math.isnan(value[0]):
         return None
-    what = {'agent': 'agents', 'xy': 'agents (x y each)', 'pair': 'measured pairs'}[spec.per]
+    what = {'agent': f'{graph.n} agents', 'xy': f'{graph.n} agents (x y each)',
+            'pair': f'{want} measured pairs of {graph.n} agents'}[spec.per]
     also = f' or {one} for all' if spec.broadcast else ''
-    return (f'parameter {spec.name!r} needs {want} values for {graph.n} {what} on a '
+    return (f'parameter {spec.name!r} needs {want} values for {what} on a '
             f'{graph.topology}{also}, got {len(value)}')
 
 
@@ -282,8 +283,8 @@ def by_name(specs) -> Dict[str, ParamSpec]:
 def graph_specs(who: str):
     """Return the specs of ``agents`` and ``topology``, which every node of a formation reads."""
     return (
-        ParamSpec('agents', 3, '', f'Number of agents in the formation ({who} loops over '
-                  'agents 1 .. agents); the same on every node', bounds=(2, MAX_AGENTS),
+        ParamSpec('agents', 3, '', 'Number of agents in the formation, the nodes agent1 .. '
+                  f'agent<agents> ({who}); the same on every node', bounds=(2, MAX_AGENTS),
                   read_only=True),
         ParamSpec('topology', 'chain', '', 'The graph: chain (agent k measures k - 1 and '
                   'k + 1; links z_k = p_k - p_{k+1}) or ring (the chain closed: agent n '
@@ -292,7 +293,7 @@ def graph_specs(who: str):
     )
 
 
-AGENT_SPECS = graph_specs('the agent measures its neighbours in it') + (
+AGENT_SPECS = graph_specs('the agent measures its neighbours among them') + (
     ParamSpec('agent_id', 1, '', 'Which agent this node is: 1 .. agents',
               bounds=(1, MAX_AGENTS), read_only=True),
     ParamSpec('d1', 30.0, 'm', 'Desired length of link z1 = p1 - p2 (scale_free: the '
