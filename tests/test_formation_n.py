@@ -313,7 +313,8 @@ FIXED_SHAPES = {
 }
 EXPECTED_STABLE = {'chain5 (stable)': True, 'chain5_unstable': False,
                    'another unstable 5-chain': False, 'chain5_unstable closed into a ring': True,
-                   'nonconvex_ring, scale gain -0.3': True, 'nonconvex_ring, scale gain +0.3': False}
+                   'nonconvex_ring, scale gain -0.3': True,
+                   'nonconvex_ring, scale gain +0.3': False}
 
 
 @pytest.mark.parametrize('name', sorted(FIXED_SHAPES))

@@ -33,8 +33,8 @@ def positions(path, n):
     return t, p, rows
 
 
-@pytest.mark.parametrize('name, agents, topology', [('chain5', 5, 'chain'),
-                                                     ('hexagon', 6, 'ring')])
+@pytest.mark.parametrize('name, agents, topology',
+                         [('chain5', 5, 'chain'), ('hexagon', 6, 'ring')])
 def test_distributed_run_of_n_agents_equals_the_reference(formation, tmp_path, name, agents,
                                                           topology):
     f = formation(name, monitor={'output_dir': str(tmp_path), 'max_time': 20.0,

@@ -225,7 +225,7 @@ def test_with_the_peers_profile_only_listed_hosts_are_found_even_with_multicast(
 @pytest.mark.processes
 def test_node_sh_refuses_bad_input_and_stops_on_sigint(scenario):
     env = dict(environment(base=base_env()))
-    for argv, says in ((['agent', '4'], "no role 'agent4'"),
+    for argv, says in ((['agent', '4'], 'agent4: the scenario has 3 agents'),
                        (['simulator', 'no_such_scenario'], "no scenario 'no_such_scenario'"),
                        (['monitor', '--network', 'peers'], 'needs --peers'),
                        (['agent', '2', '--out', 'x'], "--out is the monitor's folder"),

@@ -153,7 +153,7 @@ def test_a_ros_variable_out_of_its_values_is_one_line(tmp_path, variable, value,
     (['flexible', '--tiemout', '5'], 'unrecognized arguments: --tiemout 5'),
     (['flexible', 'fig4_triangle'], 'unrecognized arguments: fig4_triangle'),
     (['no_such_scenario'], "no scenario 'no_such_scenario' (neither a file nor one of: "
-                           'bias_drift, fig2_collinear'),
+                           'bias_drift, chain5, chain5_unstable, fig2_collinear'),
 ])
 def test_a_bad_option_is_one_line(tmp_path, args, words):
     (line,) = refused(args, tmp_path)

@@ -106,11 +106,9 @@ def _registry_case(name):
     return base
 
 
-
 @pytest.mark.parametrize('name', sorted(REGISTRY))
 @pytest.mark.parametrize('bias', ['none', 'per-pair'])
-def test_every_registered_law_is_the_same_law_in_each_agents_frame_and_in_the_world(name,
-                                                                                     bias):
+def test_every_registered_law_is_the_same_law_in_each_frame_and_in_the_world(name, bias):
     """The registry's twin test, one per law: each agent's scalar form on its own (biased)
     readings in its own random frame, rotated back, equals the law's world-frame batch form
     with the same biases, to 1e-11 m/s over 30 random formations (a ten-agent chain for

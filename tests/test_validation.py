@@ -80,10 +80,19 @@ def one(doc, launcher=True):
     return got[0]
 
 
+#: The shipped scenario that shows the refusal of an unstable shape (docs/formations.md).
+REFUSED_ON_PURPOSE = 'chain5_unstable'
+
+
 @pytest.mark.parametrize('path', SHIPPED, ids=[p.stem for p in SHIPPED])
 def test_every_shipped_scenario_validates(path):
-    assert validate(str(path)) == []
-    assert validate(str(path), launcher=False) == []
+    unstable = path.stem == REFUSED_ON_PURPOSE
+    assert validate(str(path), allow_unstable=unstable) == []
+    assert validate(str(path), launcher=False, allow_unstable=unstable) == []
+    if unstable:
+        (problem,) = validate(str(path))
+        assert 'eigenvalue +0.00519 1/s' in problem.message
+        assert 'stable with topology: ring' in problem.message, problem.message
 
 
 @pytest.mark.parametrize('name, words', [
@@ -657,7 +666,7 @@ def test_the_validator_answers_any_text_with_problems(text):
 
 NAMES = st.sampled_from(sorted({s.name for s in ALL_SPECS} | {'use_sim_time', 'x', 'd_1'}))
 SECTION_NAMES = st.sampled_from(sorted(SECTIONS) + ['/**/agent4', '/**/agent7', 'agent100',
-                                                   'agent101', 'agent', '/*'])
+                                                    'agent101', 'agent', '/*'])
 
 
 @FEW
@@ -779,6 +788,7 @@ def _repair(doc):
         sim['duration'] = 0.0
     mon.pop('exit_on_done', None)
     models, looks = get('robot_models'), get('robot_lookahead')
+    models, looks = (list(v) * (3 // len(v)) for v in (models, looks))   # one for all: 3
     for k, section in enumerate(('/**/agent1', '/**/agent2', '/**/agent3')):
         agent = doc.setdefault(section, {})
         agent['kinematics'] = models[k]

@@ -27,8 +27,9 @@ def polygon(n, radius=10.0):
 
 def target(n, topology):
     """The Target of the distance law holding the regular polygon on ``topology``."""
-    return target_of(laws.build({'law': 'distance', 'agents': n, 'topology': topology,
-                                 'vertices': list(polygon(n).ravel()), 'c': 1.0}))
+    values = {'law': 'distance', 'agents': n, 'topology': topology,
+              'vertices': list(polygon(n).ravel()), 'c': 1.0}
+    return target_of(laws.graph_of(values), laws.desired_shape(values))
 
 
 def forming(n, samples=40, seed=1):

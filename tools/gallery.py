@@ -76,7 +76,8 @@ def section(name: str, summary: dict, picture: str) -> List[str]:
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
-    p = argparse.ArgumentParser(prog='python -m tools.gallery', description=__doc__.split('\n\n')[0])
+    p = argparse.ArgumentParser(prog='python -m tools.gallery',
+                                description=__doc__.split('\n\n')[0])
     p.add_argument('scenarios', nargs='*', default=list(DEFAULT))
     p.add_argument('--out', default=str(ROOT / 'docs'), help='the docs folder')
     args = p.parse_args(argv)

@@ -172,7 +172,7 @@ class AgentNode(FinalReport, CheckedNode):
     def _log_start(self, values) -> None:
         """Log that the agent is up, with its law, gains, kinematics and limits."""
         self.get_logger().info(
-            f'agent {self.agent_id} of {self.graph.n} on a {self.graph.topology} up: '
+            f'agent {self.agent_id} up: one of {self.graph.n} on a {self.graph.topology}, '
             f'{self._law_text(values)} kinematics={self.kinematics}'
             + (f' lookahead={self._lookahead:g} m' if self._unicycle else '')
             + (f' max_speed={self._limits[0]:g} m/s' if self._limits[0] else '')

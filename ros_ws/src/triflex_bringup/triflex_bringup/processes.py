@@ -27,9 +27,10 @@ from typing import Dict, Iterable, List, Mapping, Optional, Sequence, Tuple
 
 from triflex_bringup import paths
 
-__all__ = ['ROLES', 'roles_of', 'formation_size', 'SIM_TIME_KINDS', 'OUTPUT_KINDS', 'GRACE', 'POLL', 'LaunchError',
-           'node_command', 'write_overrides', 'environment', 'read_summary', 'stop_processes',
-           'Graph']
+__all__ = ['ROLES', 'roles_of', 'formation_size', 'SIM_TIME_KINDS', 'OUTPUT_KINDS', 'GRACE',
+           'POLL', 'LaunchError', 'node_command', 'write_overrides', 'environment',
+           'read_summary', 'stop_processes', 'Graph']
+
 
 def roles_of(n: int) -> Tuple[str, ...]:
     """Return the roles of a formation of ``n`` agents, in start order (node names too)."""

@@ -31,7 +31,8 @@ from triflex_bringup.processes import POLL, Graph, LaunchError
 from triflex_core.csvlog import OUTPUT_FAILED, numbered_index
 
 __all__ = ['DOMAIN_IDS', 'DISCOVERY_RANGES', 'RunRole', 'EXTRA_ROLES', 'default_extras',
-           'RECORDED_FIRST', 'recorded_first', 'wait_for_recorder', 'available_rmw', 'environment_problems',
+           'RECORDED_FIRST', 'recorded_first', 'wait_for_recorder', 'available_rmw',
+           'environment_problems',
            'run_folder_problem', 'check_inputs', 'claim_run_folder', 'shape_check',
            'report_run', 'run',
            'main']
@@ -113,8 +114,17 @@ def _print_summary(s: dict, wall: float) -> None:
         verdict = f"NOT converged by t = {s['t_end']:.2f} s" + (
             ' (interrupted)' if s.get('interrupted') else '')
     say(f"[triflex] summary of {s['scenario'] or 'run'}: {verdict}")
-    say(f"  final e1 = {f['e1']:+.6f} m, e2 = {f['e2']:+.6f} m, third side = {f['d3']:.6f} m")
-    say(f"  final inter-angle = {f['angle_deg']:+.4f} deg, speed = {f['speed']:.6f} m/s")
+    if 'shape_error' in f:          # a formation of any size (docs/formations.md)
+        links = [v for k, v in f.items() if k[0] == 'e' and k[1:].isdigit()]
+        say(f"  {s.get('agents')} agents on a {s.get('topology')}, ended in "
+            f"{s.get('outcome')}: shape error {f['shape_error']:.6f} m "
+            f"(mirror image {f['mirror_error']:.6f} m)")
+        say(f"  final largest |e_k| = {max(map(abs, links)):.6f} m over {len(links)} links, "
+            f"speed = {f['speed']:.6f} m/s")
+    else:
+        say(f"  final e1 = {f['e1']:+.6f} m, e2 = {f['e2']:+.6f} m, "
+            f"third side = {f['d3']:.6f} m")
+        say(f"  final inter-angle = {f['angle_deg']:+.4f} deg, speed = {f['speed']:.6f} m/s")
     say(f"  {s['samples']} samples over {s['t_end']:.2f} s simulated, {wall:.1f} s wall")
     say(f"  CSV: {s['csv']}")
     if s.get('shape_check'):

@@ -137,7 +137,7 @@ def scenario_target(scenario) -> Optional[Target]:
         return None
     values = {**{spec.name: spec.default for spec in AGENT_SPECS}, **monitor}
     try:
-        return target_of(laws.build(values))
+        return target_of(laws.graph_of(values), laws.desired_shape(values))
     except (ValueError, TypeError):         # ParameterError and ShapeError among them
         return None
 

@@ -156,8 +156,11 @@ class SimulatorNode(FinalReport, CheckedNode):
 
     # -- construction, in the order __init__ takes the steps -----------------------
     def _read_graph(self, values):
-        """Read who measures whom (``agents``, ``topology``); return the per-agent arrays
-        checked against it, one-for-all values repeated for every agent."""
+        """Read who measures whom (``agents``, ``topology``); return the values with it.
+
+        The per-agent arrays come back checked against the graph, one-for-all values
+        repeated for every agent.
+        """
         try:
             self.graph = Graph(values['agents'], values['topology'])
             values = expand_per_agent(SIM_SPECS, values, self.graph)
