@@ -1,13 +1,14 @@
 #!/usr/bin/env bash
-# Run a triflex scenario: the simulator, three agents and the monitor, each
-# in its own process, on a fresh ROS domain with discovery on this machine.
+# Run a triflex scenario: the simulator, the agents and the monitor, each in its
+# own process (or all in one: --one-process), on a fresh ROS domain with
+# discovery on this machine.
 # Stops when the monitor reports convergence or its time limit, then stops
 # every process it started and prints the summary, the CSV's path and a
 # picture of the run (formation.png, like the paper's Figs. 2-4), and records
 # every topic into a rosbag2 bag (MCAP) in the run folder's bag/.
 #
 #   scripts/run.sh [SCENARIO] [--timeout SECONDS] [--out DIR] [--no-bag] [--markers]
-#                  [--live [PORT]] [--allow-unstable]
+#                  [--live [PORT]] [--allow-unstable] [--one-process]
 #
 # SCENARIO is a name from ros_ws/src/triflex_bringup/scenarios (default
 # fig4_triangle) or the path of a ROS 2 parameter YAML file; it is checked
@@ -20,9 +21,11 @@
 # markers for RViz2 and Foxglove, --live (with the markers) serves the run to the Foxglove
 # app on ws://127.0.0.1:8765 or PORT (docs/viewing.md).  A desired shape that is not
 # locally exponentially stable is refused (docs/inputs.md); --allow-unstable runs it anyway.
+# --one-process runs every node in one process on one executor (docs/performance.md):
+# faster, and in lockstep the same CSV.
 set -euo pipefail
 
-usage() { sed -n '2,23p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,25p' "$0" | sed 's/^# \{0,1\}//'; }
 
 for arg in "$@"; do
     case "$arg" in -h|--help) usage; exit 0 ;; esac

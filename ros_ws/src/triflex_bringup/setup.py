@@ -32,6 +32,7 @@ setup(
             'check = triflex_bringup.check:main',
             'certs = triflex_bringup.certs:main',
             'plot = triflex_sim.viz.plotting:main',
+            'formation = triflex_bringup.one_process:main',
         ],
     },
 )

@@ -46,6 +46,7 @@ EXECUTABLES: Dict[str, Tuple[str, str]] = {
     'recorder': ('triflex_sim', 'recorder'),
     'markers': ('triflex_sim', 'markers'),
     'live': ('triflex_sim', 'live'),
+    'formation': ('triflex_bringup', 'formation'),
 }
 
 

@@ -324,6 +324,39 @@ class Graph:
             self._nodes.append(role)
         return p
 
+    def start_together(self, roles: Sequence[str],
+                       params: Optional[Mapping[str, Mapping[str, object]]] = None,
+                       recorded: Sequence[str] = ()) -> subprocess.Popen:
+        """Start ``roles`` as one process: every node on one executor (``--one-process``).
+
+        Each node gets the command line :meth:`start` would give its own process (with the
+        graph's ``params`` and ``params`` of its role), written with the order to a plan
+        (``formation.plan.json`` beside the logs) for :mod:`triflex_bringup.one_process`;
+        each node still logs to ``<role>.log``.  ``recorded``: the topics the recorder must
+        have matched before the monitor is built.  Every role's entry in :attr:`procs` is
+        the one process, so stopping, watching and the exit status work as for separate
+        ones.
+        """
+        argv = {}
+        for role in roles:
+            override = {**self.params.get(role, {}), **((params or {}).get(role, {}))}
+            files = [self.params_file]
+            if override:
+                files.append(write_overrides(self.log_dir / f'{role}.params.yaml', role,
+                                             override))
+            argv[role] = node_command(role, files, self.out)[1:]
+        plan = self.log_dir / 'formation.plan.json'
+        plan.write_text(json.dumps({'log_dir': str(self.log_dir), 'roles': list(roles),
+                                    'argv': argv, 'recorded': list(recorded)}, indent=1))
+        for role in roles:
+            self.starts[role] = self.starts.get(role, 0) + 1
+        p = self.spawn('formation', [paths.executable('formation'), plan])
+        for role in roles:
+            self.procs[role] = p
+            if role not in self._nodes:
+                self._nodes.append(role)
+        return p
+
     def start_all(self, roles: Optional[Iterable[str]] = None) -> None:
         """Start every role, in order (default: the formation's, :attr:`roles`)."""
         for role in (self.roles if roles is None else roles):

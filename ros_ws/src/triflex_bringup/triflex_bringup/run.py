@@ -310,7 +310,7 @@ def check_inputs(scenario: str, timeout: float, out=None, allow_unstable: bool =
 
 def run(scenario: str = 'fig4_triangle', timeout: float = 900.0, out=None,
         extras: Optional[Iterable[str]] = None, live_port: Optional[int] = None,
-        allow_unstable: bool = False) -> int:
+        allow_unstable: bool = False, one_process: bool = False) -> int:
     """Run a scenario as ``scripts/run.sh`` does; the exit status.
 
     Before anything starts, every input is checked (:func:`check_inputs`): the
@@ -326,6 +326,8 @@ def run(scenario: str = 'fig4_triangle', timeout: float = 900.0, out=None,
     ``<run>/bag``); a ``first`` one is started and seen on the graph before the five
     nodes, and stopped after them.  ``live_port``: the live view's port (default 8765).
     ``allow_unstable``: run a shape the stability check finds unstable (``shape_check``).
+    ``one_process``: every node in one process, on one executor
+    (:mod:`triflex_bringup.one_process`), each still logging to its own file.
 
     Returns
     -------
@@ -351,7 +353,10 @@ def run(scenario: str = 'fig4_triangle', timeout: float = 900.0, out=None,
             _announce(name, yaml, run_dir, graph, roles, live_port)
             t0 = time.monotonic()
             try:
-                _start_run(graph, roles, interrupted)
+                if one_process:
+                    _start_together(graph, roles)
+                else:
+                    _start_run(graph, roles, interrupted)
             except (LaunchError, TimeoutError) as exc:
                 say(f'[triflex] error: {exc}', err=True)
                 return 1
@@ -477,6 +482,15 @@ def _start_run(graph: Graph, roles: Sequence[RunRole], interrupted: Sequence[int
             # metrics, so the bag has them from the first step.
             graph.start(role, {'wait_for_recorder': True}
                         if role == 'monitor' and recorded else None)
+
+
+def _start_together(graph: Graph, roles: Sequence[RunRole]) -> None:
+    """Start the run's nodes as one process, in the order of :func:`_start_run`."""
+    first = [r.name for r in roles if r.first]
+    recorded = 'recorder' in first
+    graph.start_together(first + list(graph.roles) + [r.name for r in roles if not r.first],
+                         {'monitor': {'wait_for_recorder': True}} if recorded else None,
+                         recorded_first(graph.agents) if recorded else ())
 
 
 def _watch_run(graph: Graph, follow: _Follow, t0: float, timeout: float,
@@ -720,12 +734,15 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     r.add_argument('--allow-unstable', action='store_true',
                    help='run a desired shape that is not locally exponentially stable (the '
                    'summary says so)')
+    r.add_argument('--one-process', action='store_true',
+                   help='run every node in one process, on one executor (faster; the same '
+                   'CSV in lockstep)')
     args = r.parse_args(argv)
     live_port, args.live = args.live, args.live is not None
     args.markers = args.markers or args.live        # the live view shows the markers too
     return run(args.scenario, args.timeout, args.out,
                [role.name for role in EXTRA_ROLES if getattr(args, role.name)], live_port,
-               args.allow_unstable)
+               args.allow_unstable, args.one_process)
 
 
 if __name__ == '__main__':

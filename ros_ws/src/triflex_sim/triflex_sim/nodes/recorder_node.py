@@ -172,6 +172,10 @@ class RecorderNode(CheckedNode):
         if old is not None:             # replaced by one that matches the offers
             self.destroy_subscription(old)
 
+    def matched_topics(self) -> List[str]:
+        """Return the topics on which the recorder's readers have matched a publisher."""
+        return sorted(self._matched)
+
     def flush(self) -> int:
         """Write the :attr:`pending` messages into the bag; how many were taken."""
         batch, self.pending[:] = list(self.pending), []
