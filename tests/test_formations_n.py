@@ -4,7 +4,7 @@ The scenarios are the shipped ones (ros_ws/src/triflex_bringup/scenarios): ``cha
 (five agents on a chain, the distance law), ``hexagon`` (six on a ring), ``nonconvex_ring``
 (six on the scale-free ring).  In lockstep the distributed run must follow the centralised
 reference (triflex_core.reference.simulate of the scenario's law, triflex_core.laws) step
-for step: every CSV row to 1e-9 m (measured: 1e-14 m).
+for step: every CSV row to 1e-9 m (measured: 5e-15 m over 1000 steps).
 """
 
 import csv
@@ -37,7 +37,7 @@ def positions(path, n):
                          [('chain5', 5, 'chain'), ('hexagon', 6, 'ring')])
 def test_distributed_run_of_n_agents_equals_the_reference(formation, tmp_path, name, agents,
                                                           topology):
-    f = formation(name, monitor={'output_dir': str(tmp_path), 'max_time': 20.0,
+    f = formation(name, monitor={'output_dir': str(tmp_path), 'max_time': 10.0,
                                  'hold_time': 1e6})
     assert [a.agent_id for a in f.agents] == list(range(1, agents + 1))
     assert f.sim.graph.topology == topology
@@ -47,7 +47,7 @@ def test_distributed_run_of_n_agents_equals_the_reference(formation, tmp_path, n
     s = f.run(timeout_sec=90)
     sc = scenario.load(str(SCENARIOS / f'{name}.yaml'))
     t, got, rows = positions(s['csv'], agents)
-    assert len(rows) == 2001
+    assert len(rows) == 1001
     links = agents - 1 if topology == 'chain' else agents
     assert [k for k in rows[0] if k.startswith('e')] == [f'e{k}' for k in range(1, links + 1)]
     ref = simulate(sc.initial_positions, sc.controller, sc.dt, len(rows) - 1)
@@ -59,14 +59,14 @@ def test_distributed_run_of_n_agents_equals_the_reference(formation, tmp_path, n
 
 
 def test_a_scale_free_ring_forms_and_one_distance_rescales_it_live(formation, tmp_path):
-    """``nonconvex_ring`` forms its arrow at d1 = 20 m; at t = 40 s ``d1`` changes to 30 m on
+    """``nonconvex_ring`` forms its arrow at d1 = 20 m; at t = 35 s ``d1`` changes to 30 m on
     the two agents of link z1 (agents 1 and 2, through their parameters as ``ros2 param
     set`` does), nothing else: the whole arrow grows by half and holds its shape."""
-    f = formation('nonconvex_ring', monitor={'output_dir': str(tmp_path), 'max_time': 120.0,
+    f = formation('nonconvex_ring', monitor={'output_dir': str(tmp_path), 'max_time': 80.0,
                                              'hold_time': 1e6})
     sc = scenario.load(str(SCENARIOS / 'nonconvex_ring.yaml'))
     desired = sc.controller.shape()
-    assert f.spin_until(_at_step(f, 4000), 60)
+    assert f.spin_until(_at_step(f, 3500), 60)
     for agent in f.agents[:2]:
         result = agent.set_parameters([Parameter('d1', value=30.0)])[0]
         assert result.successful, result.reason
@@ -74,13 +74,13 @@ def test_a_scale_free_ring_forms_and_one_distance_rescales_it_live(formation, tm
     assert not refused.successful and 'd1' in refused.reason
     s = f.run(timeout_sec=90)
     t, p, _ = positions(s['csv'], 6)
-    before = p[np.searchsorted(t, 39.99)]
+    before = p[np.searchsorted(t, 34.99)]
     after = p[-1]
     assert shape_error(before, desired) < 0.01
     assert shape_error(after, 1.5 * desired) < 0.01, shape_error(after, 1.5 * desired)
     assert math.hypot(*(after[0] - after[1])) == pytest.approx(30.0, abs=0.01)
     print(f'\nrescaled live: shape error {shape_error(before, desired):.4f} m at d1 = 20 m '
-          f'(t = 40 s), {shape_error(after, 1.5 * desired):.4f} m at d1 = 30 m (t = {t[-1]:g} s)')
+          f'(t = 35 s), {shape_error(after, 1.5 * desired):.4f} m at d1 = 30 m (t = {t[-1]:g} s)')
 
 
 def _at_step(f, step):

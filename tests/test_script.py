@@ -69,19 +69,19 @@ def test_run_script_refuses_an_unknown_scenario():
 
 
 def test_run_script_forms_a_ten_agent_ring(tmp_path):
-    """``scripts/run.sh ring10``: twelve processes (the simulator, ten agents, the monitor)
-    and the recorder; the decagon forms (the summary's outcome: the desired shape, within
-    1 cm RMS), every process stops, and the bag and the picture are there."""
+    """``scripts/run.sh ring10 --no-bag``: twelve processes (the simulator, ten agents, the
+    monitor); the decagon forms (the summary's outcome: the desired shape, within 1 cm RMS),
+    every process stops, and the picture is there (tests/test_viz_n.py records n agents)."""
     out = tmp_path / 'run'
     env = dict(os.environ)
     env.pop('ROS_DOMAIN_ID', None)
     proc = subprocess.run([str(ROOT / 'scripts' / 'run.sh'), 'ring10', '--out', str(out),
-                           '--timeout', '100'], env=env, stdout=subprocess.PIPE,
+                           '--timeout', '100', '--no-bag'], env=env, stdout=subprocess.PIPE,
                           stderr=subprocess.STDOUT, text=True, timeout=115)
     assert proc.returncode == 0, proc.stdout[-4000:]
     assert 'summary of ring10: converged' in proc.stdout, proc.stdout[-4000:]
     names = [line.split()[1] for line in (out / 'pids').read_text().splitlines()]
-    assert names == ['recorder', 'simulator'] + [f'agent{k}' for k in range(1, 11)] + ['monitor']
+    assert names == ['simulator'] + [f'agent{k}' for k in range(1, 11)] + ['monitor']
     pids = [int(line.split()[0]) for line in (out / 'pids').read_text().splitlines()]
     assert not [p for p in pids if alive(p)], 'processes left running'
     summary = json.loads((out / 'summary.json').read_text())
@@ -92,7 +92,6 @@ def test_run_script_forms_a_ten_agent_ring(tmp_path):
         header = next(csv.reader(fh))
     assert header[:21] == ['t'] + [f'{c}{j}' for j in range(1, 11) for c in 'xy']
     assert [h for h in header if h.startswith('e')] == [f'e{k}' for k in range(1, 11)]
-    assert (out / 'bag' / 'metadata.yaml').is_file()
     assert (out / 'formation.png').stat().st_size > 20000
     print(f'\nring10 through scripts/run.sh: converged at t = {summary["settling_time"]:.2f} s '
           f'in {summary["wall_s"]:.1f} s of wall time')
