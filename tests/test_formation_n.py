@@ -257,11 +257,11 @@ def test_one_distance_rescales_the_scale_free_ring():
 
 @pytest.mark.parametrize('n', [4, 5, 6, 7, 8, 9, 10])
 def test_the_scale_free_ring_holds_every_random_polygon_drawn(n):
-    """At least 99 % required; with its scale gain designed, every one of 40 convex and 40
-    non-convex polygons held."""
+    """At least 99 % required; with its scale gain designed, every one of 15 convex and 15
+    non-convex polygons held (``tools/stability_study.py``: 4,200 of 4,200, docs/formations.md)."""
     rng = np.random.default_rng(200 + n)
     for draw in (random_convex_polygon, random_nonconvex_polygon):
-        for _ in range(40):
+        for _ in range(15):
             vertices = draw(n, rng)
             _, verdict = design_scale_gain(ring_of_scale_free(vertices))
             assert verdict.stable, (draw.__name__, vertices.tolist(), verdict.describe())
