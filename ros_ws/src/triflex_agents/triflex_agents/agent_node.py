@@ -54,7 +54,8 @@ from triflex_ros.interface import (DIAGNOSTICS, DIAGNOSTICS_QOS, STOP_STAMP_NS, 
                                    range_bearing_topic)
 from triflex_core.kinematics import (UNICYCLE, saturate_twist_scalar,
                                      saturate_velocity_scalar, unicycle_command_scalar)
-from triflex_ros.messages import (decode_range_bearing, diagnostics_message, ns_to_stamp,
+from triflex_ros import cdr
+from triflex_ros.messages import (RawJointState, decode_range_bearing, diagnostics_message,
                                   stamp_to_ns)
 from triflex_ros.params import CheckedNode, StartupError, declare
 from triflex_ros.runner import FinalReport, run_node
@@ -141,8 +142,7 @@ class AgentNode(FinalReport, CheckedNode):
         # that carries it, and a watchdog on it would never trip while its host is cut off.
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._last_fresh_ns = None              # steady-clock time of the newest usable one
-        self._stop_stamp = TwistStamped().header.stamp
-        ns_to_stamp(STOP_STAMP_NS, self._stop_stamp)
+        self._stop_stamp = divmod(STOP_STAMP_NS, 1_000_000_000)      # (sec, nanosec): (-1, 0)
 
     def _make_topics(self, values) -> None:
         """Make the links (commands out, measurements in) and the diagnostics publisher."""
@@ -155,12 +155,11 @@ class AgentNode(FinalReport, CheckedNode):
             TwistStamped, cmd_topic, qos, event_callbacks=link_event_callbacks(
                 self.get_logger(), cmd_topic, self.link_qos, publisher=True))
         self._sub = self.create_subscription(
-            JointState, meas_topic, self._on_measurement, qos,
+            JointState, meas_topic, self._on_measurement, qos, raw=True,
             event_callbacks=link_event_callbacks(self.get_logger(), meas_topic, self.link_qos,
                                                  publisher=False))
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAGNOSTICS_QOS)
-        self._cmd = TwistStamped()
-        self._cmd.header.frame_id = self._frame
+        self._cmd = cdr.TwistWriter(self._frame)       # commands go out as their CDR bytes
 
     def _make_timers(self) -> None:
         """Make the steady timers: the watchdog's (if ``watchdog_timeout``), diagnostics."""
@@ -237,12 +236,14 @@ class AgentNode(FinalReport, CheckedNode):
             raise MeasurementError(f'stamped {(now_ns - stamp_ns) * 1e-9:.3f} s ago',
                                    'stale stamp')
 
-    def _on_measurement(self, msg: JointState) -> None:
+    def _on_measurement(self, msg) -> None:
+        """Answer one measurement message: its CDR bytes (or a ``JointState``)."""
         self.received += 1      # then exactly one of: used += 1, or a drop
         try:
             now_ns = self.get_clock().now().nanoseconds
             try:
-                self._check_stamp(stamp_to_ns(msg.header.stamp), now_ns)
+                stamp, msg = self._read(msg)
+                self._check_stamp(stamp[0] * 1_000_000_000 + stamp[1], now_ns)
                 measurements = decode_range_bearing(msg, self._neighbours)
                 u = self.controller.agent_velocity(self.agent_id, measurements)
                 command = self._command(u[0], u[1])
@@ -258,10 +259,21 @@ class AgentNode(FinalReport, CheckedNode):
             if self.stopped_by_watchdog:
                 self.stopped_by_watchdog = False
                 self.get_logger().info('fresh measurements again: resuming')
-            self._send(msg.header.stamp, *command)
+            self._send(stamp, *command)
             self.used += 1
         except Exception as exc:  # a node never raises out of a callback
             self._drop('error', repr(exc))
+
+    @staticmethod
+    def _read(msg):
+        """Return ``((sec, nanosec), message)`` of a measurement's bytes or object."""
+        if not isinstance(msg, bytes):
+            return (msg.header.stamp.sec, msg.header.stamp.nanosec), msg
+        try:
+            stamp, _, names, position, velocity, effort = cdr.read_joint_state(msg)
+        except cdr.CdrError as exc:
+            raise MeasurementError(f'not a JointState: {exc}') from None
+        return stamp, RawJointState(names, position, velocity, effort)
 
     def _command(self, ux: float, uy: float):
         """Return the law's velocity ``u`` (this frame, m/s) as the robot's command, limited.
@@ -279,15 +291,15 @@ class AgentNode(FinalReport, CheckedNode):
         return saturate_velocity_scalar(ux, uy, vmax)
 
     def _send(self, stamp, a: float, b: float) -> None:
-        """Publish ``(vx, vy)`` (holonomic) or ``(v, omega)`` (unicycle)."""
-        cmd = self._cmd
-        cmd.header.stamp = stamp
-        cmd.twist.linear.x = float(a)
+        """Publish ``(vx, vy)`` (holonomic) or ``(v, omega)`` (unicycle), stamped ``stamp``.
+
+        ``stamp`` is ``(sec, nanosec)``.
+        """
         if self._unicycle:
-            cmd.twist.angular.z = float(b)
+            data = self._cmd.write(stamp[0], stamp[1], float(a), 0.0, 0.0, 0.0, 0.0, float(b))
         else:
-            cmd.twist.linear.y = float(b)
-        self._pub.publish(cmd)
+            data = self._cmd.write(stamp[0], stamp[1], float(a), float(b), 0.0, 0.0, 0.0, 0.0)
+        self._pub.publish(data)
         self.commands_sent += 1
 
     # -- watchdog and diagnostics ---------------------------------------------

@@ -28,7 +28,7 @@ from triflex_ros.interface import RANGE_SUFFIX, parse_channel, range_bearing_nam
 
 __all__ = [
     'diagnostics_message',
-    'encode_range_bearing', 'decode_range_bearing', 'named_values', 'fill_named',
+    'encode_range_bearing', 'decode_range_bearing', 'named_values', 'fill_named', 'RawJointState',
     'stamp_to_ns', 'ns_to_stamp', 'message_class',
 ]
 
@@ -59,6 +59,19 @@ def named_values(msg: JointState) -> Dict[str, float]:
     if len(out) != len(msg.name):
         raise MeasurementError(f'repeated channel names: {list(msg.name)}')
     return out
+
+
+class RawJointState:
+    """The fields of a ``JointState`` read from its bytes (:mod:`triflex_ros.cdr`).
+
+    What :func:`named_values` and :func:`decode_range_bearing` read of a message:
+    ``name``, ``position``, ``velocity``, ``effort``.
+    """
+
+    __slots__ = ('name', 'position', 'velocity', 'effort')
+
+    def __init__(self, name, position, velocity=(), effort=()):
+        self.name, self.position, self.velocity, self.effort = name, position, velocity, effort
 
 
 _NAMES = {}

@@ -54,7 +54,8 @@ from std_msgs.msg import String
 from triflex_ros.interface import (DIAGNOSTICS, DIAGNOSTICS_QOS, GROUND_TRUTH, METRICS,
                                    LATCHED_QOS, METRICS_QOS, MONITOR, RECORDER,
                                    RECORDER_MATCHED, TRUTH_QOS, WORLD_FRAME)
-from triflex_ros.messages import fill_named, stamp_to_ns
+from triflex_ros import cdr
+from triflex_ros.messages import stamp_to_ns
 from triflex_ros.params import CheckedNode, StartupError, declare
 from triflex_ros.runner import run_node
 from triflex_core.csvlog import (OUTPUT_FAILED, RESERVE_BYTES, LineFile, Reserve, numbered_files,
@@ -123,8 +124,7 @@ class MonitorNode(CheckedNode):
         if v['output_dir']:
             self._open_output(v['output_dir'])
         self._pub = self.create_publisher(JointState, METRICS, METRICS_QOS)
-        self._msg = JointState()
-        self._msg.header.frame_id = WORLD_FRAME
+        self._metrics_writer = cdr.JointStateWriter(WORLD_FRAME, self.names, len(self.names))
         self._sub = None
         self._recorder_wait = None
         if v['wait_for_recorder']:
@@ -184,7 +184,9 @@ class MonitorNode(CheckedNode):
         return formation_metrics_n(xy, self.target, speed)
 
     def _subscribe_truth(self) -> None:
-        self._sub = self.create_subscription(PoseArray, GROUND_TRUTH, self._on_truth, TRUTH_QOS)
+        # Taken as its CDR bytes (triflex_ros.cdr): no message object per sample.
+        self._sub = self.create_subscription(PoseArray, GROUND_TRUTH, self._on_truth, TRUTH_QOS,
+                                             raw=True)
 
     def _on_recorder_matched(self, msg) -> None:
         self._recorded = set(msg.data.splitlines())
@@ -269,16 +271,22 @@ class MonitorNode(CheckedNode):
         if self.summary is not None:
             return
         n = self.graph.n
-        if len(msg.poses) != n:
-            raise ValueError(f'ground truth has {len(msg.poses)} poses, expected {n}')
-        t_ns = stamp_to_ns(msg.header.stamp)
+        if isinstance(msg, bytes):
+            (sec, nanosec), _, poses = cdr.read_pose_array(msg)
+            t_ns = sec * 1_000_000_000 + nanosec
+        else:
+            poses = [(p.position.x, p.position.y, p.position.z, p.orientation.x,
+                      p.orientation.y, p.orientation.z, p.orientation.w) for p in msg.poses]
+            t_ns = stamp_to_ns(msg.header.stamp)
+        if len(poses) != n:
+            raise ValueError(f'ground truth has {len(poses)} poses, expected {n}')
         t = t_ns * 1e-9
         if self._prev is not None and t_ns <= self._prev[0]:
             self.out_of_order += 1
             return
         if self._prev is not None:
             self._note_gap(self._prev[0], t_ns)
-        xy = [(p.position.x, p.position.y) for p in msg.poses]
+        xy = [(p[0], p[1]) for p in poses]
         if n == 3:
             cx = (xy[0][0] + xy[1][0] + xy[2][0]) / 3.0
             cy = (xy[0][1] + xy[1][1] + xy[2][1]) / 3.0
@@ -292,8 +300,7 @@ class MonitorNode(CheckedNode):
         self._prev = (t_ns, cx, cy)
         m = self._metrics(xy, speed)
         values = [m[k] for k in self.names]
-        psi = ([heading_deg(p.orientation.z, p.orientation.w) for p in msg.poses]
-               if self.headings else [])
+        psi = [heading_deg(p[5], p[6]) for p in poses] if self.headings else []
         # The sample is recorded (CSV row, count, latest values) before it is
         # published: a publish that fails while the process shuts down must
         # not leave a sample counted in the summary but missing from the CSV.
@@ -316,8 +323,8 @@ class MonitorNode(CheckedNode):
             self.last_headings = psi
 
         if self._pub.get_subscription_count() > 0:     # nobody listening: skip the serialisation
-            self._msg.header.stamp = msg.header.stamp
-            self._pub.publish(fill_named(self._msg, self.names, values))
+            self._pub.publish(self._metrics_writer.write(
+                t_ns // 1_000_000_000, t_ns % 1_000_000_000, values))
 
         if self.params['log_period'] > 0 and t >= self._next_log:
             self._log_progress(t, m)

@@ -70,7 +70,7 @@ from typing import List
 import numpy as np
 
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import Pose, PoseArray, TwistStamped
+from geometry_msgs.msg import PoseArray, TwistStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -79,9 +79,9 @@ from sensor_msgs.msg import JointState
 from triflex_ros.interface import (CLOCK, CLOCK_QOS, DIAGNOSTICS, DIAGNOSTICS_QOS,
                                    GROUND_TRUTH, MONITOR, SIMULATOR, TRUTH_QOS, WORLD_FRAME,
                                    cmd_vel_topic, frame_name, link_event_callbacks, link_qos,
-                                   link_qos_of, range_bearing_topic)
-from triflex_ros.messages import (diagnostics_message, encode_range_bearing, ns_to_stamp,
-                                  stamp_to_ns)
+                                   link_qos_of, range_bearing_names, range_bearing_topic)
+from triflex_ros import cdr
+from triflex_ros.messages import diagnostics_message, stamp_to_ns
 from triflex_ros.params import CheckedNode, StartupError, declare
 from triflex_ros.runner import FinalReport, run_node
 from triflex_core.control import ParameterError
@@ -221,14 +221,11 @@ class SimulatorNode(FinalReport, CheckedNode):
 
     def _make_messages(self) -> None:
         """Make the messages every step fills in again (measurements, ground truth, clock)."""
-        self._meas_msgs = [JointState() for _ in self.agents]
-        for i, msg in zip(self.agents, self._meas_msgs):
-            msg.header.frame_id = frame_name(i)
-        self._truth = PoseArray()
-        self._truth.header.frame_id = WORLD_FRAME
-        self._truth.poses = [Pose() for _ in self.agents]
+        # The messages of a step go out as their CDR bytes (triflex_ros.cdr): each agent's
+        # measurements have a fixed frame and names, only stamp and values change.
+        self._meas_writers = {}                 # (agent, neighbours) -> JointStateWriter
+        self._cmd_readers = {i: cdr.TwistReader(frame_name(i)) for i in self.agents}
         self._unicycle = [r.unicycle for r in self.world.robots]
-        self._clock_msg = ClockMsg()
 
     def _make_links(self) -> None:
         """Make each agent's links: its measurements' publisher, its commands' subscription."""
@@ -238,6 +235,7 @@ class SimulatorNode(FinalReport, CheckedNode):
                 log, range_bearing_topic(i), kind, publisher=True)) for i in self.agents]
         self._cmd_subs = [self.create_subscription(
             TwistStamped, cmd_vel_topic(i), lambda msg, i=i: self._on_command(i, msg), qos,
+            raw=True,
             event_callbacks=link_event_callbacks(log, cmd_vel_topic(i), kind, publisher=False))
             for i in self.agents]
 
@@ -369,23 +367,29 @@ class SimulatorNode(FinalReport, CheckedNode):
         return self.step * self.dt_ns
 
     def _publish_truth(self) -> None:
-        truth = self._truth
-        ns_to_stamp(self.stamp_ns, truth.header.stamp)
-        for pose, (x, y) in zip(truth.poses, self.world.positions):
-            pose.position.x, pose.position.y = float(x), float(y)
-        for k, uni in enumerate(self._unicycle):
-            if uni:             # a rotation about z by the heading
+        """Publish the ground truth: each agent's pose, oriented by its heading (unicycles)."""
+        poses = []
+        for k, (x, y) in enumerate(self.world.positions.tolist()):
+            if self._unicycle[k]:       # a rotation about z by the heading
                 half = 0.5 * float(self.world.headings[k])
-                truth.poses[k].orientation.z = math.sin(half)
-                truth.poses[k].orientation.w = math.cos(half)
-        self._truth_pub.publish(truth)
+                poses.append((x, y, 0.0, 0.0, 0.0, math.sin(half), math.cos(half)))
+            else:
+                poses.append((x, y, 0.0, 0.0, 0.0, 0.0, 1.0))
+        sec, nanosec = divmod(self.stamp_ns, 1_000_000_000)
+        self._truth_pub.publish(cdr.pose_array_bytes(sec, nanosec, WORLD_FRAME, poses))
         self.truth_sent += 1
 
     def _send(self, agent: int, stamp_ns: int, measurements) -> None:
-        msg = self._meas_msgs[agent - 1]
-        ns_to_stamp(stamp_ns, msg.header.stamp)
-        encode_range_bearing(msg, measurements)
-        self._meas_pubs[agent - 1].publish(msg)
+        """Publish agent ``agent``'s ``[(neighbour, range, bearing), ...]``, stamped."""
+        key = (agent,) + tuple(m[0] for m in measurements)
+        writer = self._meas_writers.get(key)
+        if writer is None:
+            names = range_bearing_names(key[1:])
+            writer = self._meas_writers[key] = cdr.JointStateWriter(
+                frame_name(agent), names, len(names))
+        sec, nanosec = divmod(stamp_ns, 1_000_000_000)
+        self._meas_pubs[agent - 1].publish(
+            writer.write(sec, nanosec, [v for m in measurements for v in m[1:]]))
         self.sent[agent] += 1
 
     def _publish_step(self) -> None:
@@ -395,8 +399,7 @@ class SimulatorNode(FinalReport, CheckedNode):
         """
         ns = self.stamp_ns
         if self._clock_pub is not None and self.step % self._clock_every == 0:
-            ns_to_stamp(ns, self._clock_msg.clock)
-            self._clock_pub.publish(self._clock_msg)
+            self._clock_pub.publish(cdr.clock_bytes(*divmod(ns, 1_000_000_000)))
         # Noise is drawn every step, whatever is lost, so a run's noise does
         # not depend on its losses.
         sends = self.stepper.publish_step(self.step, ns, self.world.measure(), time.monotonic())
@@ -486,10 +489,22 @@ class SimulatorNode(FinalReport, CheckedNode):
             self.write_stats()
         return super().destroy_node()
 
-    def _on_command(self, agent: int, msg: TwistStamped) -> None:
+    def _on_command(self, agent: int, msg) -> None:
+        """Take agent ``agent``'s command: its CDR bytes (or a ``TwistStamped``)."""
         try:
-            u = (msg.twist.linear.x,
-                 msg.twist.angular.z if self._unicycle[agent - 1] else msg.twist.linear.y)
+            if isinstance(msg, bytes):
+                try:
+                    sec, nanosec, lx, ly, _, _, _, az = self._cmd_readers[agent].read(msg)
+                except cdr.CdrError as exc:
+                    self.stepper.rejected['malformed'] += 1
+                    self.get_logger().warning(f'agent{agent}: malformed command dropped: {exc}',
+                                              throttle_duration_sec=5.0)
+                    return
+                stamp_ns = sec * 1_000_000_000 + nanosec
+            else:
+                lx, ly, az = msg.twist.linear.x, msg.twist.linear.y, msg.twist.angular.z
+                stamp_ns = stamp_to_ns(msg.header.stamp)
+            u = (lx, az if self._unicycle[agent - 1] else ly)
             if not all(math.isfinite(v) for v in u):
                 self.stepper.rejected['non-finite'] += 1
                 self.get_logger().warning(f'agent{agent}: non-finite command dropped',
@@ -497,7 +512,6 @@ class SimulatorNode(FinalReport, CheckedNode):
                 return
             if self.finished.done() or not self.started:
                 return
-            stamp_ns = stamp_to_ns(msg.header.stamp)
             if self._ages is not None:
                 sent = self._sent_at.get(stamp_ns)
                 if sent is not None:
