@@ -149,3 +149,18 @@ def test_bytes_that_are_no_such_message_are_refused_with_cdr_error():
                 read(data)
             except cdr.CdrError:
                 pass
+
+
+def test_the_fast_readers_read_their_own_messages_and_pass_any_other_on():
+    names = ['agent1/range_m', 'agent1/bearing_rad', 'agent3/range_m', 'agent3/bearing_rad']
+    reader = cdr.JointStateReader('agent2', names, 4)
+    wire = cdr.JointStateWriter('agent2', names, 4).write(3, 9, [1.0, 0.5, 2.0, -0.5])
+    assert reader.read(wire) == (3, 9, (1.0, 0.5, 2.0, -0.5))
+    msg = JointState(name=names, position=[1.0, 0.5, 2.0, -0.5])
+    msg.header.frame_id = 'agent2'
+    assert reader.read(serialize_message(msg)) in (None, (0, 0, (1.0, 0.5, 2.0, -0.5)))
+    for other in (cdr.JointStateWriter('agent1', names, 4).write(3, 9, [0.0] * 4),
+                  cdr.JointStateWriter('agent2', names[:2], 2).write(3, 9, [0.0] * 2),
+                  cdr.joint_state_bytes(3, 9, 'agent2', names, [0.0] * 4, [1.0] * 4),
+                  wire[:-1], b''):
+        assert reader.read(other) is None

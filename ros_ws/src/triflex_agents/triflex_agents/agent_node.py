@@ -51,7 +51,7 @@ from triflex_core import laws
 from triflex_core.control import MeasurementError, ParameterError
 from triflex_ros.interface import (DIAGNOSTICS, DIAGNOSTICS_QOS, STOP_STAMP_NS, cmd_vel_topic,
                                    frame_name, link_event_callbacks, link_qos,
-                                   range_bearing_topic)
+                                   range_bearing_names, range_bearing_topic)
 from triflex_core.kinematics import (UNICYCLE, saturate_twist_scalar,
                                      saturate_velocity_scalar, unicycle_command_scalar)
 from triflex_ros import cdr
@@ -148,6 +148,8 @@ class AgentNode(FinalReport, CheckedNode):
         """Make the links (commands out, measurements in) and the diagnostics publisher."""
         self._frame = frame_name(self.agent_id)
         self._neighbours = list(self.graph.neighbours(self.agent_id))
+        self._names = range_bearing_names(self._neighbours)
+        self._fast = cdr.JointStateReader(self._frame, self._names, len(self._names))
         self.link_qos = values['link_qos']
         qos, cmd_topic = link_qos(self.link_qos), cmd_vel_topic(self.agent_id)
         meas_topic = range_bearing_topic(self.agent_id)
@@ -264,11 +266,13 @@ class AgentNode(FinalReport, CheckedNode):
         except Exception as exc:  # a node never raises out of a callback
             self._drop('error', repr(exc))
 
-    @staticmethod
-    def _read(msg):
+    def _read(self, msg):
         """Return ``((sec, nanosec), message)`` of a measurement's bytes or object."""
         if not isinstance(msg, bytes):
             return (msg.header.stamp.sec, msg.header.stamp.nanosec), msg
+        fast = self._fast.read(msg)             # the simulator's: this frame, these names
+        if fast is not None:
+            return fast[:2], RawJointState(self._names, fast[2])
         try:
             stamp, _, names, position, velocity, effort = cdr.read_joint_state(msg)
         except cdr.CdrError as exc:

@@ -19,10 +19,15 @@ each with its ROS arguments.  The steps:
    (the lines are told apart by the logger's name; a line of no node goes to
    ``formation.log``), so ``scripts/run.sh`` follows the monitor and reports each node as
    it does for separate processes;
-2. the recorder first, and the simulator and agents; once the recorder has matched their
-   publishers (``recorded``), the monitor and the viewers (a bag of the run then holds
-   every message, as :func:`triflex_bringup.run.wait_for_recorder` ensures across
-   processes);
+2. the simulator and agents (and a recorder, when the plan has one); once the recorder has
+   matched their publishers (``recorded``: read from the recorder's latched
+   ``recorder/matched``, so the recorder may be in this process or its own), the monitor
+   and the viewers: a bag of the run then holds every message, as
+   :func:`triflex_bringup.run.wait_for_recorder` ensures across processes.
+   ``scripts/run.sh --one-process`` runs the recorder here too: in a process of its own
+   it fell behind this fast a formation and lost messages (its readers are as deep as
+   the links' writers), where here its work sits on the step's path instead (ring10:
+   18.8 s of wall time with the bag, 2.7 s without);
 3. spin until the monitor ends (``finished``) or SIGINT/SIGTERM;
 4. end the nodes as their own processes end them: last diagnostics, a flush of their
    reliable writers, destruction; the recorder last, after draining what is still queued
@@ -167,20 +172,43 @@ class Together:
                 recorder.flush()
         return done()
 
-    def recorder_matched(self) -> bool:
-        """Tell whether the recorder has matched a publisher on every ``recorded`` topic."""
-        recorder = self.nodes['recorder']
-        return set(self.plan['recorded']) <= set(recorder.matched_topics())
+    def watch_recorder(self):
+        """Return a test of whether the recorder has matched every ``recorded`` topic.
+
+        The recorder lists what its readers matched on ``recorder/matched`` (latched); the
+        simulator's node reads it here until then.
+        """
+        from std_msgs.msg import String
+        from triflex_ros.interface import LATCHED_QOS, RECORDER_MATCHED
+        seen = set()
+        node = self.nodes['simulator']
+        sub = node.create_subscription(String, RECORDER_MATCHED,
+                                       lambda msg: seen.update(msg.data.splitlines()),
+                                       LATCHED_QOS)
+        want = set(self.plan['recorded'])
+
+        def matched() -> bool:
+            if want <= seen:
+                node.destroy_subscription(sub)
+                want.clear()
+                return True
+            return not want
+        return matched
 
     def end(self) -> None:
-        """End every node as its own process would, the recorder last after a drain."""
+        """End every node as its own process would, the recorder last after a drain.
+
+        Each node publishes its last diagnostics and has its reliable writers acknowledged,
+        and leaves the executor (so the simulator steps no further, as when its own process
+        gets SIGTERM); the recorder then takes what is still queued for it, every node
+        still alive (no queued callback meets a destroyed one); then all are destroyed,
+        the recorder last, which closes its bag.
+        """
         from triflex_ros.runner import flush_publishers
         order = [r for r in self.nodes if r != 'recorder'] + (
             ['recorder'] if 'recorder' in self.nodes else [])
         for role in order:
             node = self.nodes[role]
-            if role == 'recorder':
-                self._drain(node)
             if self._rclpy.ok():
                 final = getattr(node, 'publish_final', None)
                 if final is not None:
@@ -189,8 +217,13 @@ class Together:
                     except Exception:           # ending regardless: the flush still runs
                         pass
                 flush_publishers(node)
-            self.executor.remove_node(node)
-            node.destroy_node()
+            if role != 'recorder':
+                self.executor.remove_node(node)
+        if 'recorder' in self.nodes:
+            self._drain(self.nodes['recorder'])
+            self.executor.remove_node(self.nodes['recorder'])
+        for role in order:
+            self.nodes[role].destroy_node()
 
     def _drain(self, recorder) -> None:
         """Take what is still queued for the recorder until ``drain_time`` passes quietly."""
@@ -217,8 +250,8 @@ def _run(plan: dict, stop: threading.Event) -> int:
         first = [r for r in roles if r not in AFTER_RECORDER]
         if not together.build(first):
             return together.status
-        if 'recorder' in together.nodes and not together.spin_until(
-                together.recorder_matched, RECORDER_WAIT) and not stop.is_set():
+        if plan['recorded'] and not together.spin_until(
+                together.watch_recorder(), RECORDER_WAIT) and not stop.is_set():
             import rclpy
             rclpy.logging.get_logger('recorder').error(
                 f'the recorder matched no publisher of every formation topic within '

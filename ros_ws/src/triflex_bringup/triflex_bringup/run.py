@@ -485,7 +485,14 @@ def _start_run(graph: Graph, roles: Sequence[RunRole], interrupted: Sequence[int
 
 
 def _start_together(graph: Graph, roles: Sequence[RunRole]) -> None:
-    """Start the run's nodes as one process, in the order of :func:`_start_run`."""
+    """Start the run's nodes as one process (``--one-process``), the recorder among them.
+
+    The recorder shares the process: kept in one of its own it fell behind a formation
+    this fast and lost messages (a bag of ring10 lacked about 300 of each link's), where
+    here every message is in the bag and its work is on the step's path instead.  The
+    formation's process builds the monitor once the recorder has matched the formation's
+    publishers.
+    """
     first = [r.name for r in roles if r.first]
     recorded = 'recorder' in first
     graph.start_together(first + list(graph.roles) + [r.name for r in roles if not r.first],

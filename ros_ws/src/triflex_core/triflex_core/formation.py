@@ -32,6 +32,7 @@ from __future__ import annotations
 import cmath
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Mapping, Optional, Sequence, Tuple
 
 import numpy as np
@@ -105,7 +106,7 @@ class Graph:
         """Return the number of links: ``n - 1`` in a chain, ``n`` in a ring."""
         return self.n if self.topology == 'ring' else self.n - 1
 
-    @property
+    @cached_property
     def links(self) -> Tuple[Tuple[int, int], ...]:
         """Return ``(tail, head)`` of each link ``z_k = p_tail - p_head``, k = 1 ..."""
         return tuple((k, k % self.n + 1) for k in range(1, self.link_count + 1))
@@ -132,7 +133,12 @@ class Graph:
 
     def neighbours(self, j: int) -> Tuple[int, ...]:
         """Return the agents ``j`` measures: before it, then after it, where they exist."""
-        return tuple(a for a in (self.before(j), self.after(j)) if a is not None)
+        return self._neighbours[j - 1] if 1 <= j <= self.n else ()
+
+    @cached_property
+    def _neighbours(self) -> Tuple[Tuple[int, ...], ...]:
+        return tuple(tuple(a for a in (self.before(j), self.after(j)) if a is not None)
+                     for j in range(1, self.n + 1))
 
     def inner(self, j: int) -> bool:
         """Tell whether agent ``j`` joins two links (so it can hold an angle)."""

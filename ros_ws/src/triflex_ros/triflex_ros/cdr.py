@@ -28,8 +28,9 @@ import struct
 from typing import Dict, List, Sequence, Tuple
 
 __all__ = ['CdrError', 'ENCAPSULATION', 'joint_state_bytes', 'JointStateWriter',
-           'read_joint_state', 'twist_stamped_bytes', 'TwistWriter', 'read_twist_stamped',
-           'pose_array_bytes', 'read_pose_array', 'clock_bytes']
+           'read_joint_state', 'JointStateReader', 'twist_stamped_bytes', 'TwistWriter',
+           'TwistReader', 'read_twist_stamped', 'pose_array_bytes', 'read_pose_array',
+           'clock_bytes', 'joint_state_writer', 'names_and_positions']
 
 #: The encapsulation header of little-endian plain CDR (what rmw_fastrtps writes).
 ENCAPSULATION = b'\x00\x01\x00\x00'
@@ -253,6 +254,31 @@ class TwistReader:
             return _STAMP.unpack_from(data, 4) + _SIX.unpack_from(data, self._start)
         (sec, nanosec), _, twist = read_twist_stamped(data)
         return (sec, nanosec) + tuple(twist)
+
+
+class JointStateReader:
+    """A fast reader of the ``JointState`` of one frame and names (an agent's measurements).
+
+    ``read(data)`` returns ``(sec, nanosec, position)`` when ``data`` is exactly what
+    :class:`JointStateWriter` writes for them (the simulator's every message), else None: the
+    caller then reads it with :func:`read_joint_state`.
+    """
+
+    def __init__(self, frame_id: str, names: Sequence[str], count: int):
+        writer = JointStateWriter(frame_id, names, count)
+        self._middle, self._tail = writer._middle, writer._tail
+        self._values = writer._values
+        self._start = 12 + len(self._middle)
+        self._end = self._start + self._values.size
+        self._size = self._end + len(self._tail)
+
+    def read(self, data: bytes):
+        """Return ``(sec, nanosec, position)``, or None for other bytes."""
+        if len(data) != self._size or data[:4] != ENCAPSULATION or \
+                data[12:self._start] != self._middle or data[self._end:] != self._tail:
+            return None
+        sec, nanosec = _STAMP.unpack_from(data, 4)
+        return sec, nanosec, self._values.unpack_from(data, self._start)
 
 
 _WRITERS: Dict[Tuple, JointStateWriter] = {}
