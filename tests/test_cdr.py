@@ -1,14 +1,13 @@
 """The step's messages as bytes: triflex_ros.cdr against rclpy's own serialization.
 
-Every writer gives bytes that rclpy reads as the message
-``rclpy.serialization.serialize_message`` was given, and the same bytes as rclpy's in every
-field; not in every byte: Fast-CDR leaves the alignment padding as it finds it in memory
-(seen: 0x6c 0x5f where triflex writes zeros) and rclpy's buffer ends with bytes past
-the message (its size estimate, 8 to 16 bytes seen), which every reader ignores.  Every reader reads back what
-rclpy wrote, on random messages (frame ids and
-names of every length, so every alignment; values of every kind of float); truncated or
-foreign bytes are refused with CdrError, never another exception.  No ROS graph: rclpy's
-serialization only.
+Every writer gives bytes that rclpy reads as the message ``rclpy.serialization.
+serialize_message`` was given, the same as rclpy's in every field; not in every byte:
+Fast-CDR leaves the alignment padding as it finds it in memory (seen: 0x6c 0x5f where
+triflex writes zeros), and rclpy's buffer ends with bytes past the message (its size
+estimate: 8 to 16 bytes seen), which every reader ignores.  Every reader reads back what
+rclpy wrote, on random messages (frame ids and names of every length, so every alignment;
+values of every kind of float); truncated or foreign bytes are refused with CdrError, never
+another exception.  No ROS graph: rclpy's serialization only.
 """
 
 import math
@@ -126,8 +125,8 @@ def test_what_the_writers_write_rclpy_reads():
     wire = cdr.JointStateWriter('agent2', ['agent1/range_m', 'agent1/bearing_rad'], 2).write(
         7, 5, [12.5, -0.25])
     msg = deserialize_message(wire, JointState)
-    assert (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id) == (7, 5,
-                                                                                    'agent2')
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (7, 5)
+    assert msg.header.frame_id == 'agent2'
     assert list(msg.name) == ['agent1/range_m', 'agent1/bearing_rad']
     assert list(msg.position) == [12.5, -0.25] and not msg.velocity and not msg.effort
 

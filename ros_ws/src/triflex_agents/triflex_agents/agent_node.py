@@ -55,8 +55,7 @@ from triflex_ros.interface import (DIAGNOSTICS, DIAGNOSTICS_QOS, STOP_STAMP_NS, 
 from triflex_core.kinematics import (UNICYCLE, saturate_twist_scalar,
                                      saturate_velocity_scalar, unicycle_command_scalar)
 from triflex_ros import cdr
-from triflex_ros.messages import (RawJointState, decode_range_bearing, diagnostics_message,
-                                  stamp_to_ns)
+from triflex_ros.messages import RawJointState, decode_range_bearing, diagnostics_message
 from triflex_ros.params import CheckedNode, StartupError, declare
 from triflex_ros.runner import FinalReport, run_node
 from triflex_core.specs.agent import AGENT_SPECS, GAIN_NAMES, LIMIT_NAMES

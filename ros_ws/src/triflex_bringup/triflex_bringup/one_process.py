@@ -272,7 +272,7 @@ def _run(plan: dict, stop: threading.Event) -> int:
 
 
 def main(argv: Optional[List[str]] = None) -> int:
-    """``formation PLAN.json``: run the plan's nodes in this process (see the module)."""
+    """Run the nodes of ``PLAN.json`` in this process: ``formation PLAN.json`` (the module)."""
     import rclpy
     from rclpy.signals import SignalHandlerOptions
     args = sys.argv[1:] if argv is None else argv
