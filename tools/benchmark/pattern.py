@@ -1,7 +1,7 @@
 """The bare step pattern ("skeleton"): one lockstep step's messages with no triflex logic.
 
-A bare "simulator" publishes three JointState measurements (the real messages, reused) and a
-PoseArray of three poses; three bare "agents" each answer with a TwistStamped carrying the
+A bare "simulator" publishes one JointState measurement per agent (the real messages, reused)
+and a PoseArray of as many poses; the bare "agents" (three by default) each answer with a TwistStamped carrying the
 stamp; a bare "monitor" takes the PoseArray; the next step starts when all three answers are
 in.  Same QoS and executor as the real nodes.  Its cost per step is the floor of the step's
 message pattern with rclpy; what the full system costs above it is triflex's own Python.
@@ -51,11 +51,11 @@ def serve_skeleton(role: str) -> int:
     """
     if role == 'monitor':
         return serve(lambda: _skeleton_monitor(None))
-    return serve(lambda: _skeleton_agent(None, int(role[-1])))
+    return serve(lambda: _skeleton_agent(None, int(role[len('agent'):])))
 
 
 def skeleton(steps: int, kind: str = 'events', processes: bool = False,
-             timeout: float = 120.0) -> Dict:
+             timeout: float = 120.0, agents: int = 3) -> Dict:
     """Run ``steps`` steps of the bare pattern; steps per second and cost per step.
 
     Parameters
@@ -69,6 +69,9 @@ def skeleton(steps: int, kind: str = 'events', processes: bool = False,
         their own beside the simulator's, as ``scripts/run.sh`` runs the real ones.
     timeout : float
         Wall seconds for discovery and the run together.
+    agents : int
+        How many bare agents (each one measurement and one answer a step); the ground
+        truth has as many poses.
 
     Returns
     -------
@@ -80,10 +83,10 @@ def skeleton(steps: int, kind: str = 'events', processes: bool = False,
     from rclpy.context import Context
 
     from triflex_ros.domain import free_domain_id
-    from triflex_ros.interface import AGENTS
     from triflex_ros.runner import make_executor
+    ids = tuple(range(1, agents + 1))
     domain = free_domain_id()
-    children = _skeleton_processes(domain, kind) if processes else []
+    children = _skeleton_processes(domain, kind, ids) if processes else []
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain)
     nodes = []
@@ -91,23 +94,25 @@ def skeleton(steps: int, kind: str = 'events', processes: bool = False,
         ex = make_executor(ctx, kind)
         sim = rclpy.create_node('skel_sim', context=ctx)
         nodes.append(sim)
-        state, publish_step, matched = _skeleton_simulator(sim, steps, processes)
+        state, publish_step, matched = _skeleton_simulator(sim, steps, processes, ids)
         if not processes:
-            nodes += [_skeleton_agent(ctx, i) for i in AGENTS] + [_skeleton_monitor(ctx, state)]
+            nodes += [_skeleton_agent(ctx, i) for i in ids] + [_skeleton_monitor(ctx, state)]
         for n in nodes:
             ex.add_node(n)
         deadline = time.monotonic() + timeout
         wait_matched(ex, matched, deadline)
         t0 = time.perf_counter()
         publish_step()
-        while ((state['got'] < len(AGENTS) or state['k'] < steps or state['seen'] < steps)
+        while ((state['got'] < len(ids) or state['k'] < steps or state['seen'] < steps)
                and time.monotonic() < deadline):
             ex.spin_once(timeout_sec=0.5)
         wall = time.perf_counter() - t0
         ex.shutdown(timeout_sec=1.0)
         done = state['k']
-        return {'executor': kind, 'processes': 5 if processes else 1, 'steps': done,
-                'wall_s': wall, 'steps_per_s': done / wall, 'us_per_step': wall / done * 1e6}
+        rss = [_rss_kib(p.pid) for p in children]
+        return {'executor': kind, 'processes': len(ids) + 2 if processes else 1, 'steps': done,
+                'wall_s': wall, 'steps_per_s': done / wall, 'us_per_step': wall / done * 1e6,
+                'helper_rss_kib': [r for r in rss if r is not None]}
     finally:
         for n in nodes:
             n.destroy_node()
@@ -115,14 +120,23 @@ def skeleton(steps: int, kind: str = 'events', processes: bool = False,
         stop_processes(children)
 
 
-def _skeleton_processes(domain: int, kind: str) -> list:
-    """Start the bare agents and monitor as helper processes on ``domain``, executor ``kind``."""
-    from triflex_ros.interface import AGENTS, agent_name
+def _rss_kib(pid: int):
+    """Return a process's resident memory, KiB, from /proc (None if it is gone)."""
+    try:
+        with open(f'/proc/{pid}/status') as fh:
+            return next(int(line.split()[1]) for line in fh if line.startswith('VmRSS:'))
+    except (OSError, StopIteration, ValueError):
+        return None
+
+
+def _skeleton_processes(domain: int, kind: str, ids=(1, 2, 3)) -> list:
+    """Start the bare agents ``ids`` and monitor as helper processes on ``domain``."""
+    from triflex_ros.interface import agent_name
     return [spawn_helper(['skeleton', role], domain, kind)
-            for role in [agent_name(i) for i in AGENTS] + ['monitor']]
+            for role in [agent_name(i) for i in ids] + ['monitor']]
 
 
-def _skeleton_simulator(sim, steps: int, processes: bool):
+def _skeleton_simulator(sim, steps: int, processes: bool, ids=(1, 2, 3)):
     """Give the node ``sim`` the bare simulator's publishers and subscriptions.
 
     Returns
@@ -138,12 +152,12 @@ def _skeleton_simulator(sim, steps: int, processes: bool):
     from geometry_msgs.msg import Pose, PoseArray, TwistStamped
     from sensor_msgs.msg import JointState
 
-    from triflex_ros.interface import (AGENTS, GROUND_TRUTH, LINK_QOS, TRUTH_QOS,
-                                       cmd_vel_topic, range_bearing_topic)
+    from triflex_ros.interface import (GROUND_TRUTH, LINK_QOS, TRUTH_QOS, cmd_vel_topic,
+                                       range_bearing_topic)
     meas = [(sim.create_publisher(JointState, range_bearing_topic(i), LINK_QOS),
-             measurement_message()) for i in AGENTS]
+             measurement_message()) for i in ids]
     truth_pub = sim.create_publisher(PoseArray, GROUND_TRUTH, TRUTH_QOS)
-    truth = PoseArray(poses=[Pose() for _ in AGENTS])
+    truth = PoseArray(poses=[Pose() for _ in ids])
     state = {'k': 0, 'got': 0, 'seen': steps if processes else 0}
 
     def publish_step():
@@ -158,15 +172,15 @@ def _skeleton_simulator(sim, steps: int, processes: bool):
     def on_cmd(msg):
         if msg.header.stamp.sec == state['k']:
             state['got'] += 1
-            if state['got'] == len(AGENTS) and state['k'] < steps:
+            if state['got'] == len(ids) and state['k'] < steps:
                 publish_step()
-    for i in AGENTS:
+    for i in ids:
         sim.create_subscription(TwistStamped, cmd_vel_topic(i), on_cmd, LINK_QOS)
 
     def matched():
         return (truth_pub.get_subscription_count() > 0
                 and all(p.get_subscription_count() > 0 for p, _ in meas)
-                and all(sim.count_publishers(cmd_vel_topic(i)) > 0 for i in AGENTS))
+                and all(sim.count_publishers(cmd_vel_topic(i)) > 0 for i in ids))
     return state, publish_step, matched
 
 
