@@ -104,8 +104,10 @@ def test_paths_and_command_lines(tmp_path):
 
 def test_a_waiting_simulator_names_who_is_missing_and_since_when(tmp_path):
     """With agents 1 and 2 up and neither agent 3 nor the monitor, the simulator's log says
-    every 5 s who the start still waits for, by name, with the time waited."""
-    with launch.Graph(source.SCENARIOS / 'fig4_triangle.yaml', tmp_path) as graph:
+    every ``waiting_report`` s (here 1 s; 5 s by default) who the start still waits for, by
+    name, with the time waited."""
+    with launch.Graph(source.SCENARIOS / 'fig4_triangle.yaml', tmp_path,
+                      params={'simulator': {'waiting_report': 1.0}}) as graph:
         for role in ('simulator', 'agent1', 'agent2'):
             graph.start(role)
         line = 'still waiting after '
@@ -113,7 +115,7 @@ def test_a_waiting_simulator_names_who_is_missing_and_since_when(tmp_path):
             graph.log('simulator')
         said = [s.split(line, 1)[1] for s in graph.log('simulator').splitlines() if line in s]
         waited = [int(s.split(' s for ', 1)[0]) for s in said]      # whole seconds
-        assert waited[0] >= 5 and waited[1] - waited[0] >= 4, said
+        assert waited[0] >= 1 and waited[1] - waited[0] >= 1, said
         assert said[1].endswith('for agent3 (no reader of its range_bearing, no writer of '
                                 'its cmd_vel); the monitor (not reading ground_truth)'), said
         assert 'agent1' not in said[1] and 'agent2' not in said[1], said

@@ -88,6 +88,9 @@ SIM_SPECS = tuple(ParamSpec(**{**s.__dict__, 'read_only': True})
           "keep it well below the agents' max_future (their watchdogs run on steady time)",
           bounds=(0.0, 10.0)),
     fixed('wait_for_monitor', True, '', 'Start only once ground_truth has a subscriber'),
+    fixed('waiting_report', 5.0, 's', 'Steady seconds between two lines naming who the start '
+          'still waits for (each agent whose links have no peer, the monitor)',
+          bounds=(0.1, 3600.0)),
     fixed('resend_after', 1.0, 's', 'Lockstep: wall time without progress after which the '
           "step's measurements are sent again", bounds=(0.01, 3600.0)),
     fixed('lockstep_timeout', 5.0, 's', 'Lockstep: wall time a step waits for an agent before '

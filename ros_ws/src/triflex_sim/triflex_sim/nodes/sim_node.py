@@ -97,8 +97,6 @@ __all__ = ['SimulatorNode', 'main']
 
 #: Events after which the diagnostics go out at once (an agent held or released).
 _REPORT_AT_ONCE = frozenset({'timeout', 'rejoin', 'silent', 'speaks'})
-#: Steady seconds between two lines naming who the start still waits for.
-WAITING_REPORT = 5.0
 
 
 def _robots(values, n: int):
@@ -196,6 +194,7 @@ class SimulatorNode(FinalReport, CheckedNode):
         self.max_steps = (int(round(values['duration'] / values['dt']))
                           if values['duration'] > 0 else None)
         self._wait_for_monitor = values['wait_for_monitor']
+        self._waiting_report = values['waiting_report']
         self._resend_after = values['resend_after']
         self._lockstep_timeout = values['lockstep_timeout']
         self.stepper = Stepper(
@@ -334,7 +333,7 @@ class SimulatorNode(FinalReport, CheckedNode):
     def _graph_ready(self) -> bool:
         missing = self._missing()
         now = time.monotonic()
-        if missing and now - self._waiting_said >= WAITING_REPORT:
+        if missing and now - self._waiting_said >= self._waiting_report:
             self._waiting_said = now
             self.get_logger().info(f'still waiting after {now - self._waiting_since:.0f} s for '
                                    + '; '.join(missing))
