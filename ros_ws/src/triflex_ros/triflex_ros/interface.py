@@ -135,7 +135,13 @@ TOPIC_TYPES = topic_types(len(AGENTS))
 
 #: Measurements and commands, ``reliable``: every sample delivered, in order, so lockstep
 #: never loses a step (the default, and lockstep's).
-LINK_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+#: Depth 1000: a reliable writer keeps its last 1000 samples for a reader that has not
+#: acknowledged them, and drops the oldest beyond (keep last), so a recorder may lag a
+#: lockstep run by 1000 steps (10 s simulated at dt = 0.01 s) and still have every message:
+#: with depth 10 a ring of ten agents, its nodes sending raw CDR, outran the recorder and its
+#: bag lacked about 70 messages of each link.  A lockstep step has one sample in flight per
+#: link, so the depth changes nothing else.
+LINK_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 #: Measurements and commands, ``sensor_data`` (the ROS sensor-data convention: best effort,
 #: keep last 1, volatile): a sample lost is never sent again, so after a partition or a
 #: loss the newest sample goes first, never a stale one queued ahead of it (free mode's).
@@ -208,7 +214,7 @@ def link_event_callbacks(logger, topic: str, kind: str, publisher: bool):
 #: a longer one loses its oldest samples, which the monitor records as a gap.
 TRUTH_QOS = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
 #: Metrics, diagnostics and the clock: the rclpy default (reliable, depth 10).
-METRICS_QOS = QoSProfile(depth=10)
+METRICS_QOS = QoSProfile(depth=1000)          # for a recorder that lags, as LINK_QOS
 DIAGNOSTICS_QOS = QoSProfile(depth=10)
 CLOCK_QOS = QoSProfile(depth=10)
 #: The recorder's ``recorder/matched`` (std_msgs/String, the topics whose publishers its
