@@ -1,9 +1,9 @@
 """The bare step pattern ("skeleton"): one lockstep step's messages with no triflex logic.
 
-A bare "simulator" publishes one JointState measurement per agent (the real messages, reused)
-and a PoseArray of as many poses; the bare "agents" (three by default) each answer with a TwistStamped carrying the
-stamp; a bare "monitor" takes the PoseArray; the next step starts when all three answers are
-in.  Same QoS and executor as the real nodes.  Its cost per step is the floor of the step's
+A bare "simulator" publishes one JointState measurement per agent (the real messages,
+reused) and a PoseArray of as many poses; the bare "agents" (three by default) each answer
+with a TwistStamped carrying the stamp; a bare "monitor" takes the PoseArray; the next step
+starts when every answer is in.  Same QoS and executor as the real nodes.  Its cost per step is the floor of the step's
 message pattern with rclpy; what the full system costs above it is triflex's own Python.
 
 The agents and the monitor also run as helper processes
