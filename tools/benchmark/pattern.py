@@ -3,8 +3,9 @@
 A bare "simulator" publishes one JointState measurement per agent (the real messages,
 reused) and a PoseArray of as many poses; the bare "agents" (three by default) each answer
 with a TwistStamped carrying the stamp; a bare "monitor" takes the PoseArray; the next step
-starts when every answer is in.  Same QoS and executor as the real nodes.  Its cost per step is the floor of the step's
-message pattern with rclpy; what the full system costs above it is triflex's own Python.
+starts when every answer is in.  Same QoS and executor as the real nodes.  Its cost per step
+is the floor of the step's message pattern with rclpy message objects (the nodes themselves
+send raw CDR, so in one process they can be cheaper than it: docs/performance.md).
 
 The agents and the monitor also run as helper processes
 (``python -m tools.benchmark skeleton agent<i>|monitor``).
