@@ -214,6 +214,25 @@ def law_inputs(draw):
     return agent, m
 
 
+def _command_or_refusal(seen, command, m, expected):
+    """Check one law call: a finite command, or a documented refusal; count which in ``seen``.
+
+    ``command()`` evaluates the law on ``m``; with the ``expected`` neighbours and ranges up
+    to 1e300 m it must give a command.
+    """
+    try:
+        u = command()
+    except MeasurementError as exc:
+        assert exc.kind in LAW_KINDS, exc.kind
+        assert not (set(m) == set(expected) and all(r <= 1e300 for r, _ in m.values())), \
+            (m, exc)
+        seen[exc.kind] += 1
+        return
+    assert set(m) == set(expected)
+    assert len(u) == 2 and all(isinstance(x, float) and math.isfinite(x) for x in u), u
+    seen['command'] += 1
+
+
 @pytest.mark.pure
 def test_law_gives_a_finite_command_or_refuses():
     """On any mapping the decoder can return (finite ranges >= 0 up to the largest float64,
@@ -226,17 +245,7 @@ def test_law_gives_a_finite_command_or_refuses():
     @given(law_inputs(), gains)
     def check(inputs, g):
         agent, m = inputs
-        try:
-            u = agent_command(agent, m, g)
-        except MeasurementError as exc:
-            assert exc.kind in LAW_KINDS, exc.kind
-            assert not (set(m) == set(NEIGHBOURS[agent])
-                        and all(r <= 1e300 for r, _ in m.values())), (m, exc)
-            seen[exc.kind] += 1
-            return
-        assert set(m) == set(NEIGHBOURS[agent])
-        assert len(u) == 2 and all(isinstance(x, float) and math.isfinite(x) for x in u), u
-        seen['command'] += 1
+        _command_or_refusal(seen, lambda: agent_command(agent, m, g), m, NEIGHBOURS[agent])
 
     check()
     print(f'control law: {sum(seen.values())} cases: {dict(sorted(seen.items()))}')
@@ -283,17 +292,7 @@ def test_every_n_agent_law_gives_a_finite_command_or_refuses():
     @given(n_law_inputs())
     def check(inputs):
         law, agent, expected, m = inputs
-        try:
-            u = law.agent_velocity(agent, m)
-        except MeasurementError as exc:
-            assert exc.kind in LAW_KINDS, exc.kind
-            assert not (set(m) == set(expected) and all(r <= 1e300 for r, _ in m.values())), \
-                (m, exc)
-            seen[exc.kind] += 1
-            return
-        assert set(m) == set(expected)
-        assert len(u) == 2 and all(isinstance(x, float) and math.isfinite(x) for x in u), u
-        seen['command'] += 1
+        _command_or_refusal(seen, lambda: law.agent_velocity(agent, m), m, expected)
 
     check()
     print(f'laws of any size: {sum(seen.values())} cases: {dict(sorted(seen.items()))}')

@@ -66,7 +66,7 @@ def skeleton(steps: int, kind: str = 'events', processes: bool = False,
     kind : str
         Executor, ``single`` or ``events``.
     processes : bool
-        All nodes in this process (False), or the agents and the monitor as four processes of
+        All nodes in this process (False), or the agents and the monitor as processes of
         their own beside the simulator's, as ``scripts/run.sh`` runs the real ones.
     timeout : float
         Wall seconds for discovery and the run together.

@@ -162,14 +162,14 @@ class Together:
 
     def spin_until(self, done, timeout: float = float('inf')) -> bool:
         """Spin until ``done()`` holds, SIGINT/SIGTERM, or ``timeout`` wall s; ``done()``."""
+        from triflex_sim.nodes.recorder_node import record_once
         deadline = time.monotonic() + timeout
         recorder = self.nodes.get('recorder')
         while not done() and not self.stop.is_set() and time.monotonic() < deadline:
-            before = len(recorder.pending) if recorder is not None else 0
-            self.executor.spin_once(timeout_sec=0.1)
-            if recorder is not None and (len(recorder.pending) == before
-                                         or len(recorder.pending) >= recorder.params['buffer']):
-                recorder.flush()
+            if recorder is not None:        # its batches written as its own loop writes them
+                record_once(recorder, self.executor)
+            else:
+                self.executor.spin_once(timeout_sec=0.1)
         return done()
 
     def watch_recorder(self):
@@ -204,42 +204,20 @@ class Together:
         still alive (no queued callback meets a destroyed one); then all are destroyed,
         the recorder last, which closes its bag.
         """
-        from triflex_ros.runner import flush_publishers
+        from triflex_ros.runner import finish_node
+        from triflex_sim.nodes.recorder_node import drain
         order = [r for r in self.nodes if r != 'recorder'] + (
             ['recorder'] if 'recorder' in self.nodes else [])
         for role in order:
             node = self.nodes[role]
-            if self._rclpy.ok():
-                final = getattr(node, 'publish_final', None)
-                if final is not None:
-                    try:
-                        final()
-                    except Exception:           # ending regardless: the flush still runs
-                        pass
-                flush_publishers(node)
+            finish_node(node)
             if role != 'recorder':
                 self.executor.remove_node(node)
         if 'recorder' in self.nodes:
-            self._drain(self.nodes['recorder'])
+            drain(self.nodes['recorder'], self.executor)
             self.executor.remove_node(self.nodes['recorder'])
         for role in order:
             self.nodes[role].destroy_node()
-
-    def _drain(self, recorder) -> None:
-        """Take what is still queued for the recorder until ``drain_time`` passes quietly."""
-        drain, cap, pending = (recorder.params['drain_time'], recorder.params['buffer'],
-                               recorder.pending)
-        deadline, quiet_since = time.monotonic() + 10.0, time.monotonic()
-        while self._rclpy.ok() and time.monotonic() < deadline:
-            before = len(pending)
-            self.executor.spin_once(timeout_sec=min(0.05, drain) or 0.01)
-            now = time.monotonic()
-            if len(pending) != before:
-                quiet_since = now
-                if len(pending) >= cap:
-                    recorder.flush()
-            elif now - quiet_since >= drain:
-                break
 
 
 def _run(plan: dict, stop: threading.Event) -> int:

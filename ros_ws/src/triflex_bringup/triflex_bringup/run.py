@@ -351,28 +351,38 @@ def run(scenario: str = 'fig4_triangle', timeout: float = 900.0, out=None,
     with _Interrupts() as interrupted:
         try:
             _announce(name, yaml, run_dir, graph, roles, live_port)
-            t0 = time.monotonic()
-            try:
-                if one_process:
-                    _start_together(graph, roles)
-                else:
-                    _start_run(graph, roles, interrupted)
-            except (LaunchError, TimeoutError) as exc:
-                say(f'[triflex] error: {exc}', err=True)
-                return 1
-            status = _watch_run(graph, follow, t0, timeout, interrupted)
-            if interrupted:
-                say('[triflex] interrupted: stopping every node', err=True)
-            wall = time.monotonic() - t0
-            monitor = graph.procs.get('monitor')
-            own = monitor.poll() if monitor else None   # its own exit status, before the stop
-            _stop_run(graph, roles)
-            follow.pump()
-            status = report_run(graph, run_dir, status, own, wall, bool(interrupted))
+            status = _run_to_the_end(graph, follow, roles, run_dir, timeout, one_process,
+                                     interrupted)
         finally:
             graph.stop()                  # also when something above raised
             follow.close()
     return 130 if interrupted else status
+
+
+def _run_to_the_end(graph: Graph, follow: _Follow, roles: Sequence[RunRole], run_dir: Path,
+                    timeout: float, one_process: bool, interrupted: Sequence[int]) -> int:
+    """Start the run's nodes, watch them to the end, stop them and report; the run's status.
+
+    1 when a node could not be started or seen in time (:class:`LaunchError`, TimeoutError).
+    """
+    t0 = time.monotonic()
+    try:
+        if one_process:
+            _start_together(graph, roles)
+        else:
+            _start_run(graph, roles, interrupted)
+    except (LaunchError, TimeoutError) as exc:
+        say(f'[triflex] error: {exc}', err=True)
+        return 1
+    status = _watch_run(graph, follow, t0, timeout, interrupted)
+    if interrupted:
+        say('[triflex] interrupted: stopping every node', err=True)
+    wall = time.monotonic() - t0
+    monitor = graph.procs.get('monitor')
+    own = monitor.poll() if monitor else None       # its own exit status, before the stop
+    _stop_run(graph, roles)
+    follow.pump()
+    return report_run(graph, run_dir, status, own, wall, bool(interrupted))
 
 
 class _Interrupts(list):

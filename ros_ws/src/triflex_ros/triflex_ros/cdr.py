@@ -25,12 +25,11 @@ NUL.  Pure Python, no rclpy.
 from __future__ import annotations
 
 import struct
-from typing import Dict, List, Sequence, Tuple
+from typing import Sequence, Tuple
 
 __all__ = ['CdrError', 'ENCAPSULATION', 'joint_state_bytes', 'JointStateWriter',
-           'read_joint_state', 'JointStateReader', 'twist_stamped_bytes', 'TwistWriter',
-           'TwistReader', 'read_twist_stamped', 'pose_array_bytes', 'read_pose_array',
-           'clock_bytes', 'joint_state_writer', 'names_and_positions']
+           'read_joint_state', 'JointStateReader', 'TwistWriter', 'TwistReader',
+           'read_twist_stamped', 'pose_array_bytes', 'read_pose_array', 'clock_bytes']
 
 #: The encapsulation header of little-endian plain CDR (what rmw_fastrtps writes).
 ENCAPSULATION = b'\x00\x01\x00\x00'
@@ -130,11 +129,6 @@ class TwistWriter:
         """Return the message's bytes: stamp, then linear x y z and angular x y z, m/s, rad/s."""
         head, middle = self._middle
         return b''.join((head, _STAMP.pack(sec, nanosec), middle, _SIX.pack(*twist)))
-
-
-def twist_stamped_bytes(sec: int, nanosec: int, frame_id: str, *twist: float) -> bytes:
-    """Return a ``TwistStamped`` as CDR bytes."""
-    return TwistWriter(frame_id).write(sec, nanosec, *twist)
 
 
 def pose_array_bytes(sec: int, nanosec: int, frame_id: str,
@@ -279,26 +273,3 @@ class JointStateReader:
             return None
         sec, nanosec = _STAMP.unpack_from(data, 4)
         return sec, nanosec, self._values.unpack_from(data, self._start)
-
-
-_WRITERS: Dict[Tuple, JointStateWriter] = {}
-
-
-def joint_state_writer(frame_id: str, names: Sequence[str], count: int) -> JointStateWriter:
-    """Return the (cached) :class:`JointStateWriter` of this frame, names and count."""
-    key = (frame_id, tuple(names), count)
-    writer = _WRITERS.get(key)
-    if writer is None:
-        writer = _WRITERS[key] = JointStateWriter(frame_id, names, count)
-    return writer
-
-
-def names_and_positions(data: bytes) -> Tuple[int, List[str], Tuple[float, ...], bool]:
-    """Return ``(stamp_ns, names, position, lengths_agree)`` of a ``JointState``'s bytes.
-
-    ``lengths_agree`` is False when velocity or effort is neither empty nor as long as the
-    names (a message ``decode_range_bearing`` would refuse as malformed).
-    """
-    (sec, nanosec), _, names, position, velocity, effort = read_joint_state(data)
-    agree = all(len(v) in (0, len(names)) for v in (velocity, effort))
-    return sec * 1_000_000_000 + nanosec, names, position, agree

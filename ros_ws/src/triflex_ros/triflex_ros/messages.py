@@ -28,7 +28,7 @@ from triflex_ros.interface import RANGE_SUFFIX, parse_channel, range_bearing_nam
 
 __all__ = [
     'diagnostics_message',
-    'encode_range_bearing', 'decode_range_bearing', 'named_values', 'fill_named', 'RawJointState',
+    'encode_range_bearing', 'decode_range_bearing', 'named_values', 'RawJointState',
     'stamp_to_ns', 'ns_to_stamp', 'message_class',
 ]
 
@@ -41,13 +41,6 @@ def stamp_to_ns(stamp) -> int:
 def ns_to_stamp(ns: int, stamp) -> None:
     """Write integer nanoseconds into a builtin_interfaces/Time."""
     stamp.sec, stamp.nanosec = divmod(int(ns), 1_000_000_000)
-
-
-def fill_named(msg: JointState, names: Iterable[str], values: Iterable[float]) -> JointState:
-    """Put named float64 channels into ``msg``."""
-    msg.name = list(names)
-    msg.position = [float(v) for v in values]
-    return msg
 
 
 def named_values(msg: JointState) -> Dict[str, float]:

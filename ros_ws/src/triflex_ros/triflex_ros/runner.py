@@ -31,7 +31,8 @@ from rclpy.task import Future
 from triflex_core.control import ParameterError
 from triflex_ros.params import StartupError
 
-__all__ = ['make_executor', 'spin', 'flush_publishers', 'FinalReport', 'run_node']
+__all__ = ['make_executor', 'spin', 'flush_publishers', 'finish_node', 'FinalReport',
+           'run_node']
 
 #: Environment variable choosing the executor: ``single`` or ``events``.
 EXECUTOR_ENV = 'TRIFLEX_EXECUTOR'
@@ -109,6 +110,24 @@ class FinalReport:
         self._publish_diagnostics()
 
 
+def finish_node(node: Node) -> None:
+    """End ``node`` as its process ends: its last diagnostics, then the flush to its readers.
+
+    ``publish_final()``, where the node has one (its diagnostics saying ``ended``), then
+    :func:`flush_publishers`; nothing once the context is down.  Used by :func:`run_node`
+    and by the one-process runner for each of its nodes.
+    """
+    if not rclpy.ok():
+        return
+    final = getattr(node, 'publish_final', None)
+    if final is not None:
+        try:
+            final()
+        except Exception:       # ending regardless: the flush still runs
+            pass
+    flush_publishers(node)
+
+
 def run_node(factory: Callable[[], Node], args=None,
              loop: Optional[Callable[[Node, object, threading.Event], None]] = None,
              executor_kind: Optional[str] = None) -> int:
@@ -150,14 +169,8 @@ def run_node(factory: Callable[[], Node], args=None,
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        if node is not None and rclpy.ok():
-            final = getattr(node, 'publish_final', None)
-            if final is not None:
-                try:
-                    final()
-                except Exception:       # ending regardless: the flush still runs
-                    pass
-            flush_publishers(node)
+        if node is not None:
+            finish_node(node)
         if executor is not None:
             executor.shutdown(timeout_sec=1.0)
         if node is not None:

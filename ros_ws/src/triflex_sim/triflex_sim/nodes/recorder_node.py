@@ -172,10 +172,6 @@ class RecorderNode(CheckedNode):
         if old is not None:             # replaced by one that matches the offers
             self.destroy_subscription(old)
 
-    def matched_topics(self) -> List[str]:
-        """Return the topics on which the recorder's readers have matched a publisher."""
-        return sorted(self._matched)
-
     def flush(self) -> int:
         """Write the :attr:`pending` messages into the bag; how many were taken."""
         batch, self.pending[:] = list(self.pending), []
@@ -270,28 +266,46 @@ def _spin_once(executor, timeout: float) -> None:
         pass
 
 
-def _record(node: RecorderNode, executor, stop) -> None:
-    """Spin, writing the pending messages in batches, until ``stop``; then drain (:func:`main`)."""
+def record_once(node: RecorderNode, executor, timeout: float = 0.1) -> None:
+    """Spin ``executor`` once; write the pending messages when nothing came or they are full.
+
+    The recorder's own loop (:func:`main`), and the one-process runner's when the recorder
+    shares its executor (:mod:`triflex_bringup.one_process`).
+    """
+    before = len(node.pending)
+    _spin_once(executor, timeout)
+    if len(node.pending) == before or len(node.pending) >= node.params['buffer']:
+        node.flush()
+
+
+def drain(node: RecorderNode, executor) -> None:
+    """Take what is still queued for the recorder until ``drain_time`` passes quietly.
+
+    At most 10 s; a batch is written whenever the pending messages fill ``buffer`` (the rest
+    when the node is destroyed, which closes the bag).
+    """
     import rclpy
-    cap, pending = node.params['buffer'], node.pending
-    while not stop.is_set() and rclpy.ok():
-        before = len(pending)
-        _spin_once(executor, 0.1)
-        if len(pending) == before or len(pending) >= cap:   # nothing waiting, or full
-            node.flush()
-    drain = node.params['drain_time']
+    cap, pending, quiet = node.params['buffer'], node.pending, node.params['drain_time']
     deadline = time.monotonic() + 10.0
     quiet_since = time.monotonic()
     while rclpy.ok() and time.monotonic() < deadline:
         before = len(pending)
-        _spin_once(executor, min(0.05, drain) or 0.01)
+        _spin_once(executor, min(0.05, quiet) or 0.01)
         now = time.monotonic()
         if len(pending) != before:
             quiet_since = now
             if len(pending) >= cap:
                 node.flush()
-        elif now - quiet_since >= drain:
+        elif now - quiet_since >= quiet:
             break
+
+
+def _record(node: RecorderNode, executor, stop) -> None:
+    """Spin, writing the pending messages in batches, until ``stop``; then drain (:func:`main`)."""
+    import rclpy
+    while not stop.is_set() and rclpy.ok():
+        record_once(node, executor)
+    drain(node, executor)
 
 
 def main(args=None):
