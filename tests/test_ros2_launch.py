@@ -142,3 +142,24 @@ def test_the_launch_files_refuse_a_bad_scenario_before_starting_anything(tmp_pat
         assert "unknown parameter 'theta'" in text and 'nothing was started' in text, text
         assert 'process started' not in text, text
         assert not (tmp_path / 'run').exists()
+
+
+def test_the_formation_launch_in_one_process_writes_the_same_csv_and_bag(
+        scenario, one_machine, tmp_path):
+    out = tmp_path / 'run'
+    with open(tmp_path / 'launch.log', 'w+') as log:
+        proc = launch(['formation.launch.py', f'scenario:={scenario}', f'out:={out}',
+                       'one_process:=true'], log, free_domain_id())
+        status = ended(proc, 120)
+        log.seek(0)
+        text = log.read()
+    assert status == 0, text[-4000:]
+    assert (out / 'metrics.csv').read_bytes() == one_machine, text[-4000:]
+    assert '[triflex] summary of fig4_triangle: NOT converged by t = 10.00 s' in text, text
+    assert text.count('process started') == 1 and '[formation-' in text, text[-4000:]
+    assert text.count('process has finished cleanly') == 1, text[-4000:]
+    for node in NODES:
+        assert (out / f'{node}.log').stat().st_size > 0, node
+    assert {n.rsplit('/', 1)[-1] for n in bag.final_reports(out / 'bag')} == {
+        'simulator', 'agent1', 'agent2', 'agent3'}
+    assert 'warning' not in text.split('[triflex] summary of', 1)[1], text[-4000:]

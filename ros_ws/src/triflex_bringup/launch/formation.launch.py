@@ -2,6 +2,7 @@
 
     ros2 launch triflex_bringup formation.launch.py scenario:=fig4_triangle out:=DIR
         [bag:=true] [markers:=false] [live:=false] [live_port:=8765] [timeout:=900]
+        [one_process:=false] [allow_unstable:=false]
 
 ``scenario`` is a shipped scenario's name or a parameter file's path, checked first as
 ``scripts/run.sh`` checks it (one line per problem; nothing starts).  ``out`` is a new run
@@ -13,6 +14,12 @@ the same files (``scenario.yaml``, ``<role>.log``, ``ros_log/``, ``metrics.csv``
 ``summary.json``, ``bag/``, ``formation.png``), and the summary is printed at the end.
 The domain is the environment's ``ROS_DOMAIN_ID`` (ROS's default 0 when unset).  Ctrl-C
 stops every node, each with its final report.
+
+``one_process:=true`` runs every node of the run in one process instead, on one executor
+(the ``formation`` executable, :mod:`triflex_bringup.one_process`, as ``scripts/run.sh
+--one-process``): launch starts that one process, which writes each node's
+``<role>.log`` itself, builds the monitor once the recorder has matched the formation
+and ends the recorder last; a lockstep run writes the same ``metrics.csv``.
 """
 
 import os
@@ -42,6 +49,7 @@ ARGUMENTS = (
     ('live_port', str(LIVE_PORT), 'port of the live view'),
     ('timeout', '900', 'wall seconds to wait for the summary'),
     ('allow_unstable', 'false', 'run a desired shape that is not locally exponentially stable'),
+    ('one_process', 'false', 'every node in one process, on one executor (faster)'),
 )
 
 
@@ -52,8 +60,10 @@ class Formation:
     (``out``, ``summary()``, ``returncodes()``, ``log(role)``, ``log_path(role)``).
     """
 
-    def __init__(self, run_dir: Path, roles, params, agents: int = 3):
+    def __init__(self, run_dir: Path, roles, params, agents: int = 3,
+                 one_process: bool = False):
         self.out = run_dir
+        self.one_process = one_process
         self.roles = list(roles)                # start order; the recorder first if any
         self.agents = agents
         self.params = params
@@ -83,17 +93,21 @@ class Formation:
 
     # -- starting ----------------------------------------------------------------------
 
+    def files(self, role):
+        """Return ``role``'s parameter files: the scenario, then its overrides if any."""
+        files = [self.out / 'scenario.yaml']
+        if self.params.get(role):
+            files.append(processes.write_overrides(self.out / f'{role}.params.yaml', role,
+                                                   self.params[role]))
+        return files
+
     def node(self, role):
         """Return the Node action of ``role`` and its event handlers.
 
         The action has the command line of ``scripts/run.sh``; the handlers log its output
         to ``<role>.log`` and note its exit.
         """
-        files = [self.out / 'scenario.yaml']
-        if self.params.get(role):
-            files.append(processes.write_overrides(self.out / f'{role}.params.yaml', role,
-                                                   self.params[role]))
-        argv = processes.node_command(role, files, self.out)
+        argv = processes.node_command(role, self.files(role), self.out)
         package, executable = paths.EXECUTABLES[paths.kind(role)]
         action = Node(package=package, executable=executable, name=role, exec_name=role,
                       ros_arguments=argv[4:], output='screen',
@@ -115,12 +129,34 @@ class Formation:
                                         on_stdout=self.recorder_said))
         return [RegisterEventHandler(h) for h in handlers] + [action]
 
+    def together(self):
+        """Return the action of the one process of every node, and its exit handler.
+
+        The plan (:func:`triflex_bringup.processes.write_plan`) has the roles in start
+        order with the command lines of :meth:`node`; the process logs each node to
+        ``<role>.log`` itself.  Every role's exit status is the process's.
+        """
+        recorded = run.recorded_first(self.agents) if 'recorder' in self.roles else ()
+        plan = processes.write_plan(self.out, self.out / 'scenario.yaml', self.roles,
+                                    self.params, self.out, recorded)
+        action = Node(package='triflex_bringup', executable='formation',
+                      arguments=[str(plan)], output='screen',
+                      additional_env={'ROS_LOG_DIR': str(self.out / 'ros_log')})
+        for role in self.roles:
+            self.nodes[role] = action
+            self.codes[role] = None
+        return [RegisterEventHandler(OnProcessExit(
+            target_action=action,
+            on_exit=lambda event, context: self.ended_together(event))), action]
+
     def first_actions(self):
         """Return the actions that start the run.
 
-        The recorder alone when the run has one (the rest follow its lines), else every
-        node in start order.
+        The one process of every node (``one_process``); else the recorder alone when the
+        run has one (the rest follow its lines), else every node in start order.
         """
+        if self.one_process:
+            return self.together()
         if 'recorder' in self.roles:
             return self.node('recorder')
         return [a for role in self.roles for a in self.node(role)]
@@ -170,6 +206,17 @@ class Formation:
             actions.append(EmitEvent(event=Shutdown(reason='the run has ended')))
         return actions
 
+    def ended_together(self, event):
+        """Report the run and shut launch down: the one process of every node has ended."""
+        if not self.interrupted:
+            self.monitor_status = event.returncode
+            self.wall = time.monotonic() - self.started_at
+        self.stopping = True
+        for role in self.roles:
+            self.codes[role] = event.returncode
+        self.report()
+        return [EmitEvent(event=Shutdown(reason='the run has ended'))]
+
     def running(self):
         return [r for r in self.nodes if self.codes.get(r) is None]
 
@@ -198,7 +245,7 @@ def _formation(context):
     """Check the inputs, claim the run folder and start the run (an OpaqueFunction)."""
     given = {name: LaunchConfiguration(name).perform(context) for name, _, _ in ARGUMENTS}
     flags = {k: given[k].strip().lower() in ('true', '1', 'yes') for k in
-             ('bag', 'markers', 'live', 'allow_unstable')}
+             ('bag', 'markers', 'live', 'allow_unstable', 'one_process')}
     timeout = float(given['timeout'])
     checked = run.check_inputs(given['scenario'], timeout, given['out'] or None,
                                flags['allow_unstable'])
@@ -221,7 +268,7 @@ def _formation(context):
     agents = processes.formation_size(yaml)
     roles = [r for r in extras if r == 'recorder'] + list(processes.roles_of(agents)) + [
         r for r in extras if r != 'recorder']
-    formation = Formation(run_dir, roles, params, agents)
+    formation = Formation(run_dir, roles, params, agents, flags['one_process'])
     say(f'[triflex] scenario {name} ({yaml})')
     say(f"[triflex] ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')} "
         f"ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE', '')}")

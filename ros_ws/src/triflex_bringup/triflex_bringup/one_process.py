@@ -253,7 +253,9 @@ def main(argv: Optional[List[str]] = None) -> int:
     """Run the nodes of ``PLAN.json`` in this process: ``formation PLAN.json`` (the module)."""
     import rclpy
     from rclpy.signals import SignalHandlerOptions
-    args = sys.argv[1:] if argv is None else argv
+    from rclpy.utilities import remove_ros_args
+    # ``ros2 launch`` and ``ros2 run`` may add ``--ros-args``: each node has its own.
+    args = remove_ros_args(['formation'] + list(sys.argv[1:] if argv is None else argv))[1:]
     if len(args) != 1:
         print('usage: formation PLAN.json (written by scripts/run.sh --one-process)',
               file=sys.stderr)

@@ -28,7 +28,7 @@ from typing import Dict, Iterable, List, Mapping, Optional, Sequence, Tuple
 from triflex_bringup import paths
 
 __all__ = ['ROLES', 'roles_of', 'formation_size', 'SIM_TIME_KINDS', 'OUTPUT_KINDS', 'GRACE',
-           'POLL', 'LaunchError', 'node_command', 'write_overrides', 'environment',
+           'POLL', 'LaunchError', 'node_command', 'write_overrides', 'write_plan', 'environment',
            'read_summary', 'stop_processes', 'Graph']
 
 
@@ -139,6 +139,31 @@ def write_overrides(path, role: str, params: Mapping[str, object]) -> Path:
     path.write_text(yaml.safe_dump({f'/**/{role}': {'ros__parameters': dict(params)}},
                                    default_flow_style=None), encoding='utf-8')
     return path
+
+
+def write_plan(log_dir, params_file, roles: Sequence[str],
+               params: Mapping[str, Mapping[str, object]], out=None,
+               recorded: Sequence[str] = ()) -> Path:
+    """Write the plan of a one-process run (``formation PLAN``); return its path.
+
+    The plan, ``<log_dir>/formation.plan.json``, names the log folder, the ``roles`` in
+    start order, each role's ROS arguments (:func:`node_command` with ``params_file`` and,
+    when ``params`` has some for it, ``<log_dir>/<role>.params.yaml``) and the topics the
+    recorder must have matched before the monitor is built (``recorded``).
+    :mod:`triflex_bringup.one_process` reads it.
+    """
+    log_dir = Path(log_dir)
+    argv = {}
+    for role in roles:
+        files = [params_file]
+        if params.get(role):
+            files.append(write_overrides(log_dir / f'{role}.params.yaml', role,
+                                         params[role]))
+        argv[role] = node_command(role, files, out)[1:]
+    plan = log_dir / 'formation.plan.json'
+    plan.write_text(json.dumps({'log_dir': str(log_dir), 'roles': list(roles),
+                                'argv': argv, 'recorded': list(recorded)}, indent=1))
+    return plan
 
 
 def environment(domain_id=None, ros_log_dir=None,
@@ -337,17 +362,9 @@ class Graph:
         the one process, so stopping, watching and the exit status work as for separate
         ones.
         """
-        argv = {}
-        for role in roles:
-            override = {**self.params.get(role, {}), **((params or {}).get(role, {}))}
-            files = [self.params_file]
-            if override:
-                files.append(write_overrides(self.log_dir / f'{role}.params.yaml', role,
-                                             override))
-            argv[role] = node_command(role, files, self.out)[1:]
-        plan = self.log_dir / 'formation.plan.json'
-        plan.write_text(json.dumps({'log_dir': str(self.log_dir), 'roles': list(roles),
-                                    'argv': argv, 'recorded': list(recorded)}, indent=1))
+        params = {role: {**self.params.get(role, {}), **((params or {}).get(role, {}))}
+                  for role in roles}
+        plan = write_plan(self.log_dir, self.params_file, roles, params, self.out, recorded)
         for role in roles:
             self.starts[role] = self.starts.get(role, 0) + 1
         p = self.spawn('formation', [paths.executable('formation'), plan])
