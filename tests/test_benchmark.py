@@ -21,7 +21,8 @@ def test_benchmark_script_writes_a_complete_report(tmp_path):
     env.pop('ROS_DOMAIN_ID', None)
     proc = subprocess.run(
         [str(ROOT / 'scripts' / 'benchmark.sh'), '--round-trips', '200', '--steps', '300',
-         '--batch-n', '200', '--repeats', '2', '--only', 'lockstep,numpy', '--out', str(tmp_path)],
+         '--batch-n', '200', '--repeats', '2', '--only', 'lockstep,numpy,profile',
+         '--out', str(tmp_path)],
         env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=170)
     assert proc.returncode == 0, proc.stdout[-4000:]
     res = json.loads((tmp_path / 'benchmark.json').read_text())
@@ -34,8 +35,17 @@ def test_benchmark_script_writes_a_complete_report(tmp_path):
         assert res['skeleton'][key]['steps'] == 300
         assert len(res['lockstep'][key]['ratios']) == 2          # each round with its own baseline
         assert res['lockstep'][key]['round_trips_per_step'] in res['lockstep'][key]['ratios']
+        assert res['skeleton'][f'{key}/raw']['steps'] == 300 and res['skeleton'][
+            f'{key}/raw']['raw'] is True
+        over = res['over_bare'][key]
+        assert len(over['ratios']) == 2 and over['ratio'] in over['ratios'] and over['ratio'] > 0
+    top = res['profile']['top']
+    assert len(top) == 12 and top[0]['own_us_per_step'] >= top[-1]['own_us_per_step'] > 0
+    assert all(0 < e['share'] < 1 for e in top)
     assert res['numpy']['batch_n'] == 200 and set(res['numpy']['ivp']) == {'default', 'tight'}
     md = (tmp_path / 'benchmark.md').read_text()
     assert 'message pattern of a step alone' in md and 'Targets' in md
     assert '| lockstep step, one process: at most 4 round trips |' in md
+    assert 'lockstep step, one process: at most 1.15 x the bare pattern as raw CDR' in md
+    assert 'top entries by own time' in md and md.count('| own us/step |') == 1
     assert 'free-running' not in md           # not asked for

@@ -22,11 +22,13 @@ import time
 from typing import Dict
 
 import tools.benchmark as package
+from tools.benchmark import size
 from tools.benchmark.before_after import before_and_after
 from tools.benchmark.discovery import discovery
 from tools.benchmark.hosts import cross_host, serve_ping
 from tools.benchmark.numeric import reference_and_batch
 from tools.benchmark.pattern import serve_skeleton, skeleton, skeleton_one_process
+from tools.benchmark.profiling import format_entries, profile_lockstep
 from tools.benchmark.report import machine, markdown
 from tools.benchmark.system import (free_running, lockstep_one_process, lockstep_processes,
                                     memory, run_phases)
@@ -68,6 +70,8 @@ def run_all(args) -> Dict:
 
     _pingpong(res, args.round_trips)
     _lockstep(res, args, on('lockstep'), on('processes'))
+    if on('profile'):
+        _profile(res, args)
     if on('recorder'):
         _recorder(res, args)
     if on('runs'):
@@ -83,6 +87,12 @@ def run_all(args) -> Dict:
         res['hosts'] = cross_host(args.steps, args.round_trips, args.repeats, log)
     if args.memory_steps and on('memory'):
         _memory(res, args)
+    if args.sizes and (want is None or 'size' in want):
+        log(f'[bench] cost against size: rings of {args.sizes} agents, {args.size_steps} '
+            'steps each')
+        res['size'] = size.measure_all(args.sizes, args.size_steps)
+        for line in size.table(res['size']):
+            log(f'[bench]   {line}')
     return res
 
 
@@ -125,24 +135,69 @@ def _alternate(args, measure_off, measure_on, key: str):
 def _lockstep(res: Dict, args, one_process: bool, processes: bool) -> None:
     """Sections ``lockstep`` (one process, each executor) and ``processes`` (five processes).
 
-    Each figure is a step of the full system and of the bare message pattern, in round trips.
+    Each figure is a step of the full system and of the bare message pattern (with message
+    objects, and as raw CDR: the nodes' way), in round trips, and the step over the raw
+    pattern of the same rounds (``over_bare``).
     """
     res['lockstep'] = {}
     res['skeleton'] = {}
+    res['over_bare'] = {}
     for kind in (EXECUTORS if one_process else ()):
-        res['skeleton'][f'one_process/{kind}'] = _rounds(
-            args, f'message pattern of a step alone, one process, {kind}',
-            lambda: skeleton_one_process(args.steps, kind), pingpong_one_process)
-        res['lockstep'][f'one_process/{kind}'] = _rounds(
-            args, f'lockstep step, one process, {kind}',
-            lambda: lockstep_one_process(args.steps, 1, kind), pingpong_one_process)
+        _step_rounds(res, args, f'one_process/{kind}', f'one process, {kind}', {
+            'objects': lambda: skeleton_one_process(args.steps, kind),
+            'raw': lambda: skeleton_one_process(args.steps, kind, raw=True),
+            'lockstep': lambda: lockstep_one_process(args.steps, 1, kind)},
+            pingpong_one_process)
     if processes:
-        res['skeleton']['processes'] = _rounds(
-            args, 'message pattern of a step alone, five processes',
-            lambda: skeleton(args.steps, 'events', True), pingpong_two_processes)
-        res['lockstep']['processes'] = _rounds(
-            args, 'lockstep step, five processes', lambda: lockstep_processes(args.steps),
-            pingpong_two_processes)
+        _step_rounds(res, args, 'processes', 'five processes', {
+            'objects': lambda: skeleton(args.steps, 'events', True),
+            'raw': lambda: skeleton(args.steps, 'events', True, raw=True),
+            'lockstep': lambda: lockstep_processes(args.steps)}, pingpong_two_processes)
+
+
+def _step_rounds(res: Dict, args, key: str, where: str, measures: Dict, base_fn) -> None:
+    """``args.repeats`` rounds of a round trip, then each of ``measures`` in turn.
+
+    ``measures`` are the bare pattern with message objects (``objects``) and as raw CDR
+    (``raw``), and the lockstep step (``lockstep``).  Each goes in round trips of its own
+    round, the median round reported (as :func:`_rounds`); the step over the raw pattern
+    is taken round by round, its median in ``res['over_bare'][key]``.
+    """
+    rounds = []
+    for _ in range(args.repeats):
+        base = base_fn('events', args.round_trips)['latency_us']['mean']
+        rounds.append((base, {name: fn() for name, fn in measures.items()}))
+    names = {'objects': 'message pattern of a step alone', 'raw': 'the same as raw CDR',
+             'lockstep': 'lockstep step'}
+    for name in measures:
+        got = sorted(((r[name]['us_per_step'] / base, base, r[name]) for base, r in rounds),
+                     key=lambda g: g[0])
+        ratio, base, r = got[len(got) // 2]
+        r.update(round_trips_per_step=ratio, baseline_us=base,
+                 ratios=[g[0] for g in got], us_all=[g[2]['us_per_step'] for g in got])
+        table = 'lockstep' if name == 'lockstep' else 'skeleton'
+        res[table][key if name != 'raw' else f'{key}/raw'] = r
+        log(f'[bench] {names[name]}, {where}: {r["us_per_step"]:7.1f} us = {ratio:.2f} x a '
+            f'{base:.1f} us round trip (median of {len(got)}; ratios {min(r["ratios"]):.2f} '
+            f'to {max(r["ratios"]):.2f})')
+    over = sorted(r['lockstep']['us_per_step'] / r['raw']['us_per_step'] for _, r in rounds)
+    objects = sorted(r['lockstep']['us_per_step'] / r['objects']['us_per_step']
+                     for _, r in rounds)
+    res['over_bare'][key] = {'ratio': over[len(over) // 2], 'ratios': over,
+                             'over_objects': objects[len(objects) // 2]}
+    log(f'[bench] lockstep step over the raw bare pattern, {where}: {over[len(over) // 2]:.2f} '
+        f'x (median of {len(over)} rounds: {over[0]:.2f} to {over[-1]:.2f}); over the pattern '
+        f'with message objects {objects[len(objects) // 2]:.2f} x')
+
+
+def _profile(res: Dict, args) -> None:
+    """Section ``profile``: the top entries of a cProfile of the one-process lockstep step."""
+    prof = profile_lockstep(min(args.steps, 2000))
+    res['profile'] = prof
+    log(f'[bench] profile of {prof["steps"]} one-process lockstep steps ('
+        f'{prof["us_per_step"]:.1f} us/step under cProfile), top entries by own time:')
+    for line in format_entries(prof):
+        log(f'[bench]   {line}')
 
 
 def _recorder(res: Dict, args) -> None:
@@ -268,11 +323,16 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument('--before', default='', metavar='REV',
                    help='also measure the code at this git revision (one process), '
                         'alternating with this code')
+    p.add_argument('--sizes', type=int, nargs='*', default=[], metavar='N',
+                   help='also measure cost against size: rings of these many agents '
+                        '(section size; e.g. --sizes 3 5 10 20)')
+    p.add_argument('--size-steps', type=int, default=2000,
+                   help='lockstep steps of each size (default 2000)')
     p.add_argument('--out', default=str(ROOT / 'docs'))
     p.add_argument('--only', default='',
-                   help='comma-separated sections: lockstep, processes, recorder, runs, '
-                        'discovery, free, numpy, scale, memory, hosts (the ping-pong baselines '
-                        'always run)')
+                   help='comma-separated sections: lockstep, processes, profile, recorder, '
+                        'runs, discovery, free, numpy, scale, size, memory, hosts (the '
+                        'ping-pong baselines always run)')
     p.add_argument('--merge', action='store_true',
                    help='keep the report in --out and replace only the sections measured now')
     return p
@@ -281,7 +341,7 @@ def parser() -> argparse.ArgumentParser:
 #: Keys of the report that are not sections: kept from the old report by ``--merge``.
 _KEPT = ('date', 'machine', 'rmw', 'pingpong', 'baseline_us', 'merged')
 #: Sections that are tables of entries (``{'one_process/events': ...}``): merged entry by entry.
-_TABLES = ('lockstep', 'skeleton', 'free', 'scale')
+_TABLES = ('lockstep', 'skeleton', 'over_bare', 'free', 'scale')
 
 
 def merge(old: Dict, new: Dict, only: str) -> Dict:
@@ -311,8 +371,8 @@ def main(argv=None) -> int:
         return serve_pong()
     if argv[:1] == ['ping'] and len(argv) == 2:
         return serve_ping(int(argv[1]))
-    if argv[:1] == ['skeleton'] and len(argv) == 2:
-        return serve_skeleton(argv[1])
+    if argv[:1] == ['skeleton'] and len(argv) in (2, 3):
+        return serve_skeleton(argv[1], argv[2:] == ['raw'])
     args = parser().parse_args(argv)
     res = run_all(args)
     os.makedirs(args.out, exist_ok=True)

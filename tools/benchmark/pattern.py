@@ -3,9 +3,11 @@
 A bare "simulator" publishes one JointState measurement per agent (the real messages,
 reused) and a PoseArray of as many poses; the bare "agents" (three by default) each answer
 with a TwistStamped carrying the stamp; a bare "monitor" takes the PoseArray; the next step
-starts when every answer is in.  Same QoS and executor as the real nodes.  Its cost per step
-is the floor of the step's message pattern with rclpy message objects (the nodes themselves
-send raw CDR, so in one process they can be cheaper than it: docs/performance.md).
+starts when every answer is in.  Same QoS and executor as the real nodes.  With ``raw`` every node
+sends and takes CDR bytes instead of message objects (a stamp written into serialized
+bytes), as the triflex nodes do since they send raw CDR (:mod:`triflex_ros.cdr`): that is
+the floor of the step's message pattern as the nodes carry it; without, the floor with rclpy
+message objects, which the nodes undercut in one process (docs/performance.md).
 
 The agents and the monitor also run as helper processes
 (``python -m tools.benchmark skeleton agent<i>|monitor``).
@@ -16,21 +18,22 @@ from __future__ import annotations
 import time
 from typing import Dict
 
-from tools.benchmark.transport import (answering_node, measurement_message, serve,
-                                       spawn_helper, wait_matched)
+from tools.benchmark.transport import (STAMP, answering_node, measurement_message, serve,
+                                       serialized, spawn_helper, wait_matched)
 from triflex_bringup.processes import stop_processes
 
 __all__ = ['skeleton', 'skeleton_one_process', 'serve_skeleton']
 
 
-def _skeleton_agent(context, i: int):
+def _skeleton_agent(context, i: int, raw: bool = False):
     """A bare agent ``i``: answers each measurement with a command carrying its stamp."""
     from triflex_ros.interface import cmd_vel_topic, range_bearing_topic
-    return answering_node(context, f'skel_agent{i}', range_bearing_topic(i), cmd_vel_topic(i))
+    return answering_node(context, f'skel_agent{i}', range_bearing_topic(i), cmd_vel_topic(i),
+                          raw)
 
 
-def _skeleton_monitor(context, state=None):
-    """A bare monitor: takes the ground truth and counts it in ``state['seen']``."""
+def _skeleton_monitor(context, state=None, raw: bool = False):
+    """A bare monitor: takes the ground truth (as bytes with ``raw``), counts it in ``state``."""
     import rclpy
     from geometry_msgs.msg import PoseArray
 
@@ -41,22 +44,22 @@ def _skeleton_monitor(context, state=None):
 
     def seen(_msg):
         state['seen'] += 1
-    mon.create_subscription(PoseArray, GROUND_TRUTH, seen, TRUTH_QOS)
+    mon.create_subscription(PoseArray, GROUND_TRUTH, seen, TRUTH_QOS, raw=raw)
     return mon
 
 
-def serve_skeleton(role: str) -> int:
+def serve_skeleton(role: str, raw: bool = False) -> int:
     """Body of a bare agent or monitor process.
 
-    ``python -m tools.benchmark skeleton agent<i>|monitor``.
+    ``python -m tools.benchmark skeleton agent<i>|monitor [raw]``.
     """
     if role == 'monitor':
-        return serve(lambda: _skeleton_monitor(None))
-    return serve(lambda: _skeleton_agent(None, int(role[len('agent'):])))
+        return serve(lambda: _skeleton_monitor(None, raw=raw))
+    return serve(lambda: _skeleton_agent(None, int(role[len('agent'):]), raw))
 
 
 def skeleton(steps: int, kind: str = 'events', processes: bool = False,
-             timeout: float = 120.0, agents: int = 3) -> Dict:
+             timeout: float = 120.0, agents: int = 3, raw: bool = False) -> Dict:
     """Run ``steps`` steps of the bare pattern; steps per second and cost per step.
 
     Parameters
@@ -73,12 +76,14 @@ def skeleton(steps: int, kind: str = 'events', processes: bool = False,
     agents : int
         How many bare agents (each one measurement and one answer a step); the ground
         truth has as many poses.
+    raw : bool
+        Every message sent and taken as CDR bytes (the nodes' way), not as message objects.
 
     Returns
     -------
     dict
         ``executor``, ``processes``, ``steps``, ``wall_s`` (s), ``steps_per_s`` (1/s),
-        ``us_per_step`` (us).
+        ``us_per_step`` (us), ``raw``.
     """
     import rclpy
     from rclpy.context import Context
@@ -87,7 +92,7 @@ def skeleton(steps: int, kind: str = 'events', processes: bool = False,
     from triflex_ros.runner import make_executor
     ids = tuple(range(1, agents + 1))
     domain = free_domain_id()
-    children = _skeleton_processes(domain, kind, ids) if processes else []
+    children = _skeleton_processes(domain, kind, ids, raw) if processes else []
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain)
     nodes = []
@@ -95,9 +100,10 @@ def skeleton(steps: int, kind: str = 'events', processes: bool = False,
         ex = make_executor(ctx, kind)
         sim = rclpy.create_node('skel_sim', context=ctx)
         nodes.append(sim)
-        state, publish_step, matched = _skeleton_simulator(sim, steps, processes, ids)
+        state, publish_step, matched = _skeleton_simulator(sim, steps, processes, ids, raw)
         if not processes:
-            nodes += [_skeleton_agent(ctx, i) for i in ids] + [_skeleton_monitor(ctx, state)]
+            nodes += [_skeleton_agent(ctx, i, raw) for i in ids] + [
+                _skeleton_monitor(ctx, state, raw)]
         for n in nodes:
             ex.add_node(n)
         deadline = time.monotonic() + timeout
@@ -113,6 +119,7 @@ def skeleton(steps: int, kind: str = 'events', processes: bool = False,
         rss = [_rss_kib(p.pid) for p in children]
         return {'executor': kind, 'processes': len(ids) + 2 if processes else 1, 'steps': done,
                 'wall_s': wall, 'steps_per_s': done / wall, 'us_per_step': wall / done * 1e6,
+                'raw': raw,
                 'helper_rss_kib': [r for r in rss if r is not None]}
     finally:
         for n in nodes:
@@ -130,15 +137,18 @@ def _rss_kib(pid: int):
         return None
 
 
-def _skeleton_processes(domain: int, kind: str, ids=(1, 2, 3)) -> list:
+def _skeleton_processes(domain: int, kind: str, ids=(1, 2, 3), raw: bool = False) -> list:
     """Start the bare agents ``ids`` and monitor as helper processes on ``domain``."""
     from triflex_ros.interface import agent_name
-    return [spawn_helper(['skeleton', role], domain, kind)
+    return [spawn_helper(['skeleton', role] + (['raw'] if raw else []), domain, kind)
             for role in [agent_name(i) for i in ids] + ['monitor']]
 
 
-def _skeleton_simulator(sim, steps: int, processes: bool, ids=(1, 2, 3)):
+def _skeleton_simulator(sim, steps: int, processes: bool, ids=(1, 2, 3), raw: bool = False):
     """Give the node ``sim`` the bare simulator's publishers and subscriptions.
+
+    ``raw``: it sends serialized messages whose stamps it overwrites, and takes the
+    commands as bytes.
 
     Returns
     -------
@@ -160,6 +170,8 @@ def _skeleton_simulator(sim, steps: int, processes: bool, ids=(1, 2, 3)):
     truth_pub = sim.create_publisher(PoseArray, GROUND_TRUTH, TRUTH_QOS)
     truth = PoseArray(poses=[Pose() for _ in ids])
     state = {'k': 0, 'got': 0, 'seen': steps if processes else 0}
+    if raw:
+        return _raw_simulator(sim, state, meas, truth_pub, truth, steps, ids)
 
     def publish_step():
         state['k'] += 1
@@ -185,6 +197,41 @@ def _skeleton_simulator(sim, steps: int, processes: bool, ids=(1, 2, 3)):
     return state, publish_step, matched
 
 
-def skeleton_one_process(steps: int, kind: str = 'events') -> Dict:
+def _raw_simulator(sim, state, meas, truth_pub, truth, steps, ids):
+    """:func:`_skeleton_simulator`'s step and answers with CDR bytes (``raw``)."""
+    import struct
+
+    from geometry_msgs.msg import TwistStamped
+
+    from triflex_ros.interface import LINK_QOS, cmd_vel_topic
+    frames = [(pub, bytearray(serialized(msg))) for pub, msg in meas]
+    truth_frame = bytearray(serialized(truth))
+    stamp = struct.Struct('<i')
+
+    def publish_step():
+        state['k'] += 1
+        state['got'] = 0
+        for pub, frame in frames:
+            stamp.pack_into(frame, STAMP.start, state['k'])
+            pub.publish(bytes(frame))
+        stamp.pack_into(truth_frame, STAMP.start, state['k'])
+        truth_pub.publish(bytes(truth_frame))
+
+    def on_cmd(data):
+        if stamp.unpack_from(data, STAMP.start)[0] == state['k']:
+            state['got'] += 1
+            if state['got'] == len(ids) and state['k'] < steps:
+                publish_step()
+    for i in ids:
+        sim.create_subscription(TwistStamped, cmd_vel_topic(i), on_cmd, LINK_QOS, raw=True)
+
+    def matched():
+        return (truth_pub.get_subscription_count() > 0
+                and all(p.get_subscription_count() > 0 for p, _ in frames)
+                and all(sim.count_publishers(cmd_vel_topic(i)) > 0 for i in ids))
+    return state, publish_step, matched
+
+
+def skeleton_one_process(steps: int, kind: str = 'events', raw: bool = False) -> Dict:
     """:func:`skeleton` with every node in this process."""
-    return skeleton(steps, kind, processes=False)
+    return skeleton(steps, kind, processes=False, raw=raw)

@@ -58,7 +58,29 @@ def markdown(res: Dict) -> str:
     for text, value, ok in targets(res):
         met = '—' if ok is None else 'yes' if ok else 'no'
         lines.append(f'| {text} | {value} | {met} |')
+    lines += _profile_section(res.get('profile'))
+    lines += _size_section(res.get('size'))
     return '\n'.join(lines) + '\n'
+
+
+def _profile_section(prof: Optional[Dict]) -> List[str]:
+    """The profile's top entries (section ``profile``)."""
+    if not prof:
+        return []
+    from tools.benchmark.profiling import format_entries
+    return ['', f'Where a one-process lockstep step goes: cProfile of {prof["steps"]} steps '
+            f'({prof["us_per_step"]:.0f} us/step under the profiler), the top entries by own '
+            'time (`python -m tools.benchmark.profiling`):', ''] + format_entries(prof)
+
+
+def _size_section(results) -> List[str]:
+    """The cost against size (section ``size``: ``--sizes``)."""
+    if not results:
+        return []
+    from tools.benchmark.size import table
+    return ['', 'Cost against size: lockstep rings of n agents, each against the raw bare '
+            'pattern of n agents in the same run (`--sizes ...`, `python -m '
+            'tools.benchmark.size`):', ''] + table(results)
 
 
 def _title(res: Dict) -> List[str]:
@@ -264,6 +286,15 @@ def targets(res: Dict) -> List[Tuple[str, str, Optional[bool]]]:
         if sk:
             out.append((f'(for reference: the bare message pattern of a step, {where})',
                         f'{sk["round_trips_per_step"]:.2f}', None))
+    for key, where, limit in (('one_process/events', 'one process', 1.15),
+                              ('processes', 'five processes', 1.3)):
+        over = res.get('over_bare', {}).get(key)
+        if over:
+            out.append((f'lockstep step, {where}: at most {limit:g} x the bare pattern as raw '
+                        'CDR, round by round', f'{over["ratio"]:.2f} (rounds '
+                        f'{over["ratios"][0]:.2f} to {over["ratios"][-1]:.2f}; '
+                        f'{over["over_objects"]:.2f} x the pattern with message objects)',
+                        over['ratio'] <= limit))
     if '100' in res['free']:
         f = res['free']['100']
         out.append(('free-running 100 Hz: p99 period jitter under 2 ms',

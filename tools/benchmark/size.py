@@ -6,7 +6,8 @@ For each size ``n`` a ring of ``n`` agents (the distance law holding a regular p
 side 10 m, from a perturbed start, lockstep, ``scripts/run.sh``'s nodes with ``--no-bag``)
 runs ``steps`` steps three ways, alternating, and the bare step pattern of ``n`` agents
 (:func:`tools.benchmark.pattern.skeleton`: one measurement in and one command out per agent
-and the ground truth, no triflex line) runs in one process and as ``n + 2`` processes.  It
+and the ground truth, no triflex line, every message as raw CDR as the nodes send them)
+runs in one process and as ``n + 2`` processes.  It
 prints a Markdown table: the wall time per step (the monitor's first to last sample over
 its samples), each against the bare pattern of the same size and run, the resident memory
 (one process: the whole; processes: the largest and the mean per agent process, against a
@@ -76,10 +77,16 @@ def measure(n: int, steps: int, root: Path) -> Dict:
     path.write_text(ring_scenario(n, steps))
     out = {'n': n}
     out['one'] = run_system(path, root / f'one{n}', together=True)
-    out['bare_one'] = skeleton(steps, processes=False, agents=n)
+    out['bare_one'] = skeleton(steps, processes=False, agents=n, raw=True)
     out['procs'] = run_system(path, root / f'procs{n}', together=False)
-    out['bare_procs'] = skeleton(steps, processes=True, agents=n)
+    out['bare_procs'] = skeleton(steps, processes=True, agents=n, raw=True)
     return out
+
+
+def measure_all(sizes: Sequence[int], steps: int) -> List[Dict]:
+    """:func:`measure` of every size, in a temporary folder."""
+    with tempfile.TemporaryDirectory() as tmp:
+        return [measure(n, steps, Path(tmp)) for n in sizes]
 
 
 def _mib(kib: Optional[float]) -> str:
@@ -88,7 +95,7 @@ def _mib(kib: Optional[float]) -> str:
 
 def table(results: Sequence[Dict]) -> List[str]:
     """Return the Markdown lines of the results, and the slopes."""
-    lines = ['| n | one process, us/step | x bare | processes, us/step | x bare | '
+    lines = ['| n | one process, us/step | x bare (raw CDR) | processes, us/step | x bare | '
              'one process, MiB | processes in all, MiB | per agent process, MiB (bare agent) |',
              '|---|---|---|---|---|---|---|---|']
     for r in results:
@@ -119,9 +126,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     p.add_argument('--sizes', type=int, nargs='+', default=[3, 5, 10, 20])
     p.add_argument('--steps', type=int, default=2000)
     args = p.parse_args(argv)
-    with tempfile.TemporaryDirectory() as tmp:
-        results = [measure(n, args.steps, Path(tmp)) for n in args.sizes]
-    print('\n'.join(table(results)))
+    print('\n'.join(table(measure_all(args.sizes, args.steps))))
     return 0
 
 

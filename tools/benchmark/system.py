@@ -78,7 +78,7 @@ def bench_scenario(tmp: str, steps: int, mode: str = 'lockstep', rate: float = 1
 
 
 def lockstep_one_process(steps: int, formations: int = 1, kind: str = 'events',
-                         scenario: str = str(FIG4)) -> Dict:
+                         scenario: str = str(FIG4), profiler=None) -> Dict:
     """Steps per second of ``formations`` complete formations in one process.
 
     Each formation runs in its own namespace (``/f0``, ``/f1``... when there are several), all
@@ -95,6 +95,8 @@ def lockstep_one_process(steps: int, formations: int = 1, kind: str = 'events',
         Executor, ``single`` or ``events``.
     scenario : str
         The parameter file (an older revision's, in a before/after run).
+    profiler : cProfile.Profile, optional
+        Enabled for the stepping alone (not the set-up and discovery).
 
     Returns
     -------
@@ -118,7 +120,7 @@ def lockstep_one_process(steps: int, formations: int = 1, kind: str = 'events',
         nodes += sims + mons
         for n in nodes:
             ex.add_node(n)
-        wall, total = _drive_to_end(ex, sims, mons)
+        wall, total = _drive_to_end(ex, sims, mons, profiler)
         ex.shutdown(timeout_sec=1.0)
         return {'formations': formations, 'executor': kind, 'steps': total, 'wall_s': wall,
                 'steps_per_s': total / wall, 'us_per_step': wall / total * 1e6}
@@ -157,13 +159,16 @@ def _formations(ctx, scenario: str, formations: int, max_time: float, agents: li
     return sims, mons
 
 
-def _drive_to_end(ex, sims, mons):
+def _drive_to_end(ex, sims, mons, profiler=None):
     """Spin ``ex`` from the simulators' start until every monitor is done.
 
     Returns the wall time of the stepping (s) and the steps the simulators made in it.
+    ``profiler`` (a ``cProfile.Profile``) is enabled for the stepping.
     """
     while not all(s.started for s in sims):
         ex.spin_once(timeout_sec=0.05)
+    if profiler is not None:
+        profiler.enable()
     t0 = time.perf_counter()
     s0 = sum(s.step for s in sims)
     pending = [m.done for m in mons]
@@ -172,6 +177,8 @@ def _drive_to_end(ex, sims, mons):
         if pending[0].done():
             pending = [f for f in pending if not f.done()]
     wall = time.perf_counter() - t0
+    if profiler is not None:
+        profiler.disable()
     total = sum(s.step for s in sims) - s0
     return wall, total
 

@@ -43,10 +43,12 @@ def measurement_message():
     return msg
 
 
-def answering_node(context, name: str, listen: str, answer_on: str):
+def answering_node(context, name: str, listen: str, answer_on: str, raw: bool = False):
     """A bare node answering every JointState on ``listen`` with a TwistStamped on ``answer_on``.
 
     The answer carries the stamp of the message it answers (a pong, or a bare agent).
+    ``raw``: take the measurement as CDR bytes and answer with bytes (one serialized reply,
+    its stamp overwritten in place), as the triflex nodes do (:mod:`triflex_ros.cdr`).
     """
     import rclpy
     from geometry_msgs.msg import TwistStamped
@@ -55,6 +57,14 @@ def answering_node(context, name: str, listen: str, answer_on: str):
     link_qos, _ = qos()
     node = rclpy.create_node(name, context=context)
     pub = node.create_publisher(TwistStamped, answer_on, link_qos)
+    if raw:
+        reply_bytes = bytearray(serialized(TwistStamped()))
+
+        def answer_raw(data):
+            reply_bytes[STAMP] = data[STAMP]
+            pub.publish(bytes(reply_bytes))
+        node.create_subscription(JointState, listen, answer_raw, link_qos, raw=True)
+        return node
     reply = TwistStamped()
 
     def answer(msg):
@@ -62,6 +72,17 @@ def answering_node(context, name: str, listen: str, answer_on: str):
         pub.publish(reply)
     node.create_subscription(JointState, listen, answer, link_qos)
     return node
+
+
+#: Where a stamped message's ``header.stamp`` (sec, nanosec) lies in its CDR bytes: after
+#: the 4-byte encapsulation header.
+STAMP = slice(4, 12)
+
+
+def serialized(msg) -> bytes:
+    """Return ``msg``'s CDR bytes (what a raw publisher sends)."""
+    from rclpy.serialization import serialize_message
+    return serialize_message(msg)
 
 
 def _pong_node(context):
