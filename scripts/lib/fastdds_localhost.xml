@@ -9,7 +9,13 @@
      went unanswered is found at the next announcement, and that verb gives
      the parameter services only 5 s.  Measured with run.sh's six nodes,
      20 fresh participants each: slowest 3.4 s to a node's service at 3 s,
-     1.5 s at 1 s (docs/hosts.md; scripts/benchmark.sh --only discovery). -->
+     1.5 s at 1 s (docs/hosts.md; scripts/benchmark.sh --only discovery).
+     Every writer sends its heartbeat each 50 ms instead of 3 s while a reader
+     has not acknowledged all it sent: a node that ends waits for its readers'
+     acknowledgements (triflex_ros.runner.flush_publishers), and in Fast DDS 2.14
+     they come only with a heartbeat; at 3 s every node of a run waited its full
+     1 s limit at the end (scripts/run.sh fig4_triangle: 1.0 s per node, now
+     10 to 60 ms). -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
     <transport_descriptor>
@@ -38,4 +44,9 @@
       </builtin>
     </rtps>
   </participant>
+  <data_writer profile_name="triflex_writer" is_default_profile="true">
+    <times>
+      <heartbeatPeriod><sec>0</sec><nanosec>50000000</nanosec></heartbeatPeriod>
+    </times>
+  </data_writer>
 </profiles>

@@ -534,6 +534,20 @@ class Graph:
 
     close = stop
 
+    def signal(self, names: Iterable[str], sig: int = signal.SIGTERM) -> None:
+        """Send ``sig`` to the latest process of each of ``names`` still running; no wait.
+
+        They count as stopped by the graph (not in :meth:`dead`); :meth:`stop` reaps them.
+        """
+        for name in names:
+            p = self.procs.get(name)
+            if p is not None and p.poll() is None:
+                self._stopped.add(p.pid)
+                try:
+                    p.send_signal(sig)
+                except ProcessLookupError:      # exited between poll and kill
+                    pass
+
     def __enter__(self) -> 'Graph':
         return self
 

@@ -374,15 +374,16 @@ def _run_to_the_end(graph: Graph, follow: _Follow, roles: Sequence[RunRole], run
     except (LaunchError, TimeoutError) as exc:
         say(f'[triflex] error: {exc}', err=True)
         return 1
-    status = _watch_run(graph, follow, t0, timeout, interrupted)
+    status = _watch_run(graph, follow, t0, timeout, interrupted,
+                        keep=[r.name for r in roles if r.first])
     if interrupted:
         say('[triflex] interrupted: stopping every node', err=True)
     wall = time.monotonic() - t0
     monitor = graph.procs.get('monitor')
     own = monitor.poll() if monitor else None       # its own exit status, before the stop
-    _stop_run(graph, roles)
+    picture = _stop_run(graph, roles, None if interrupted else run_dir, own)
     follow.pump()
-    return report_run(graph, run_dir, status, own, wall, bool(interrupted))
+    return report_run(graph, run_dir, status, own, wall, bool(interrupted), picture)
 
 
 class _Interrupts(list):
@@ -470,28 +471,24 @@ def _announce(name: str, yaml: Path, run_dir: Path, graph: Graph, roles: Sequenc
 
 
 def _start_run(graph: Graph, roles: Sequence[RunRole], interrupted: Sequence[int]) -> None:
-    """Start the recorder and the other ``first`` roles, then the formation and the rest.
+    """Start every node at once: the ``first`` roles (the recorder), the formation, the rest.
 
-    The ``first`` roles (the recorder) are started and seen on the graph, then the
-    formation and the other roles; none once interrupted.  LaunchError or TimeoutError
-    when a node dies or is not seen in time.
+    With the recorder, the monitor gets ``wait_for_recorder``: it reads ground truth, which
+    lets the simulator step, only once the recorder lists metrics and every formation
+    topic as matched, so the bag has the run from its first step although the recorder
+    starts with the formation (started before it and seen on the graph first, the start
+    took about 2 s longer).  None is started once interrupted.  LaunchError or
+    TimeoutError when a node dies, or the recorder has not matched the formation within
+    60 s.
     """
     first = [r.name for r in roles if r.first]
-    for role in first:
-        graph.start(role)
-    if first:
-        graph.wait_for_discovery(60.0, roles=first)
     recorded = 'recorder' in first
-    for role in graph.roles + tuple(r.name for r in roles if not r.first):
-        if role == 'monitor' and recorded and not interrupted:
-            # The simulator steps once the monitor is there: the recorder must have
-            # matched the simulator's and the agents' publishers before that.
-            wait_for_recorder(graph, 60.0)
+    for role in first + list(graph.roles) + [r.name for r in roles if not r.first]:
         if not interrupted:
-            # The monitor lets the simulator start only once the recorder reads its
-            # metrics, so the bag has them from the first step.
             graph.start(role, {'wait_for_recorder': True}
                         if role == 'monitor' and recorded else None)
+    if recorded and not interrupted:
+        wait_for_recorder(graph, 60.0)
 
 
 def _start_together(graph: Graph, roles: Sequence[RunRole]) -> None:
@@ -511,17 +508,27 @@ def _start_together(graph: Graph, roles: Sequence[RunRole]) -> None:
 
 
 def _watch_run(graph: Graph, follow: _Follow, t0: float, timeout: float,
-               interrupted: Sequence[int]) -> int:
+               interrupted: Sequence[int], keep: Sequence[str] = ()) -> int:
     """Stream the monitor's log until the run ends; return the run's status.
 
     The log is streamed until the monitor ends (its status), another node dies (1),
     ``timeout`` wall seconds pass from ``t0`` (monotonic; 1) or the run is interrupted (0).
+    Once the monitor has written its summary, every node but the monitor and ``keep``
+    (the recorder) is sent SIGTERM: the simulator steps no further while the monitor
+    ends (its last messages acknowledged), and what the recorder still has to take stops
+    growing.
     """
+    summary = graph.out / 'summary.json' if graph.out is not None else None
+    ended = False
     while not interrupted:
         follow.pump()
         monitor = graph.procs['monitor']
         if monitor.poll() is not None:
             return monitor.returncode
+        if not ended and summary is not None and summary.exists():
+            ended = True
+            graph.signal([r for r, p in graph.procs.items()      # not the monitor's process
+                          if p is not monitor and r not in keep])
         died = [r for r in graph.dead() if r != 'monitor']
         if died:
             role = died[0]
@@ -535,18 +542,28 @@ def _watch_run(graph: Graph, follow: _Follow, t0: float, timeout: float,
     return 0
 
 
-def _stop_run(graph: Graph, roles: Sequence[RunRole]) -> None:
-    """Stop every node, the ``first`` roles (the recorder) last.
+def _stop_run(graph: Graph, roles: Sequence[RunRole], run_dir: Optional[Path] = None,
+              own: Optional[int] = None) -> Optional[str]:
+    """Stop every node, the ``first`` roles (the recorder) last; the picture's line, if drawn.
 
-    They stop last so that they have all the others sent.
+    They stop last so that they have all the others sent.  While they end (the recorder
+    takes what is still queued for it and closes its bag, about 0.5 s), ``formation.png``
+    of a run that ended well is drawn (``run_dir`` given; ``own`` the monitor's status):
+    the line :func:`report_run` prints for it is returned, else None.
     """
-    last = {r.name for r in roles if r.first}
+    last = [r.name for r in roles if r.first and r.name in graph.procs]
     graph.stop(names=[n for n in graph.procs if n not in last])
+    graph.signal(last)
+    picture = None
+    summary = graph.summary() if run_dir is not None else None
+    if summary is not None and monitor_failure(graph, own, summary) is None:
+        picture = _draw_run(summary, run_dir, say_it=False)
     graph.stop()
+    return picture
 
 
 def report_run(graph: Graph, run_dir: Path, status: int, own: Optional[int], wall: float,
-               interrupted: bool) -> int:
+               interrupted: bool, picture: Optional[str] = None) -> int:
     """Print the summary, the bag's line and the picture's; return the run's exit status.
 
     The exit status is ``status`` (the watch's), made 1 when the monitor wrote no summary
@@ -555,6 +572,7 @@ def report_run(graph: Graph, run_dir: Path, status: int, own: Optional[int], wal
     ``graph`` is the run's processes once stopped: a :class:`Graph`, or what the launch
     file keeps of its processes (``out``, ``summary()``, ``returncodes()``, ``log(role)``,
     ``log_path(role)``).  ``own``: the monitor's exit status when it ended by itself.
+    ``picture``: the picture's line when :func:`_stop_run` has drawn it already.
     """
     summary = graph.summary()
     failure = None if interrupted else monitor_failure(graph, own, summary)
@@ -562,7 +580,9 @@ def report_run(graph: Graph, run_dir: Path, status: int, own: Optional[int], wal
         _print_summary(summary, wall)
     if 'recorder' in graph.returncodes():
         _print_bag(run_dir, graph, summary)
-    if summary is not None and not interrupted and failure is None:
+    if picture is not None:
+        say(picture, err=picture.startswith('[triflex] warning'))
+    elif summary is not None and not interrupted and failure is None:
         _draw_run(summary, run_dir)
     if failure is not None:
         say(f'[triflex] error: {failure}', err=True)
@@ -573,15 +593,21 @@ def report_run(graph: Graph, run_dir: Path, status: int, own: Optional[int], wal
     return status
 
 
-def _draw_run(summary: dict, run_dir: Path) -> None:
-    """``formation.png`` of the run's CSV, or a warning why not."""
+def _draw_run(summary: dict, run_dir: Path, say_it: bool = True) -> str:
+    """Draw ``formation.png`` of the run's CSV; its line (or a warning why not), said.
+
+    ``say_it`` False: the line is only returned.
+    """
     png = run_dir / 'formation.png'
     try:
         from triflex_sim.viz.plotting import plot_run
         csv_path = summary.get('csv') or str(run_dir / 'metrics.csv')
-        say(f'  picture: {plot_run(csv_path, str(png))}')
+        line = f'  picture: {plot_run(csv_path, str(png))}'
     except (OSError, ValueError) as exc:
-        say(f'[triflex] warning: no picture ({exc})', err=True)
+        line = f'[triflex] warning: no picture ({exc})'
+    if say_it:
+        say(line, err=line.startswith('[triflex] warning'))
+    return line
 
 
 #: Topics the recorder must have matched before the monitor starts: the simulator's and
@@ -616,6 +642,9 @@ def wait_for_recorder(graph: Graph, timeout: float, topics: Optional[Sequence[st
         if graph.procs['recorder'].poll() is not None:
             raise LaunchError(f'the recorder exited with status '
                               f"{graph.procs['recorder'].returncode}:\n{graph.tail('recorder')}")
+        monitor = graph.procs.get('monitor')
+        if monitor is not None and monitor.poll() is not None:
+            return                      # a run so short it has ended: the watch reports it
         died = graph.dead()             # a node the recorder waits for is gone: say so now
         if died:
             raise LaunchError(f'{died[0]} exited early (status '
@@ -638,7 +667,7 @@ def _print_bag(run_dir: Path, graph: Graph, summary: Optional[dict] = None) -> N
     agent that ended by itself or by the run's stop but whose final report is not in the bag
     (what it sent last may be missing).
     """
-    from triflex_sim.io.bag import bag_info, final_reports, holes, is_bag, unrecorded
+    from triflex_sim.io.bag import bag_info, final_reports, holes, is_bag, scan, unrecorded
     path = run_dir / 'bag'
     if not is_bag(path):
         say(f'[triflex] warning: no bag was written (log: {graph.log_path("recorder")})',
@@ -653,8 +682,9 @@ def _print_bag(run_dir: Path, graph: Graph, summary: Optional[dict] = None) -> N
         f"{info['bytes'] / 2**20:.1f} MiB, rosbag2 v{info['version']} {info['storage']}; "
         f'scripts/replay.sh {path} plays it)')
     try:
-        missing = {t: n for t, n in holes(path).items() if n}
-        reports = final_reports(path)
+        scanned = scan(path)                # one pass over the bag for both checks
+        missing = {t: n for t, n in holes(path, scanned).items() if n}
+        reports = final_reports(path, scanned)
         for topic, n in unrecorded(path, reports).items():
             if n:
                 missing[topic] = max(n, missing.get(topic, 0))

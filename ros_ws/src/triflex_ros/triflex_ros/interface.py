@@ -207,7 +207,8 @@ def link_event_callbacks(logger, topic: str, kind: str, publisher: bool):
 #: Ground truth: reliable with a deep queue so the monitor's CSV is complete.  The depth
 #: must hold a cut-off monitor's hole plus what arrives while the repair waits: reliable
 #: delivery is in order, so the samples that arrive after a heal wait behind the hole in
-#: the reader's history until the writer's next heartbeat (Fast DDS: every 3 s) has the
+#: the reader's history until the writer's next heartbeat (Fast DDS: every 3 s; 50 ms on
+#: one machine, scripts/lib/fastdds_localhost.xml) has the
 #: hole sent again, and when hole and waiting samples exceed the depth the oldest are lost,
 #: silently (docs/hosts.md: a 5 s cut at 100 Hz held 500 + about 300 samples, depth 1000
 #: left 2 s of margin).  5000: a cut of 44 s at 100 Hz, repaired within 6 s, loses nothing;

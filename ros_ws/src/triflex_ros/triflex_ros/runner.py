@@ -70,8 +70,13 @@ def spin(executor, until: Optional[Future] = None, poll: float = 0.1,
 
 
 #: Wall time a node that ends (by itself, SIGINT or SIGTERM) gives its reliable readers to
-#: take what it sent (s).
-FLUSH_TIMEOUT = 1.0
+#: take what it sent (s).  Each reader's acknowledgement comes with the writer's next
+#: heartbeat (Fast DDS 2.14's ``wait_for_all_acked`` sends none itself): 50 ms with
+#: scripts/lib/fastdds_localhost.xml, so a flush takes tens of ms while the readers keep
+#: up.  The limit is for a reader that lags (the recorder, at the lowest priority, on a
+#: machine busy with other work): what it has not acknowledged when the process exits is
+#: lost to it.  Under the 5 s a run gives a node between SIGTERM and SIGKILL.
+FLUSH_TIMEOUT = 3.0
 
 
 def flush_publishers(node: Node, timeout: float = FLUSH_TIMEOUT) -> bool:

@@ -30,7 +30,7 @@ from typing import Dict, Iterable, Iterator, List, Mapping, Optional, Sequence, 
 
 __all__ = ['BAG_VERSION', 'ROS_DISTRO', 'BAG_STEM', 'INFINITE_NS', 'qos_profile',
            'BagWriter', 'bag_folder', 'is_bag', 'read_messages', 'ground_truth', 'bag_columns',
-           'bag_info', 'stamps', 'holes', 'final_reports', 'unrecorded']
+           'bag_info', 'stamps', 'Scan', 'scan', 'holes', 'final_reports', 'unrecorded']
 
 #: rosbag2 metadata version written: Jazzy's own (see the module docstring).
 BAG_VERSION = 9
@@ -459,18 +459,44 @@ def stamps(path) -> Dict[str, List[int]]:
     header, then ``int32 sec``, ``uint32 nanosec`` (little or big endian as the first bytes
     say).
     """
+    return scan(path).stamps
+
+
+class Scan:
+    """What the run's bag check reads of a bag, in one pass (:func:`scan`).
+
+    Attributes
+    ----------
+    stamps : dict
+        Topic -> the header stamps (ns) of its messages in the order received, for the
+        :data:`STAMPED` topics.
+    diagnostics : list
+        ``(topic, type, data)`` of every ``diagnostics`` message, in the order received.
+    """
+
+    def __init__(self):
+        self.stamps: Dict[str, List[int]] = {}
+        self.diagnostics: List[Tuple[str, str, bytes]] = []
+
+
+def scan(path) -> Scan:
+    """Read the stamps and the diagnostics of a bag in one pass (see :class:`Scan`)."""
     import struct
-    out: Dict[str, List[int]] = {}
-    stamped = [t for t in bag_info(path)['topics'] if t.rsplit('/', 1)[-1] in STAMPED]
-    for topic, _, _, data in read_messages(path, stamped):
-        if len(data) < 12:
-            continue
-        sec, nsec = struct.unpack('<iI' if data[1] & 1 else '>iI', data[4:12])
-        out.setdefault(topic, []).append(sec * 10**9 + nsec)
+    out = Scan()
+    names = bag_info(path)['topics']
+    stamped = {t for t in names if t.rsplit('/', 1)[-1] in STAMPED}
+    diagnostics = {t for t in names if t.rsplit('/', 1)[-1] == 'diagnostics'}
+    little, big = struct.Struct('<iI'), struct.Struct('>iI')
+    for topic, msgtype, _, data in read_messages(path, stamped | diagnostics):
+        if topic in diagnostics:
+            out.diagnostics.append((topic, msgtype, data))
+        elif len(data) >= 12:
+            sec, nsec = (little if data[1] & 1 else big).unpack_from(data, 4)
+            out.stamps.setdefault(topic, []).append(sec * 10**9 + nsec)
     return out
 
 
-def holes(path) -> Dict[str, int]:
+def holes(path, scanned: Optional[Scan] = None) -> Dict[str, int]:
     """Messages missing *inside* each stamped topic's recording, per topic (0: none).
 
     A step of a lockstep run is one ground-truth stamp, and every measurement, command and
@@ -481,10 +507,11 @@ def holes(path) -> Dict[str, int]:
     the run started, shows its first steps missing).  Negative stamps (the agents'
     watchdog stops) are left out.  A topic that does not follow the steps (free mode's
     links, on their own timers) is not judged, nor messages lost after a topic's last
-    recorded one.
+    recorded one.  ``scanned``: the bag's :func:`scan`, if already read.
     """
     from collections import Counter
-    per = {t: [x for x in v if x >= 0] for t, v in stamps(path).items()}
+    per = {t: [x for x in v if x >= 0]
+           for t, v in (scanned or scan(path)).stamps.items()}
     truth = next((v for t, v in per.items() if t.endswith('/ground_truth')), None)
     if not truth:
         return {}
@@ -504,7 +531,7 @@ def holes(path) -> Dict[str, int]:
     return out
 
 
-def final_reports(path) -> Dict[str, Dict[str, int]]:
+def final_reports(path, scanned: Optional[Scan] = None) -> Dict[str, Dict[str, int]]:
     """Return what each node says it sent, from its last diagnostics in the bag, if final.
 
     A simulator or an agent publishes one last ``diagnostics`` message as it ends (its
@@ -514,13 +541,13 @@ def final_reports(path) -> Dict[str, Dict[str, int]]:
     the node's namespace.  Returns node name (fully qualified, as in the status) ->
     ``{topic: messages sent}``; a node whose last status in the bag is not final is left
     out, and so is one whose counts went down along the bag (a restarted process: the
-    last one's counts are not the node's).
+    last one's counts are not the node's).  ``scanned``: the bag's :func:`scan`, if already
+    read.
     """
     store = typestore()
     last: Dict[str, object] = {}
     restarted = set()
-    diagnostics = [t for t in bag_info(path)['topics'] if t.rsplit('/', 1)[-1] == 'diagnostics']
-    for topic, msgtype, _, data in read_messages(path, diagnostics):
+    for topic, msgtype, data in (scanned or scan(path)).diagnostics:
         for status in store.deserialize_cdr(data, msgtype).status:
             before = last.get(status.name)
             if before is not None and any(

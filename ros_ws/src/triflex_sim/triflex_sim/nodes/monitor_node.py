@@ -51,9 +51,10 @@ from rclpy.task import Future
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from triflex_ros.interface import (DIAGNOSTICS, DIAGNOSTICS_QOS, GROUND_TRUTH, METRICS,
-                                   LATCHED_QOS, METRICS_QOS, MONITOR, RECORDER,
-                                   RECORDER_MATCHED, TRUTH_QOS, WORLD_FRAME)
+from triflex_ros.interface import (CLOCK, DIAGNOSTICS, DIAGNOSTICS_QOS, GROUND_TRUTH,
+                                   METRICS, LATCHED_QOS, METRICS_QOS, MONITOR, RECORDER,
+                                   RECORDER_MATCHED, TRUTH_QOS, WORLD_FRAME, cmd_vel_topic,
+                                   range_bearing_topic)
 from triflex_ros import cdr
 from triflex_ros.messages import stamp_to_ns
 from triflex_ros.params import CheckedNode, StartupError, declare
@@ -129,8 +130,11 @@ class MonitorNode(CheckedNode):
         self._recorder_wait = None
         if v['wait_for_recorder']:
             # The simulator starts once the monitor reads ground truth: a recorder that has
-            # not yet matched metrics would miss its first messages.
-            self.get_logger().info('waiting for the recorder to read metrics')
+            # not yet matched the formation's publishers and metrics would miss their first
+            # messages.  So the recorder may start with the formation, not before it.
+            self._recorder_wants = self._recorded_topics()
+            self.get_logger().info('waiting for the recorder to read metrics and the '
+                                   "formation's topics")
             self._recorded = set()
             self._recorder_sub = self.create_subscription(
                 String, RECORDER_MATCHED, self._on_recorder_matched, LATCHED_QOS)
@@ -188,13 +192,24 @@ class MonitorNode(CheckedNode):
         self._sub = self.create_subscription(PoseArray, GROUND_TRUTH, self._on_truth, TRUTH_QOS,
                                              raw=True)
 
+    def _recorded_topics(self) -> set:
+        """Return the topics the recorder must have matched before the first step.
+
+        Metrics, the ground truth, ``/clock`` and every agent's measurements and commands
+        (as this node's namespace resolves them).
+        """
+        relative = [GROUND_TRUTH] + [t for i in self.graph.agents
+                                     for t in (range_bearing_topic(i), cmd_vel_topic(i))]
+        return {self._pub.topic_name, CLOCK} | {self.resolve_topic_name(t) for t in relative}
+
     def _on_recorder_matched(self, msg) -> None:
         self._recorded = set(msg.data.splitlines())
 
     def _subscribe_once_recorded(self) -> None:
-        # Both ends matched: the recorder's reader lists metrics (a reader drops data from a
-        # writer it has not matched yet) and this writer sees the recorder's reader.
-        if self._sub is not None or self._pub.topic_name not in self._recorded:
+        # Both ends matched: the recorder's readers list metrics and the formation's topics
+        # (a reader drops data from a writer it has not matched yet) and this writer sees
+        # the recorder's reader.
+        if self._sub is not None or not self._recorder_wants <= self._recorded:
             return
         if self._pub.get_subscription_count() == 0 or not any(
                 info.node_name == RECORDER
@@ -204,7 +219,8 @@ class MonitorNode(CheckedNode):
         # raises InvalidHandle out of spin_once (the recorder met it)
         self._recorder_wait.cancel()
         self._subscribe_truth()
-        self.get_logger().info('the recorder reads metrics: reading ground truth')
+        self.get_logger().info("the recorder reads metrics and the formation's topics: "
+                               'reading ground truth')
 
     def _open_output(self, folder: str) -> None:
         """Create the CSV (with its header) and the reserve, or refuse the folder."""

@@ -39,6 +39,7 @@ import os
 import time
 from typing import Dict, List, Tuple
 
+from rclpy._rclpy_pybind11 import InvalidHandle
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from triflex_ros.interface import (CLOCK, LATCHED_QOS, RECORDER, RECORDER_MATCHED,
@@ -107,6 +108,7 @@ class RecorderNode(CheckedNode):
         self._qos_of: Dict[str, QoSProfile] = {}
         self._types: Dict[str, str] = {}
         self._matched: Dict[str, int] = {}
+        self._seen_publishers: Dict[str, tuple] = {}     # topic -> what _discover last saw
         #: ``(topic, receive time ns, serialized message)`` not yet written.
         self.pending: List[Tuple[str, int, bytes]] = []
         ns = self.get_namespace().rstrip('/')
@@ -198,7 +200,13 @@ class RecorderNode(CheckedNode):
                 if topic not in self._subs and len(types) == 1:
                     self._subscribe(topic, types[0])
                 sub = self._subs.get(topic)
-                if sub is not None:
+                # The publishers' details only when their number or the reader's matches
+                # changed: asking for them on every topic each period was about 8 % of the
+                # recorder's time (py-spy, Fig. 4).
+                seen = (self.count_publishers(topic), sub,
+                        sub.get_publisher_count() if sub is not None else 0)
+                if sub is not None and self._seen_publishers.get(topic) != seen:
+                    self._seen_publishers[topic] = seen
                     infos = self.get_publishers_info_by_topic(topic)
                     if infos and not _compatible(self._qos_of[topic], infos):
                         # e.g. free mode's best-effort links, subscribed at start as
@@ -258,8 +266,11 @@ def _spin_once(executor, timeout: float) -> None:
     already queued for it then raises InvalidHandle ("destruction was requested"), which
     once ended the recorder (status 1) in CI.  Nothing is lost with it: a subscription is
     replaced only when its QoS cannot match the writers, so it held nothing.
+
+    (Not ``spin_until_future_complete`` with a timeout, to take many messages per return
+    to Python: the EventsExecutor of the Jazzy wheels does not return from it while
+    events keep coming, whatever the timeout.)
     """
-    from rclpy._rclpy_pybind11 import InvalidHandle
     try:
         executor.spin_once(timeout_sec=timeout)
     except InvalidHandle:
