@@ -147,9 +147,10 @@ MONITOR_SPECS = tuple(ParamSpec(**{**s.__dict__, 'read_only': True})
     fixed('tolerance_speed', 0.01, 'm/s', 'Convergence band of the speed',
           bounds=(1e-12, 1e4)),
     fixed('wait_for_recorder', False, '', 'Read ground_truth (which lets the simulator '
-          'start) only once a node named recorder reads metrics and lists them on '
+          'start) only once a node named recorder reads metrics and lists metrics, '
+          'ground_truth, /clock and every agent\'s range_bearing and cmd_vel on '
           'recorder/matched (its reader matched too), so that a bag of the run holds every '
-          'metrics message; scripts/run.sh sets it when it records'),
+          'message from the first step; scripts/run.sh sets it when it records'),
     fixed('headings', False, '', "Write each robot's heading (from the ground truth's "
           'orientations) to the CSV as psi1_deg, psi2_deg, psi3_deg and draw it; set it when '
           'a unicycle is in the run'),
