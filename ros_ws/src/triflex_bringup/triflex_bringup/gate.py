@@ -1,0 +1,495 @@
+"""The gate of a secure hub: mutual TLS in front of the simulator's Fast DDS participant.
+
+With ``--network secure`` (docs/security.md) the simulator is the hub every other node
+connects to.  Fast DDS 2.14's own TLS acceptor sleeps 200 ms on its one I/O thread after
+every connection that closes or fails its handshake, and every TLS send of the hub waits
+for that thread: ten bare connect-and-close per second from anyone who can reach the port
+stop the formation.  So the hub's participant listens on ``127.0.0.1:PORT`` in plain TCP
+(triflex_bringup/certs.py writes that profile), and this gate owns ``ADDRESS:PORT`` for each
+public IPv4 address of the machine:
+
+* each connection gets its own asyncio task; its TLS handshake (TLS 1.2 or newer, the
+  server certificate the hub host's, a client certificate signed by the formation's CA
+  required) must end within :data:`HANDSHAKE_TIMEOUT` seconds;
+* at most :data:`MAX_PENDING` handshakes are under way at once, and
+  :data:`MAX_PENDING_PER_ADDRESS` from one address; a connection beyond them is closed at
+  once;
+* only after a verified handshake does the gate connect to the hub on loopback and carry
+  the bytes both ways (TCP_NODELAY on both legs); when one leg ends it closes the other.
+
+A stranger's connection never reaches Fast DDS.  The gate logs that it listens, each
+member it admits, and every :data:`REPORT_PERIOD` seconds with refusals the connections it
+refused by reason; its last line gives the totals.
+
+``python -m triflex_bringup.gate --certs HOSTDIR --port PORT [--address IP]... [--fd N]...``
+runs it (``scripts/node.sh simulator ... --network secure`` starts it before the simulator,
+on sockets it bound itself, passed as ``--fd``, and stops it after); no ROS import.  The
+gate listens only once the hub does (seen in ``/proc/net/tcp``, not by connecting): until
+then a member's connection is refused, as by a hub not up yet.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import ctypes
+import errno
+import signal
+import socket
+import ssl
+import struct
+import sys
+from collections import Counter
+from pathlib import Path
+from typing import Callable, Dict, List, Optional, Sequence
+
+__all__ = ['HANDSHAKE_TIMEOUT', 'MAX_PENDING', 'MAX_PENDING_PER_ADDRESS', 'REPORT_PERIOD',
+           'HUB_HOST', 'server_context', 'public_addresses', 'bound_sockets', 'hub_listening',
+           'refusal_reason', 'Gate', 'main']
+
+#: Wall seconds a connection has to complete its TLS handshake.
+HANDSHAKE_TIMEOUT = 5.0
+#: Handshakes under way at once, in all and from one peer address.
+MAX_PENDING = 64
+MAX_PENDING_PER_ADDRESS = 8
+#: Wall seconds between two lines on the refused connections (none when none were).
+REPORT_PERIOD = 10.0
+#: Where the hub's Fast DDS participant listens (plain TCP, the gate's port).
+HUB_HOST = '127.0.0.1'
+#: Wall seconds the gate waits for the hub to take a member's connection.
+HUB_CONNECT_TIMEOUT = 2.0
+#: Bytes read at once from either leg.
+CHUNK = 65536
+_IFF_UP, _IFF_LOOPBACK = 0x1, 0x8
+_TCP_LISTEN = '0A'
+#: Wall seconds between two looks for the hub's listening socket.
+HUB_POLL = 0.05
+
+
+def server_context(certs) -> ssl.SSLContext:
+    """Return the gate's TLS server context from host folder ``certs``.
+
+    The hub host's ``key.pem`` and ``cert.pem`` (the members verify them against the CA),
+    ``ca.cert.pem`` the only authority a client certificate may come from, one required,
+    TLS 1.2 or newer.
+
+    Raises
+    ------
+    OSError, ssl.SSLError
+        If a file is missing or unreadable, or the key is not the certificate's.
+    """
+    d = Path(certs)
+    ctx = ssl.SSLContext(ssl.PROTOCOL_TLS_SERVER)
+    ctx.minimum_version = ssl.TLSVersion.TLSv1_2
+    ctx.verify_mode = ssl.CERT_REQUIRED
+    ctx.load_cert_chain(str(d / 'cert.pem'), str(d / 'key.pem'))
+    ctx.load_verify_locations(cafile=str(d / 'ca.cert.pem'))
+    return ctx
+
+
+class _Sockaddr(ctypes.Structure):
+    _fields_ = [('family', ctypes.c_ushort), ('data', ctypes.c_ubyte * 14)]
+
+
+class _Ifaddrs(ctypes.Structure):
+    pass
+
+
+_Ifaddrs._fields_ = [('next', ctypes.POINTER(_Ifaddrs)), ('name', ctypes.c_char_p),
+                     ('flags', ctypes.c_uint), ('addr', ctypes.POINTER(_Sockaddr)),
+                     ('netmask', ctypes.POINTER(_Sockaddr)), ('ifu', ctypes.POINTER(_Sockaddr)),
+                     ('data', ctypes.c_void_p)]
+
+
+def public_addresses() -> List[str]:
+    """Return the IPv4 addresses of this machine's interfaces that are up, loopback aside.
+
+    Read with ``getifaddrs`` (secondary addresses included), as Fast DDS finds the addresses
+    a participant listening on every interface announces; sorted, no duplicates.
+
+    Raises
+    ------
+    OSError
+        If ``getifaddrs`` fails.
+    """
+    libc = ctypes.CDLL(None, use_errno=True)       # this process's C library
+    head = ctypes.POINTER(_Ifaddrs)()
+    if libc.getifaddrs(ctypes.byref(head)) != 0:
+        raise OSError(ctypes.get_errno(), 'getifaddrs failed')
+    found = set()
+    try:
+        node = head
+        while node:
+            ifa = node.contents
+            up = ifa.flags & _IFF_UP and not ifa.flags & _IFF_LOOPBACK
+            if up and ifa.addr and ifa.addr.contents.family == socket.AF_INET:
+                found.add(socket.inet_ntoa(bytes(ifa.addr.contents.data[2:6])))
+            node = ifa.next
+    finally:
+        libc.freeifaddrs(head)
+    return sorted(a for a in found if not a.startswith('127.'))
+
+
+def bound_sockets(addresses: Sequence[str], port: int) -> List[socket.socket]:
+    """Return TCP sockets bound to ``port`` (1 to 65535) of each of ``addresses``.
+
+    They do not listen yet (:meth:`Gate.serve` makes them listen once the hub does): a
+    member that connects before is refused, as by a hub not up yet.  Each address is bound
+    on its own: a wildcard bind would take ``127.0.0.1:port``, the hub's.
+
+    Raises
+    ------
+    ValueError
+        If there is no address, or one is not IPv4 or is loopback, or ``port`` is no port.
+    OSError
+        If one cannot be bound (in use, not this machine's); the message names it.
+    """
+    if not addresses:
+        raise ValueError('the gate has no address to listen on (no IPv4 interface up)')
+    if not 1 <= int(port) <= 65535:
+        raise ValueError(f'the gate listens on a TCP port (1 to 65535), not {port}')
+    socks = []
+    try:
+        for address in addresses:
+            socks.append(_bound(address, int(port)))
+    except BaseException:
+        for s in socks:
+            s.close()
+        raise
+    return socks
+
+
+def _bound(address: str, port: int) -> socket.socket:
+    """One socket bound to ``address:port`` (see :func:`bound_sockets`)."""
+    try:
+        packed = socket.inet_aton(address)
+    except OSError:
+        raise ValueError(f'the gate listens on IPv4 addresses, not {address!r}') from None
+    if packed[0] == 127:
+        raise ValueError(f'{address} is loopback: the hub itself listens there')
+    s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    try:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        s.bind((address, port))
+    except OSError as exc:
+        s.close()
+        raise OSError(exc.errno, f'the gate cannot listen on {address}:{port}: '
+                                 f'{exc.strerror}') from None
+    return s
+
+
+def hub_listening(port: int, host: str = HUB_HOST, table: str = '/proc/net/tcp') -> bool:
+    """Whether a socket of this network namespace listens on ``host:port`` (or any address).
+
+    Read from the kernel's table ``table``, so the hub sees no connection of the gate's
+    (Fast DDS keeps a channel for every connection it accepted, closed or not).
+
+    Raises
+    ------
+    OSError
+        If the table cannot be read.
+    """
+    wanted = {f'{struct.unpack("=I", socket.inet_aton(a))[0]:08X}:{int(port):04X}'
+              for a in (host, '0.0.0.0')}
+    with open(table, encoding='ascii') as fh:
+        next(fh, None)
+        for line in fh:
+            fields = line.split()
+            if len(fields) > 3 and fields[3] == _TCP_LISTEN and fields[1] in wanted:
+                return True
+    return False
+
+
+#: OpenSSL's verify codes of a certificate from no authority the gate trusts: unable to get
+#: the issuer (2, 20), self-signed (18, 19), unable to verify the leaf's signature (21).
+_UNKNOWN_CA = frozenset({2, 18, 19, 20, 21})
+#: Words of an OpenSSL reason, and what the log calls them.
+_REASONS = (('NO_CERTIFICATE', 'no certificate'), ('PEER_DID_NOT_RETURN', 'no certificate'),
+            ('UNKNOWN_CA', 'unknown CA'), ('WRONG_VERSION', 'not TLS'),
+            ('HTTP_REQUEST', 'not TLS'), ('UNSUPPORTED_PROTOCOL', 'old TLS or SSL'),
+            ('EOF', 'closed during the handshake'))
+
+
+def refusal_reason(exc: BaseException) -> str:
+    """Say in a few words why a handshake failed, from what it raised.
+
+    ``'handshake timeout'``, ``'no certificate'``, ``'unknown CA'`` (self-signed or another
+    authority's), ``'expired certificate'``, ``'bad certificate'`` (any other verification
+    failure), ``'not TLS'``, ``'old TLS or SSL'``, ``'closed during the handshake'`` (a bare
+    connect-and-close included), else ``'TLS error: <reason>'`` or the exception's type.
+    """
+    if isinstance(exc, TimeoutError) or 'taking longer than' in str(exc):
+        return 'handshake timeout'
+    if isinstance(exc, ssl.SSLCertVerificationError):
+        if exc.verify_code in _UNKNOWN_CA:
+            return 'unknown CA'
+        return 'expired certificate' if exc.verify_code == 10 else 'bad certificate'
+    if isinstance(exc, ssl.SSLError):
+        reason = (exc.reason or str(exc)).upper()
+        for key, said in _REASONS:
+            if key in reason:
+                return said
+        return f'TLS error: {exc.reason or exc}'
+    if isinstance(exc, (ConnectionError, EOFError, asyncio.IncompleteReadError)):
+        return 'closed during the handshake'
+    if isinstance(exc, OSError) and exc.errno in (errno.ECONNRESET, errno.EPIPE):
+        return 'closed during the handshake'
+    return type(exc).__name__
+
+
+def _nodelay(writer: asyncio.StreamWriter) -> None:
+    sock = writer.get_extra_info('socket')
+    if sock is not None:
+        try:
+            sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        except OSError:
+            pass
+
+
+def _subject(writer: asyncio.StreamWriter) -> str:
+    """Return the peer certificate's common name, as the log shows it."""
+    cert = writer.get_extra_info('peercert') or {}
+    for rdn in cert.get('subject', ()):
+        for key, value in rdn:
+            if key == 'commonName':
+                return f'CN={value}'
+    return 'CN=?'
+
+
+def _reasons(counts: Counter) -> str:
+    """``'reason n, reason n'``, by reason."""
+    return ', '.join(f'{why} {n}' for why, n in sorted(counts.items()))
+
+
+async def _pipe(reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+    """Copy ``reader`` to ``writer`` until either ends, then close ``writer``."""
+    try:
+        while True:
+            data = await reader.read(CHUNK)
+            if not data:
+                break
+            writer.write(data)
+            await writer.drain()
+    except (OSError, ssl.SSLError, asyncio.IncompleteReadError):
+        pass
+    finally:
+        writer.close()
+
+
+class Gate:
+    """The gate's connections: admission, the hub leg, the counts.
+
+    Parameters
+    ----------
+    context : ssl.SSLContext
+        The server context (:func:`server_context`).
+    hub_port : int
+        The hub's plain TCP port on :data:`HUB_HOST`.
+    handshake_timeout : float
+        Wall seconds a handshake may take (default :data:`HANDSHAKE_TIMEOUT`).
+    max_pending, max_pending_per_address : int
+        Handshakes under way at once, in all and from one address.
+    log : callable
+        Takes each line of the log (default: print it, flushed).
+    hub_host : str
+        The hub's address (default :data:`HUB_HOST`).
+
+    Attributes
+    ----------
+    admitted : int
+        Connections whose handshake verified, carried to the hub.
+    refused : collections.Counter
+        Connections refused, by reason (:func:`refusal_reason`, ``'too many handshakes'``,
+        ``'hub not listening'``).
+    pending : int
+        Handshakes under way now.
+    open : int
+        Members' connections being carried now.
+    """
+
+    def __init__(self, context: ssl.SSLContext, hub_port: int,
+                 handshake_timeout: float = HANDSHAKE_TIMEOUT, max_pending: int = MAX_PENDING,
+                 max_pending_per_address: int = MAX_PENDING_PER_ADDRESS,
+                 log: Optional[Callable[[str], None]] = None, hub_host: str = HUB_HOST):
+        if not handshake_timeout > 0:
+            raise ValueError(f'the handshake timeout is a positive time (s), not '
+                             f'{handshake_timeout}')
+        if max_pending < 1 or max_pending_per_address < 1:
+            raise ValueError('the gate takes at least one handshake at once')
+        self.context, self.hub_host, self.hub_port = context, hub_host, int(hub_port)
+        self.handshake_timeout = float(handshake_timeout)
+        self.max_pending, self.max_per_address = int(max_pending), int(max_pending_per_address)
+        self.log = log or (lambda line: print(line, flush=True))
+        self.admitted, self.refused = 0, Counter()
+        self.pending, self.open = 0, 0
+        self._pending_by: Dict[str, int] = Counter()
+        self._reported: Counter = Counter()
+
+    async def handle(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        """Serve one accepted connection: admit it, verify it, carry it (never raises)."""
+        peer = writer.get_extra_info('peername') or ('?', 0)
+        try:
+            if not await self._handshake(peer[0], writer):
+                return
+            hub = await self._hub_leg()
+            if hub is None:
+                self._refuse('hub not listening', writer)
+                return
+            self.admitted += 1
+            self.open += 1
+            self.log(f'[triflex] gate: admitted {_subject(writer)} from {peer[0]}:{peer[1]} '
+                     f'({self.open} members connected)')
+            try:
+                await self._carry(reader, writer, *hub)
+            finally:
+                self.open -= 1
+        except Exception as exc:  # one connection's trouble never ends the gate
+            self._refuse(f'error: {type(exc).__name__}', writer)
+
+    async def _handshake(self, address: str, writer: asyncio.StreamWriter) -> bool:
+        """Run the TLS handshake of a connection from ``address`` if there is room for it."""
+        if self.pending >= self.max_pending or self._pending_by[address] >= self.max_per_address:
+            self._refuse('too many handshakes', writer)
+            return False
+        self.pending += 1
+        self._pending_by[address] += 1
+        try:
+            # the handshake's own timeout: under asyncio.wait_for (Python 3.11) a refused
+            # client certificate was noticed only at the timeout
+            await writer.start_tls(self.context, ssl_handshake_timeout=self.handshake_timeout)
+            return True
+        except Exception as exc:
+            self._refuse(refusal_reason(exc), writer)
+            return False
+        finally:
+            self.pending -= 1
+            self._pending_by[address] -= 1
+            if not self._pending_by[address]:
+                del self._pending_by[address]
+
+    async def _hub_leg(self):
+        """Return the hub's ``(reader, writer)`` on loopback, None if it does not answer."""
+        try:
+            return await asyncio.wait_for(
+                asyncio.open_connection(self.hub_host, self.hub_port),
+                timeout=HUB_CONNECT_TIMEOUT)
+        except (OSError, asyncio.TimeoutError):
+            return None
+
+    @staticmethod
+    async def _carry(reader, writer, hub_reader, hub_writer) -> None:
+        """Carry bytes between the member and the hub until either side closes."""
+        _nodelay(writer)
+        _nodelay(hub_writer)
+        await asyncio.gather(_pipe(reader, hub_writer), _pipe(hub_reader, writer))
+
+    def _refuse(self, reason: str, writer: asyncio.StreamWriter) -> None:
+        self.refused[reason] += 1
+        transport = writer.transport
+        if transport is not None:
+            transport.abort()           # no TLS close_notify for a stranger: just the socket
+
+    def report(self, final: bool = False) -> Optional[str]:
+        """Return the line on the refusals since the last one (None if none), or the totals.
+
+        ``final``: the line on the totals, even with no refusal (the gate's last line).
+        """
+        new = self.refused - self._reported
+        if not new and not final:
+            return None
+        self._reported = Counter(self.refused)
+        head = 'stopped' if final else f'refused {sum(new.values())} ({_reasons(new)})'
+        total = sum(self.refused.values())
+        return (f'[triflex] gate: {head}; in all: admitted {self.admitted}, refused {total}'
+                + (f' ({_reasons(self.refused)})' if total else '')
+                + f'; {self.open} members connected')
+
+    async def serve(self, socks: Sequence[socket.socket], stop: asyncio.Event,
+                    report_period: float = REPORT_PERIOD) -> None:
+        """Serve the bound sockets ``socks`` once the hub listens, until ``stop`` is set.
+
+        Log that it listens, then the refusals every ``report_period`` s, then the totals.
+        """
+        where = ', '.join('%s:%d' % s.getsockname()[:2] for s in socks)
+        if not await self._hub_up(stop):
+            self.log(f'[triflex] gate: stopped before the hub listened on '
+                     f'{self.hub_host}:{self.hub_port}; {where} never served')
+            return
+        servers = [await asyncio.start_server(self.handle, sock=s, limit=CHUNK, backlog=128)
+                   for s in socks]
+        self.log(f'[triflex] gate: listening on {where} (TLS, mutual: a client certificate of '
+                 f'the formation CA, handshake within {self.handshake_timeout:g} s, at most '
+                 f'{self.max_pending} at once, {self.max_per_address} per address); members '
+                 f'carried to the hub on {self.hub_host}:{self.hub_port} (plain TCP)')
+        try:
+            while not stop.is_set():
+                try:
+                    await asyncio.wait_for(stop.wait(), timeout=report_period)
+                except asyncio.TimeoutError:
+                    line = self.report()
+                    if line:
+                        self.log(line)
+        finally:
+            for server in servers:
+                server.close()
+            self.log(self.report(final=True))
+
+    async def _hub_up(self, stop: asyncio.Event) -> bool:
+        """Wait until the hub listens (True) or ``stop`` is set (False)."""
+        while not hub_listening(self.hub_port, self.hub_host):
+            try:
+                await asyncio.wait_for(stop.wait(), timeout=HUB_POLL)
+                return False
+            except asyncio.TimeoutError:
+                pass
+        return True
+
+
+async def _run(args, socks: List[socket.socket]) -> int:
+    """Serve until SIGTERM or SIGINT (exit status 0)."""
+    gate = Gate(server_context(args.certs), args.hub_port or args.port,
+                handshake_timeout=args.handshake_timeout, max_pending=args.max_pending,
+                max_pending_per_address=args.max_pending_per_address)
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        loop.add_signal_handler(sig, stop.set)
+    await gate.serve(socks, stop, args.report_period)
+    return 0
+
+
+def _sockets(args) -> List[socket.socket]:
+    """Return the gate's sockets: those passed as ``--fd``, else bound on ``--address``."""
+    if args.fd:
+        return [socket.socket(fileno=fd) for fd in args.fd]
+    return bound_sockets(args.address or public_addresses(), args.port)
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """``python -m triflex_bringup.gate --certs HOSTDIR --port PORT ...`` (see the module)."""
+    parser = argparse.ArgumentParser(prog='python -m triflex_bringup.gate',
+                                     description="A secure hub's mutual-TLS gate.")
+    parser.add_argument('--certs', required=True, help="the hub host's certificate folder")
+    parser.add_argument('--port', type=int, required=True, help='the TCP port of the gate')
+    parser.add_argument('--hub-port', type=int, help='the hub on 127.0.0.1 (default --port)')
+    parser.add_argument('--address', action='append', default=[],
+                        help='an IPv4 address to listen on (repeatable; default every '
+                             "interface's, loopback aside)")
+    parser.add_argument('--fd', action='append', type=int, default=[],
+                        help='a listening socket passed by the parent (repeatable)')
+    parser.add_argument('--handshake-timeout', type=float, default=HANDSHAKE_TIMEOUT)
+    parser.add_argument('--max-pending', type=int, default=MAX_PENDING)
+    parser.add_argument('--max-pending-per-address', type=int,
+                        default=MAX_PENDING_PER_ADDRESS)
+    parser.add_argument('--report-period', type=float, default=REPORT_PERIOD)
+    args = parser.parse_args(argv)
+    try:
+        socks = _sockets(args)
+        return asyncio.run(_run(args, socks))
+    except (OSError, ValueError, ssl.SSLError) as exc:
+        print(f'[triflex] error: gate: {exc}', file=sys.stderr, flush=True)
+        return 2
+
+
+if __name__ == '__main__':
+    sys.exit(main())
