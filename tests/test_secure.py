@@ -92,6 +92,23 @@ def test_certificates_are_checked_before_a_node_may_use_them(pki):
         announce = d.getElementsByTagName('leaseAnnouncement')[0]
         assert announce.getElementsByTagName('sec')[0].firstChild.data == '1'
     assert not hub.getElementsByTagName('initialPeersList')
+    # the hub behind its gate: plain TCP on loopback only, announcing the gate's addresses
+    gated = xml.dom.minidom.parseString(certs.profile_xml(
+        ca / 'host1', listen=9350, gate=['10.0.0.1', '192.168.1.20']))
+    assert [t.firstChild.data for t in gated.getElementsByTagName('type')] == ['TCPv4']
+    assert not gated.getElementsByTagName('tls')
+    assert [i.getAttribute('name') for i in gated.getElementsByTagName('interface')] == ['lo']
+    assert gated.getElementsByTagName('port')[0].firstChild.data == '9350'
+    for tag in ('defaultUnicastLocatorList', 'metatrafficUnicastLocatorList'):
+        where = gated.getElementsByTagName(tag)[0]
+        assert [(a.firstChild.data, p.firstChild.data) for a, p in zip(
+            where.getElementsByTagName('address'), where.getElementsByTagName('physical_port'))
+        ] == [('10.0.0.1', '9350'), ('192.168.1.20', '9350')]
+    for bad in ({'gate': []}, {'gate': ['10.0.0.1'], 'hub': ('10.0.0.2', 9350)}):
+        with pytest.raises(ValueError, match='behind the gate'):
+            certs.profile_xml(ca / 'host1', listen=9350, **bad)
+    assert certs.hub_problems('10.0.0.1') == []
+    assert 'loopback' in certs.hub_problems('127.0.0.1')[0]
 
 
 @pytest.mark.processes
@@ -104,7 +121,11 @@ def test_node_sh_refuses_a_secure_node_without_fit_certificates(pki, scenario):
             (['agent', '1', '--network', 'secure', '--certs', str(pki['ca'] / 'host2')],
              'give --hub'),
             (['agent', '1', '--network', 'secure', '--certs', str(pki['ca'] / 'host2'),
-              '--hub', 'robot1'], 'IPv4 address')):
+              '--hub', 'robot1'], 'IPv4 address'),
+            (['monitor', '--network', 'secure', '--certs', str(pki['ca'] / 'host2'),
+              '--hub', '127.0.0.1'], 'behind its gate'),
+            (['simulator', '--network', 'secure', '--certs', str(pki['ca'] / 'host1'),
+              '--hub', '10.0.0.1', '--listen', '9350'], 'connects to no other hub')):
         proc = subprocess.run([NODE_SH, *argv, str(scenario)], env=env, stdout=subprocess.PIPE,
                               stderr=subprocess.PIPE, text=True, timeout=60)
         assert proc.returncode == 2 and says in proc.stderr, (argv, proc.stderr)

@@ -17,6 +17,11 @@ authority (CA).  This module makes them, with the ``cryptography`` package:
 
 Keys are ECDSA P-256 and certificates are signed with SHA-256.  Fast DDS checks
 no host name, so what admits a host is only its CA: use one per formation.
+
+The hub (the simulator) does no TLS itself: its participant listens in plain TCP on
+``127.0.0.1:PORT``, announcing the machine's public addresses at that port, where the
+gate of :mod:`triflex_bringup.gate` does the mutual TLS (a stranger's connection that
+closes or fails its handshake stalls Fast DDS's own TLS acceptor, docs/security.md).
 """
 
 from __future__ import annotations
@@ -33,13 +38,15 @@ from xml.sax.saxutils import escape
 from triflex_bringup import paths
 
 __all__ = ['KEY', 'CERT', 'CA_CERT', 'CA_KEY', 'make_ca', 'make_host', 'self_signed',
-           'check_host', 'tls_port', 'parse_hub', 'profile_xml', 'secure_env', 'OPENSSL_CONF',
-           'main']
+           'check_host', 'tls_port', 'parse_hub', 'hub_problems', 'profile_xml', 'secure_env',
+           'OPENSSL_CONF', 'GATED_TRANSPORT', 'main']
 
 KEY, CERT, CA_CERT, CA_KEY = 'key.pem', 'cert.pem', 'ca.cert.pem', 'ca.key.pem'
 #: The process-wide OpenSSL configuration every secure node runs with: it makes
 #: the listening side require a client certificate (Fast DDS's acceptor does not).
 OPENSSL_CONF = paths.CONFIG / 'openssl_mutual.cnf'
+#: The transport of a hub behind the gate (plain TCP on loopback).
+GATED_TRANSPORT = 'triflex_hub_loopback'
 
 
 def _crypto():
@@ -267,8 +274,36 @@ def _transport_xml(d: Path, listen: Optional[int]) -> str:
     </transport_descriptor>'''
 
 
-def _builtin_xml(hub: Optional[Tuple[str, int]]) -> str:
-    """Return the discovery set-up: announced each 1 s, ``hub`` the initial peer if given."""
+def _loopback_transport_xml(listen: int) -> str:
+    """Return the gated hub's TCPv4 transport: plain TCP on ``127.0.0.1:listen`` only."""
+    return f'''
+    <transport_descriptor>
+      <transport_id>{GATED_TRANSPORT}</transport_id>
+      <type>TCPv4</type>
+      <listening_ports><port>{int(listen)}</port></listening_ports>
+      <interfaces>
+        <allowlist>
+          <interface name="lo"/>
+        </allowlist>
+      </interfaces>
+      <enable_tcp_nodelay>true</enable_tcp_nodelay>
+    </transport_descriptor>'''
+
+
+def _locators_xml(tag: str, addresses: Sequence[str], port: int, indent: str) -> str:
+    """Return a locator list ``tag`` of TCPv4 ``addresses`` on physical port ``port``."""
+    one = (f'{indent}  <locator><tcpv4><address>{{}}</address><physical_port>{int(port)}'
+           '</physical_port></tcpv4></locator>')
+    body = '\n'.join(one.format(escape(a)) for a in addresses)
+    return f'\n{indent}<{tag}>\n{body}\n{indent}</{tag}>'
+
+
+def _builtin_xml(hub: Optional[Tuple[str, int]],
+                 announced: Optional[Tuple[Sequence[str], int]] = None) -> str:
+    """Return the discovery set-up: announced each 1 s, ``hub`` the initial peer if given.
+
+    ``announced``: the gated hub's ``(addresses, port)``, its metatraffic locators.
+    """
     peers = ''
     if hub is not None:
         peers = f'''
@@ -280,6 +315,8 @@ def _builtin_xml(hub: Optional[Tuple[str, int]]) -> str:
             </tcpv4>
           </locator>
         </initialPeersList>'''
+    if announced is not None:
+        peers += _locators_xml('metatrafficUnicastLocatorList', *announced, ' ' * 8)
     # announced each 1 s, as in scripts/lib/fastdds_*.xml (docs/hosts.md)
     return f'''
       <builtin>
@@ -290,29 +327,52 @@ def _builtin_xml(hub: Optional[Tuple[str, int]]) -> str:
 
 
 def profile_xml(certs, listen: Optional[int] = None,
-                hub: Optional[Tuple[str, int]] = None) -> str:
-    """Return the Fast DDS profile of a secure node: TCPv4 with TLS only.
+                hub: Optional[Tuple[str, int]] = None,
+                gate: Optional[Sequence[str]] = None) -> str:
+    """Return the Fast DDS profile of a secure node: TCPv4 only, with TLS or behind the gate.
 
     No UDP, no shared memory; it listens on ``listen`` (the hub) and/or connects to
     ``hub`` (``(address, port)``).  The TLS set-up: the host's key and certificate, the
     formation's CA as the only one trusted, peers verified (``VERIFY_PEER`` and
     ``VERIFY_FAIL_IF_NO_PEER_CERT``; the acceptor needs :data:`OPENSSL_CONF` as well),
     TLS 1.2 or newer, TCP_NODELAY.
+
+    ``gate``: the public IPv4 addresses of a hub behind :mod:`triflex_bringup.gate`.  Its
+    participant then listens on ``127.0.0.1:listen`` in plain TCP (no ``<tls>``: the gate,
+    on each of ``gate`` at the same port, does the mutual TLS) and announces
+    ``ADDRESS:listen`` for each address as its locators, where the members reach it.
+
+    Raises
+    ------
+    ValueError
+        If it neither listens nor connects, or ``gate`` is given without ``listen``, with
+        ``hub``, or empty.
     """
     if listen is None and hub is None:
         raise ValueError('a secure node listens (the hub) or connects to the hub, or both')
-    transport = _transport_xml(Path(certs).resolve(), listen)
-    builtin = _builtin_xml(hub)
+    if gate is not None and (listen is None or hub is not None or not gate):
+        raise ValueError('a hub behind the gate listens on a port, on at least one address, '
+                         'and connects to no other hub')
+    if gate is None:
+        transport, tid = _transport_xml(Path(certs).resolve(), listen), 'triflex_tls'
+        builtin, default = _builtin_xml(hub), ''
+        note = f'mutual TLS only; run with OPENSSL_CONF={escape(str(OPENSSL_CONF))}'
+    else:
+        transport, tid = _loopback_transport_xml(listen), GATED_TRANSPORT
+        builtin = _builtin_xml(None, (gate, listen))
+        default = _locators_xml('defaultUnicastLocatorList', gate, listen, ' ' * 6)
+        note = (f'plain TCP on 127.0.0.1:{int(listen)} behind the gate\n     '
+                '(triflex_bringup/gate.py), which does the mutual TLS')
     return f'''<?xml version="1.0" encoding="UTF-8"?>
 <!-- triflex's secure profile (triflex_bringup/certs.py, docs/security.md): TCPv4 with
-     mutual TLS only; run with OPENSSL_CONF={escape(str(OPENSSL_CONF))} -->
+     {note} -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>{transport}
   </transport_descriptors>
   <participant profile_name="triflex_secure" is_default_profile="true">
-    <rtps>{builtin}
+    <rtps>{default}{builtin}
       <userTransports>
-        <transport_id>triflex_tls</transport_id>
+        <transport_id>{tid}</transport_id>
       </userTransports>
       <useBuiltinTransports>false</useBuiltinTransports>
     </rtps>
@@ -329,10 +389,35 @@ def secure_env(role: str, env) -> Tuple[dict, List[str], List[str]]:
     (the simulator's default: :func:`tls_port`), ``TRIFLEX_HUB`` the hub that the other
     nodes connect to.  The changes are ``OPENSSL_CONF`` and the Fast DDS profile, which the
     caller writes to ``FASTRTPS_DEFAULT_PROFILES_FILE`` (key ``'profile_xml'``).
+
+    A hub sits behind the gate (:mod:`triflex_bringup.gate`, on every public IPv4 address of
+    the machine) unless ``TRIFLEX_GATE`` is ``off`` (Fast DDS's own TLS acceptor, which a
+    stranger can stall: for the comparison of docs/security.md only); the changes then hold
+    what the caller starts it with, key ``'gate'``: ``{'certs', 'port', 'addresses'}``.
     """
-    problems = []
     certs = env.get('TRIFLEX_CERTS', '')
     domain = env.get('ROS_DOMAIN_ID') or '0'
+    problems = _environment_problems(env, certs)
+    listen, hub, more = _endpoints(role, env, domain)
+    problems += more
+    gated = listen is not None and env.get('TRIFLEX_GATE', 'on') != 'off'
+    addresses: List[str] = []
+    if gated and not problems:
+        addresses, more = _gate_addresses(hub)
+        problems += more
+    if problems:
+        return {}, [], problems
+    changes = {'OPENSSL_CONF': str(OPENSSL_CONF),
+               'profile_xml': profile_xml(certs, listen, hub, addresses if gated else None)}
+    if gated:
+        changes['gate'] = {'certs': str(Path(certs).resolve()), 'port': listen,
+                           'addresses': addresses}
+    return changes, [_joins_line(role, certs, listen, hub, addresses)], []
+
+
+def _environment_problems(env, certs: str) -> List[str]:
+    """Return what is wrong with host folder ``certs`` and the set-up of ``env``."""
+    problems = []
     if not certs:
         problems.append('--network secure needs --certs HOSTDIR (scripts/certs.sh host ...)')
     else:
@@ -343,7 +428,17 @@ def secure_env(role: str, env) -> Tuple[dict, List[str], List[str]]:
     if env.get('ROS_AUTOMATIC_DISCOVERY_RANGE', 'SUBNET') != 'SUBNET':
         problems.append('the secure set-up needs ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET (with '
                         'LOCALHOST the RMW adds shared memory and UDP, which bypass TLS)')
+    if env.get('TRIFLEX_GATE', 'on') not in ('on', 'off'):
+        problems.append(f"TRIFLEX_GATE takes on (the default) or off, not "
+                        f"{env['TRIFLEX_GATE']!r}")
+    return problems
+
+
+def _endpoints(role: str, env, domain) -> Tuple[Optional[int], Optional[Tuple[str, int]],
+                                                List[str]]:
+    """Return the port ``role`` listens on, the hub it joins (either may be None), problems."""
     listen = hub = None
+    problems = []
     try:
         if env.get('TRIFLEX_LISTEN'):
             listen = parse_hub(f"127.0.0.1:{env['TRIFLEX_LISTEN']}", domain)[1]
@@ -351,26 +446,63 @@ def secure_env(role: str, env) -> Tuple[dict, List[str], List[str]]:
             listen = parse_hub(f'127.0.0.1:{tls_port(domain)}', domain)[1]
         if env.get('TRIFLEX_HUB'):
             hub = parse_hub(env['TRIFLEX_HUB'], domain)
+            problems += hub_problems(hub[0])
         elif listen is None:
             problems.append(f'{role} connects to the hub: give --hub IP[:PORT] (the '
                             'simulator\'s machine), or --listen PORT to be the hub')
     except ValueError as exc:
         problems.append(str(exc))
-    if problems:
-        return {}, [], problems
+    return listen, hub, problems
+
+
+def hub_problems(address: str) -> List[str]:
+    """Why a node cannot reach the hub at ``address`` (IPv4), one line each (empty: none).
+
+    A hub's loopback address is its Fast DDS participant's, in plain TCP behind its gate:
+    a node on the hub's own machine connects by the machine's address as the others do.
+    """
+    if ipaddress.IPv4Address(address).is_loopback:
+        return [f'--hub {address}: on its loopback address the hub listens in plain TCP, '
+                'behind its gate (docs/security.md); give the address of the hub\'s machine '
+                'that the other machines give, also on that machine']
+    return []
+
+
+def _gate_addresses(hub: Optional[Tuple[str, int]]) -> Tuple[List[str], List[str]]:
+    """Return the addresses the hub's gate serves (every public IPv4 one), and problems."""
+    if hub is not None:
+        return [], ['a hub behind the gate connects to no other hub: give --listen PORT or '
+                    '--hub IP[:PORT], not both']
+    from triflex_bringup.gate import public_addresses
+    try:
+        addresses = public_addresses()
+    except OSError as exc:
+        return [], [f'the gate cannot list this machine\'s addresses: {exc}']
+    if not addresses:
+        return [], ['the hub\'s gate found no IPv4 address on this machine (loopback aside) '
+                    'for the other machines to reach it by']
+    return addresses, []
+
+
+def _joins_line(role: str, certs, listen: Optional[int], hub: Optional[Tuple[str, int]],
+                addresses: Sequence[str]) -> str:
+    """Return the line saying what a secure ``role`` joins: certificate, CA, hub, gate."""
     x509 = _crypto()[0]
     subject = x509.load_pem_x509_certificate((Path(certs) / CERT).read_bytes()).subject
     ca = x509.load_pem_x509_certificate((Path(certs) / CA_CERT).read_bytes()).subject
     parts = []
     if listen is not None:
         parts.append(f'listening on TCP port {listen} (the hub)')
+    if addresses:
+        parts[-1] += (' behind the gate on ' + ', '.join(f'{a}:{listen}' for a in addresses)
+                      + f' (its Fast DDS on 127.0.0.1:{listen}, plain TCP)')
+    elif listen is not None:
+        parts[-1] += ' with Fast DDS\'s own TLS acceptor (TRIFLEX_GATE=off)'
     if hub is not None:
         parts.append(f'connecting to the hub {hub[0]}:{hub[1]}')
-    lines = [f'[triflex] {role}: TLS (mutual): certificate {subject.rfc4514_string()} from '
-             f'CA {ca.rfc4514_string()}, ' + ' and '.join(parts)
-             + f'; OPENSSL_CONF={OPENSSL_CONF}']
-    return ({'OPENSSL_CONF': str(OPENSSL_CONF),
-             'profile_xml': profile_xml(certs, listen, hub)}, lines, [])
+    return (f'[triflex] {role}: TLS (mutual): certificate {subject.rfc4514_string()} from '
+            f'CA {ca.rfc4514_string()}, ' + ' and '.join(parts)
+            + f'; OPENSSL_CONF={OPENSSL_CONF}')
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
@@ -407,12 +539,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                 return 2
             print(f'[triflex] {args.dir}: fit to join (key, certificate and CA agree)')
         else:
-            problems = check_host(args.dir)
+            hub = parse_hub(args.hub, args.domain) if args.hub else None
+            problems = check_host(args.dir) + (hub_problems(hub[0]) if hub else [])
             if problems:
                 for line in problems:
                     print(f'[triflex] error: {line}', file=sys.stderr)
                 return 2
-            hub = parse_hub(args.hub, args.domain) if args.hub else None
             sys.stdout.write(profile_xml(args.dir, args.listen, hub))
     except (OSError, ValueError) as exc:
         print(f'[triflex] error: {exc}', file=sys.stderr)

@@ -17,7 +17,11 @@ the signal is passed to the node once, SIGKILL follows after
 also sent SIGTERM if this process dies (``PR_SET_PDEATHSIG``).
 
 The network set-up (``--network``) is chosen by ``scripts/lib/env.sh`` before
-this runs (``TRIFLEX_NETWORK``); this module only reports it.
+this runs (``TRIFLEX_NETWORK``); this module only reports it.  With ``--network secure``
+the simulator, the hub, is started behind its gate (:mod:`triflex_bringup.gate`): the gate's
+sockets are bound here and the gate started before the node, in a process group of its own,
+with its lines in the node's output; it is stopped (SIGTERM, then SIGKILL) once the node has
+ended, and a gate that ends first stops the node (exit status 1).
 """
 
 from __future__ import annotations
@@ -36,7 +40,7 @@ from pathlib import Path
 from typing import List, Optional, Sequence, Tuple
 
 from triflex_bringup.cli import Parser, say
-from triflex_bringup import certs, paths, processes, run
+from triflex_bringup import certs, gate, paths, processes, run
 
 __all__ = ['CLOCKS', 'NETWORKS', 'INTERRUPTED', 'role_name', 'transports', 'joined', 'run_node',
            'option_problem', 'node_environment', 'main']
@@ -168,7 +172,7 @@ def run_node(role: str, scenario: str = 'fig4_triangle', out=None, remaps=(),
     made = node_environment(role)
     if made is None:
         return 2
-    env, secure = made
+    env, secure, hub_gate = made
     run_dir = None
     if role == 'monitor':
         run_dir = run.claim_run_folder(name, yaml, out)
@@ -180,7 +184,7 @@ def run_node(role: str, scenario: str = 'fig4_triangle', out=None, remaps=(),
     for rule in remaps:
         argv += ['-r', rule]
     _announce(role, name, yaml, env, secure, clock, run_dir)
-    return _foreground(role, argv, env)
+    return _foreground(role, argv, env, hub_gate)
 
 
 def option_problem(role: str, out, remaps: Sequence[str], clock: str) -> Optional[str]:
@@ -198,18 +202,20 @@ def option_problem(role: str, out, remaps: Sequence[str], clock: str) -> Optiona
     return None
 
 
-def node_environment(role: str) -> Optional[Tuple[dict, List[str]]]:
-    """Return the environment of the node ``role`` and the lines on its secure set-up.
+def node_environment(role: str) -> Optional[Tuple[dict, List[str], Optional[dict]]]:
+    """Return the environment of the node ``role``, the lines on its secure set-up, its gate.
 
     The environment is this process's, on ``ROS_DOMAIN_ID`` (ROS's own default 0 if unset),
     with the secure set-up of ``role`` when the network is ``secure`` (its Fast DDS profile
-    written to a folder removed at exit); the lines say what that secure set-up joins.
-    Return None (and each problem on stderr) when the secure set-up is refused.
+    written to a folder removed at exit); the lines say what that secure set-up joins; the
+    gate is what a secure hub's gate is started with (:func:`triflex_bringup.certs.secure_env`,
+    key ``'gate'``), None for any other node.  Return None (and each problem on stderr) when
+    the secure set-up is refused.
     """
     env = dict(os.environ)
     env['ROS_DOMAIN_ID'] = env.get('ROS_DOMAIN_ID') or '0'
     if env.get('TRIFLEX_NETWORK') != 'secure':     # mutual TLS only (docs/security.md)
-        return env, []
+        return env, [], None
     changes, lines, problems = certs.secure_env(role, env)
     for line in problems:
         say(f'[triflex] error: {line}', err=True)
@@ -219,8 +225,9 @@ def node_environment(role: str) -> Optional[Tuple[dict, List[str]]]:
     atexit.register(shutil.rmtree, folder, True)
     profile = Path(folder) / f'fastdds_secure_{role}.xml'
     profile.write_text(changes.pop('profile_xml'), encoding='utf-8')
+    hub_gate = changes.pop('gate', None)
     env.update(changes, FASTRTPS_DEFAULT_PROFILES_FILE=str(profile))
-    return env, lines
+    return env, lines, hub_gate
 
 
 def _announce(role: str, name: str, yaml: Path, env: dict, secure: Sequence[str], clock: str,
@@ -237,43 +244,102 @@ def _announce(role: str, name: str, yaml: Path, env: dict, secure: Sequence[str]
         say(f'[triflex] {role}: run folder {run_dir}')
 
 
-def _foreground(role: str, argv: Sequence[str], env: dict) -> int:
-    """Run ``argv`` as the child until it ends.
+def _foreground(role: str, argv: Sequence[str], env: dict,
+                hub_gate: Optional[dict] = None) -> int:
+    """Run ``argv`` as the child until it ends, after the hub's gate if ``hub_gate``.
 
-    SIGINT or SIGTERM is passed on to it once (SIGKILL after the grace period).  Return its
-    exit status, or 130 when interrupted.
+    SIGINT or SIGTERM is passed on to it once (SIGKILL after the grace period); a gate that
+    ends before the node stops the node too.  The gate is stopped once the node has ended.
+    Return the node's exit status, 130 when interrupted, 2 when the gate cannot start, 1
+    when it ended first.
     """
     got: List[int] = []
     handlers = {s: signal.signal(s, lambda signum, _frame: got.append(signum))
                 for s in (signal.SIGINT, signal.SIGTERM)}
+    gate_proc = None
     try:
+        if hub_gate is not None:
+            gate_proc = _start_gate(hub_gate, env)
+            if gate_proc is None:
+                return 2
         try:
             child = subprocess.Popen(argv, env=env, stdin=subprocess.DEVNULL,
                                      process_group=0, preexec_fn=_die_with_parent)
         except OSError as exc:
             say(f'[triflex] error: cannot start {role}: {exc} (is ros_ws built?)', err=True)
             return 1
-        sent = False
-        deadline = None
-        while child.poll() is None:
-            if got and not sent:
-                child.send_signal(got[0])     # the node's group is its own: once, from here
-                sent, deadline = True, time.monotonic() + processes.GRACE
-            if deadline is not None and time.monotonic() >= deadline:
-                child.kill()
-            try:
-                child.wait(timeout=processes.POLL)
-            except subprocess.TimeoutExpired:
-                pass
-        status = child.returncode
+        status, gate_ended = _watch(child, got, gate_proc)
     finally:
+        _stop_gate(gate_proc)
         for s, h in handlers.items():
             signal.signal(s, h)
     if got:
         say(f"[triflex] {role}: stopped ({signal.Signals(got[0]).name}; the node's "
             f'status {status})', err=True)
         return INTERRUPTED
+    if gate_ended:
+        say(f"[triflex] error: {role}: its gate ended (status {gate_proc.returncode}), so "
+            f"the node was stopped (the node's status {status})", err=True)
+        return 1
     return status if status >= 0 else 128 - status
+
+
+def _watch(child: subprocess.Popen, got: List[int],
+           gate_proc: Optional[subprocess.Popen]) -> Tuple[int, bool]:
+    """Wait for ``child`` to end; return its status and whether the gate ended first.
+
+    It is passed the first signal of ``got`` (or SIGTERM when ``gate_proc`` ends first),
+    SIGKILL after the grace period.
+    """
+    sent = gate_ended = False
+    deadline = None
+    while child.poll() is None:
+        if not sent and not gate_ended and gate_proc is not None \
+                and gate_proc.poll() is not None:
+            gate_ended = True
+        if (got or gate_ended) and not sent:
+            child.send_signal(got[0] if got else signal.SIGTERM)    # the node's own group
+            sent, deadline = True, time.monotonic() + processes.GRACE
+        if deadline is not None and time.monotonic() >= deadline:
+            child.kill()
+        try:
+            child.wait(timeout=processes.POLL)
+        except subprocess.TimeoutExpired:
+            pass
+    return child.returncode, gate_ended
+
+
+def _start_gate(hub_gate: dict, env: dict) -> Optional[subprocess.Popen]:
+    """Start the hub's gate (:mod:`triflex_bringup.gate`) on sockets bound here.
+
+    They are bound before the node starts, so no member that connects early is refused.
+    Return the process, or None (the reason on stderr) if a socket cannot be bound.
+    """
+    try:
+        socks = gate.bound_sockets(hub_gate['addresses'], hub_gate['port'])
+    except (OSError, ValueError) as exc:
+        say(f'[triflex] error: {exc}', err=True)
+        return None
+    try:
+        argv = [sys.executable, '-m', 'triflex_bringup.gate', '--certs', hub_gate['certs'],
+                '--port', str(hub_gate['port'])]
+        for sock in socks:
+            argv += ['--fd', str(sock.fileno())]
+        return subprocess.Popen(argv, env=env, stdin=subprocess.DEVNULL, process_group=0,
+                                pass_fds=[sock.fileno() for sock in socks],
+                                preexec_fn=_die_with_parent)
+    except OSError as exc:
+        say(f'[triflex] error: cannot start the gate: {exc}', err=True)
+        return None
+    finally:
+        for sock in socks:
+            sock.close()
+
+
+def _stop_gate(gate_proc: Optional[subprocess.Popen]) -> None:
+    """Stop the gate (SIGTERM, SIGKILL after the grace period), if it runs."""
+    if gate_proc is not None:
+        processes.stop_processes([gate_proc])
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
