@@ -14,6 +14,18 @@ key and certificate of HOSTDIR (none if omitted), trusting no one (the server
 is not verified: a stranger need not know the CA); prints (JSON) whether the
 server took it and what it said.
 
+``python tests/secure_peer.py churn ADDRESS PORT RATE ON OFF KIND,... [HOSTDIR]`` is a
+stranger's churn, one cycle per KIND: RATE connections per wall second for ON seconds, then
+none for OFF seconds.  Each connection is closed at once (``tcp``: connect and close;
+``tls``: a TLS handshake, with HOSTDIR's certificate every other time and none otherwise,
+then close), each given up after 0.8 of the period so the pace holds.  It prints (JSON)
+each cycle's kind, its monotonic on and off windows (s), what its connections got and when
+each began.
+
+``python tests/secure_peer.py arrivals SECONDS`` is a ROS node (``PEER_NAME``) that takes
+``/ground_truth`` (raw, as the monitor's QoS) for SECONDS wall seconds, or until SIGINT,
+and prints (JSON) the monotonic time (s) each sample arrived.
+
 ``python tests/secure_peer.py sniff SECONDS ADDRESS,...`` counts, with a packet
 socket in this namespace (root), the IPv4 frames between two of the given
 addresses that arrive on any interface: TCP and UDP frames, and those that
@@ -107,6 +119,80 @@ def handshake(address, port, hostdir=None):
         return {'accepted': False, 'said': f'{type(exc).__name__}: {exc}'}
 
 
+def churn(address, port, rate, on, off, kinds, hostdir=None):
+    """See the module's text."""
+    kinds = kinds.split(',')
+    if not set(kinds) <= {'tcp', 'tls'} or not float(rate) > 0:
+        raise ValueError(f'churn takes tcp or tls and a positive rate, not {kinds} {rate}')
+    cycles = []
+    for kind in kinds:
+        t0 = time.monotonic()
+        said, at = _churn_for(address, int(port), float(rate), float(on), kind, hostdir)
+        t1 = max(time.monotonic(), t0 + float(on))
+        time.sleep(float(off))
+        cycles.append({'kind': kind, 'on': [t0, t1], 'off': [t1, time.monotonic()],
+                       'attempts': sum(said.values()), 'said': said, 'at': at})
+    return {'cycles': cycles}
+
+
+def _churn_for(address, port, rate, seconds, kind, hostdir):
+    """Connect and close ``rate`` times a second for ``seconds``; the outcomes, counted,
+    and when each connection began (monotonic s)."""
+    said, at = {}, []
+    period, t0, n = 1.0 / rate, time.monotonic(), 0
+    while n * period < seconds:
+        time.sleep(max(0.0, t0 + n * period - time.monotonic()))
+        at.append(round(time.monotonic(), 5))
+        what = _connect_and_close(address, port, kind, hostdir if n % 2 else None,
+                                  0.8 * period)
+        said[what] = said.get(what, 0) + 1
+        n += 1
+    time.sleep(max(0.0, t0 + seconds - time.monotonic()))
+    return said, at
+
+
+def _connect_and_close(address, port, kind, hostdir, timeout):
+    """One connection of :func:`churn`, given up after ``timeout`` s (the pace is kept);
+    what it got, in a word."""
+    try:
+        with socket.create_connection((address, port), timeout=timeout) as raw:
+            if kind == 'tcp':
+                return 'connected'
+            ctx = ssl.SSLContext(ssl.PROTOCOL_TLS_CLIENT)
+            ctx.check_hostname = False
+            ctx.verify_mode = ssl.CERT_NONE
+            if hostdir:
+                ctx.load_cert_chain(f'{hostdir}/cert.pem', f'{hostdir}/key.pem')
+            with ctx.wrap_socket(raw):
+                return 'handshake'       # TLS 1.3: the server judges the certificate after
+    except (ssl.SSLError, OSError) as exc:
+        return type(exc).__name__
+
+
+def arrivals(seconds):
+    """See the module's text."""
+    import os
+    import rclpy
+    from geometry_msgs.msg import PoseArray
+    from triflex_ros.interface import GROUND_TRUTH, TRUTH_QOS
+
+    rclpy.init(args=[])
+    node = rclpy.create_node(os.environ.get('PEER_NAME', 'probe'), enable_rosout=False,
+                             start_parameter_services=False)
+    times = []
+    node.create_subscription(PoseArray, GROUND_TRUTH, lambda _m: times.append(time.monotonic()),
+                             TRUTH_QOS, raw=True)
+    stop = []
+    signal.signal(signal.SIGINT, lambda _signum, _frame: stop.append(True))
+    deadline = time.monotonic() + seconds
+    while not stop and time.monotonic() < deadline:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    print(json.dumps({'t': [round(t, 5) for t in times]}), flush=True)
+    node.destroy_node()
+    rclpy.try_shutdown()
+    return None
+
+
 def sniff(seconds, addresses):
     """See the module's text."""
     wanted = {socket.inet_aton(a) for a in addresses}
@@ -150,8 +236,13 @@ if __name__ == '__main__':
         result = handshake(*args)
     elif mode == 'sniff' and len(args) == 2:
         result = sniff(float(args[0]), args[1].split(','))
+    elif mode == 'churn' and len(args) in (6, 7):
+        result = churn(*args)
+    elif mode == 'arrivals' and len(args) == 1:
+        result = arrivals(float(args[0]))
     else:
         sys.exit('usage: python tests/secure_peer.py peer SECONDS 0|1 [EXPECT,...] | '
-                 'handshake ADDRESS PORT [HOSTDIR] | sniff SECONDS ADDRESS,...')
+                 'handshake ADDRESS PORT [HOSTDIR] | sniff SECONDS ADDRESS,... | '
+                 'churn ADDRESS PORT RATE ON OFF KIND,... [HOSTDIR] | arrivals SECONDS')
     if result is not None:
         print(json.dumps(result), flush=True)
