@@ -14,6 +14,7 @@ would change the trajectory: the CSV must be the one-machine run's.
 """
 
 import json
+import os
 import pathlib
 import re
 import signal
@@ -129,6 +130,53 @@ def test_node_sh_refuses_a_secure_node_without_fit_certificates(pki, scenario):
         proc = subprocess.run([NODE_SH, *argv, str(scenario)], env=env, stdout=subprocess.PIPE,
                               stderr=subprocess.PIPE, text=True, timeout=60)
         assert proc.returncode == 2 and says in proc.stderr, (argv, proc.stderr)
+
+
+def children(pid, word):
+    """The pids of the children of ``pid`` whose command line has ``word``."""
+    found = []
+    for stat in pathlib.Path('/proc').glob('[0-9]*/stat'):
+        try:
+            ppid = int(stat.read_text().rsplit(')', 1)[1].split()[1])
+            line = (stat.parent / 'cmdline').read_bytes().replace(b'\0', b' ').decode()
+        except (OSError, ValueError, IndexError):
+            continue
+        if ppid == pid and word in line:
+            found.append(int(stat.parent.name))
+    return found
+
+
+@hosts_needed
+def test_the_hubs_gate_refuses_a_taken_port_and_takes_the_simulator_with_it(
+        pki, scenario, tmp_path):
+    argv = [NODE_SH, 'simulator', str(scenario), '--network', 'secure',
+            '--certs', str(pki['ca'] / 'host1'), '--listen', '9350']
+    with netns.Hosts(1) as hosts, Graph(scenario, tmp_path / 'logs', env=base_env()) as graph:
+        holder = subprocess.Popen(hosts.prefix_argv(1, [
+            sys.executable, '-c', 'import socket, time; s = socket.create_server(("%s", 9350)); '
+            'print(1, flush=True); time.sleep(60)' % hosts.addresses[0]]),
+            stdout=subprocess.PIPE, text=True)
+        try:
+            assert holder.stdout.readline().strip() == '1'
+            taken = hosts.run(1, argv, env=graph.env)
+        finally:
+            holder.kill()
+            holder.wait()
+        node = graph.spawn('simulator', hosts.prefix_argv(1, argv))
+        deadline = time.monotonic() + 30
+        while 'gate: listening on' not in graph.log('simulator'):
+            assert time.monotonic() < deadline and node.poll() is None, graph.tail('simulator')
+            time.sleep(0.1)         # another process's output: nothing to wait on
+        gates = children(node.pid, 'triflex_bringup.gate')
+        assert len(gates) == 1, gates
+        os.kill(gates[0], signal.SIGKILL)
+        status = graph.wait('simulator', timeout=30)
+        log = graph.log('simulator')
+    assert taken.returncode == 2, (taken.returncode, taken.stderr[-2000:])
+    assert f'cannot listen on {hosts.addresses[0]}:9350: Address already in use' in taken.stderr
+    assert 'simulator up' not in taken.stdout                  # refused before it started
+    assert status == 1 and 'its gate ended' in log, log[-2000:]
+    assert f'gate: listening on {hosts.addresses[0]}:9350' in log
 
 
 def stranger_profile(pki, kind, hub):
