@@ -19,6 +19,7 @@ monitor and at the probe, must be above :data:`KEPT`, and no agent's watchdog ma
 the simulator hold an agent still.  ``TRIFLEX_CHURN_BEFORE=1`` also runs the same with the
 hub's own TLS acceptor (``TRIFLEX_GATE=off``), the figure before the gate, which only
 reports (and checks that the stall shows); it is not part of the suite.
+``TRIFLEX_CHURN_RATE`` sets another :data:`RATE` (1: the stall of each connection apart).
 """
 
 import json
@@ -43,14 +44,15 @@ pytestmark = [pytest.mark.hosts, pytest.mark.timeout(90)]
 hosts_needed = pytest.mark.skipif(REASON is not None, reason=str(REASON))
 BEFORE = os.environ.get('TRIFLEX_CHURN_BEFORE') == '1'
 
-RATE = 10.0                 # stranger's connections per wall second
-ON, OFF = 2.0, 2.0          # s, wall: a cycle's churn, then quiet
+#: The stranger's connections per wall second (``TRIFLEX_CHURN_RATE``, default 10).
+RATE = float(os.environ.get('TRIFLEX_CHURN_RATE') or 10.0)
+ON, OFF = 1.5, 1.5          # s, wall: a cycle's churn, then quiet
 CYCLES = 'tcp,tls,tcp,tls'  # one cycle each
 SETTLE = 0.3                # s, wall: the start of a quiet window not counted
-LEAD = 2.0                  # s, wall: the quiet window before the first churn
+LEAD = 1.5                  # s, wall: the quiet window before the first churn
 KEPT = 0.98                 # the least rate ratio, churn to quiet, with the gate
 POLL = 0.05                 # s, wall: between two looks at the CSV
-END = 22.0                  # s, simulated: the monitor's max_time (a run free at real time)
+END = 17.0                  # s, simulated: the monitor's max_time (a run free at real time)
 FREE = {'mode': 'free', 'rate_hz': 100.0, 'command_timeout': 0.5}
 
 
@@ -167,7 +169,7 @@ def churn_run(folders, tmp_path, gated):
         rows = Rows(out / 'metrics.csv')
         try:
             wait_for_rows(rows, graph, 100)
-            rows.watch(1.0)                                 # the start's transients
+            rows.watch(0.5)                                 # the start's transients
             lead = rows.watch(LEAD)
             cycles = stranger_churn(hosts, hub, stranger_env, rows, folders['self'])
             times = probe_times(probe)
