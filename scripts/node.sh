@@ -16,10 +16,10 @@
 # lan (multicast discovery on the subnet, UDPv4 only: no shared memory),
 # peers (unicast to the hosts of --peers or ROS_STATIC_PEERS only, for
 # networks without multicast), secure (TCPv4 with mutual TLS only: --certs
-# HOSTDIR from scripts/certs.sh; the simulator is the hub and listens, the
-# other nodes connect to --hub IP[:PORT]; docs/security.md).  --domain D
-# sets ROS_DOMAIN_ID (default: the environment's, else 0): the same on
-# every machine.  --out DIR is the monitor's run folder (default a new
+# HOSTDIR from scripts/certs.sh; the simulator is the hub, behind a gate that
+# listens, the others connect to --hub IP[:PORT]; docs/security.md).
+# --domain D sets ROS_DOMAIN_ID (default: the environment's, else 0): the
+# same on every machine.  --out DIR is the monitor's run folder (default a new
 # runs/<scenario>-<time>-<pid>).  Prints what it joined; Ctrl-C stops the
 # node (exit 130); a node that ends by itself (the monitor at its end)
 # gives its own exit status.  --remap passes a ROS remapping to the node.
