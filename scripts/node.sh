@@ -6,6 +6,7 @@
 #                   [--peers IP;IP;...] [--domain D] [--out DIR]
 #                   [--certs HOSTDIR] [--hub IP[:PORT]] [--listen PORT]
 #                   [--remap FROM:=TO]... [--clock sim|wall] [--allow-unstable]
+#                   [--start-timeout S]
 #
 # ROLE is simulator, agent 1|2|3 (or agent1..agent3), monitor, or relay 1|2|3
 # (agent i's TwistStamped commands as a Twist on base_cmd_vel, for a robot base
@@ -26,9 +27,12 @@
 # --clock: an agent's or the monitor's clock, sim (the simulator's /clock,
 # default) or wall (real robots whose drivers stamp in wall time).
 # --allow-unstable starts it even if the scenario's desired shape is not stable.
+# --start-timeout S (the simulator or the monitor): when the formation has not
+# started after S wall seconds, the node names who it still waits for and
+# exits with status 4 (default: it waits as long as it takes).
 set -euo pipefail
 
-usage() { sed -n '2,28p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,32p' "$0" | sed 's/^# \{0,1\}//'; }
 
 args=("$@")
 i=0

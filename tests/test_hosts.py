@@ -230,7 +230,11 @@ def test_node_sh_refuses_bad_input_and_stops_on_sigint(scenario):
                        (['monitor', '--network', 'peers'], 'needs --peers'),
                        (['agent', '2', '--out', 'x'], "--out is the monitor's folder"),
                        (['agent', '2', '--clock', 'gps'], '--clock takes sim or wall'),
-                       (['simulator', '--clock', 'wall'], '--clock is for an agent or the')):
+                       (['simulator', '--clock', 'wall'], '--clock is for an agent or the'),
+                       (['agent', '2', '--start-timeout', '30'],
+                        '--start-timeout is for the simulator or the monitor'),
+                       (['simulator', '--start-timeout', '-1'],
+                        'takes a positive number of seconds')):
         proc = subprocess.run([NODE_SH, *argv], env=env, stdout=subprocess.PIPE,
                               stderr=subprocess.PIPE, text=True, timeout=60)
         assert proc.returncode == 2 and says in proc.stderr, (argv, proc.stderr)

@@ -121,6 +121,85 @@ def test_a_waiting_simulator_names_who_is_missing_and_since_when(tmp_path):
         assert 'agent1' not in said[1] and 'agent2' not in said[1], said
 
 
+def test_a_silent_agent_is_named_and_the_start_limit_ends_the_simulator_with_status_4(
+        tmp_path):
+    """Agent 3 is stopped (SIGSTOP) as it starts, before it can join: it never appears,
+    as an agent whose connection carries nothing.  The simulator names it (and the
+    monitor, not started) every second; after its ``start_timeout`` of 3 s it says so, names
+    them again, and ends with exit status 4 without a step.  A monitor with no simulator
+    ends by its own start limit, status 4, saying no simulator publishes ground truth."""
+    params = {'simulator': {'waiting_report': 1.0, 'start_timeout': 3.0},
+              'monitor': {'start_timeout': 1.5}}
+    with launch.Graph(source.SCENARIOS / 'fig4_triangle.yaml', tmp_path,
+                      params=params) as graph:
+        for role in ('simulator', 'agent1', 'agent2', 'agent3'):
+            graph.start(role)
+        graph.procs['agent3'].send_signal(signal.SIGSTOP)     # before its Python is up
+        try:
+            assert graph.wait('simulator', 60) == 4, graph.log('simulator')
+        finally:
+            graph.procs['agent3'].send_signal(signal.SIGCONT)
+        log = graph.log('simulator')
+        assert 'still waiting after ' in log, log
+        error = [line for line in log.splitlines() if 'start_timeout of 3 s passed' in line]
+        assert len(error) == 1, log
+        assert error[0].endswith('no step was made; still missing agent3 (no reader of its '
+                                 'range_bearing, no writer of its cmd_vel); the monitor (not '
+                                 'reading ground_truth) (exit status 4)'), error
+        assert 'stepping' not in log, log
+    with launch.Graph(source.SCENARIOS / 'fig4_triangle.yaml', tmp_path / 'alone',
+                      params=params) as graph:
+        graph.start('monitor')
+        assert graph.wait('monitor', 60) == 4, graph.log('monitor')
+        assert ('start_timeout of 1.5 s passed without ground truth: no simulator publishes '
+                'ground_truth (exit status 4)') in graph.log('monitor'), graph.log('monitor')
+
+
+def test_the_run_command_ends_with_status_4_and_the_reason_when_its_start_limit_passes(
+        tmp_path):
+    """``scripts/run.sh --start-timeout 3`` with agent 3 stopped as it starts (read from the
+    run's ``pids`` file): the run ends with status 4, saying that the simulator gave up and
+    who it still waited for; a start limit that is not a positive number is refused."""
+    out = tmp_path / 'run'
+    run = [str(source.ROOT / 'scripts' / 'run.sh'), 'fig4_triangle', '--no-bag']
+    env = {k: v for k, v in os.environ.items() if k != 'ROS_DOMAIN_ID'}
+    proc = subprocess.Popen(run + ['--start-timeout', '3', '--out', str(out)], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    stopped = None
+    try:
+        def agent3():
+            try:
+                return next(int(line.split()[0]) for line in (out / 'pids').read_text()
+                            .splitlines() if line.endswith(' agent3'))
+            except (OSError, StopIteration):
+                return None
+        assert wait_for(lambda: agent3() is not None, 60.0, poll=0.005)
+        stopped = agent3()
+        os.kill(stopped, signal.SIGSTOP)                # before its Python is up
+        lines = []
+        for line in proc.stderr:
+            lines.append(line)
+            if 'did not start' in line:
+                break
+        os.kill(stopped, signal.SIGCONT)
+        stopped = None
+        lines += proc.stderr.readlines()
+        assert proc.wait(60) == 4, ''.join(lines)
+    finally:
+        if stopped is not None:
+            os.kill(stopped, signal.SIGCONT)
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    said = [line for line in lines if 'did not start' in line]
+    assert len(said) == 1 and said[0].startswith(
+        '[triflex] error: the run did not start: simulator: start_timeout of 3 s passed'), lines
+    assert 'still missing agent3 (no reader of its range_bearing' in said[0], said
+    bad = subprocess.run(run + ['--start-timeout', '0'], env=env, capture_output=True,
+                         text=True, timeout=60)
+    assert bad.returncode == 2 and 'takes a positive number of seconds' in bad.stderr, bad
+
+
 def test_a_graph_is_discovered_restarted_and_stopped_with_nothing_left(tmp_path):
     """All five nodes are seen on the graph's domain; a restarted agent logs
     to agent2-2.log and is seen again; SIGTERM stops every node cleanly

@@ -146,7 +146,8 @@ def _die_with_parent() -> None:          # in the child, before exec
 
 
 def run_node(role: str, scenario: str = 'fig4_triangle', out=None, remaps=(),
-             clock: str = 'sim', allow_unstable: bool = False) -> int:
+             clock: str = 'sim', allow_unstable: bool = False,
+             start_timeout: float = 0.0) -> int:
     """Check the inputs, say what ``role`` joins and run it in the foreground.
 
     Return the exit status (see the module's text: the node's own, 2 refused, 130
@@ -155,9 +156,12 @@ def run_node(role: str, scenario: str = 'fig4_triangle', out=None, remaps=(),
     ``clock`` is the clock of an agent or the monitor: ``sim`` (the simulator's
     ``/clock``) or ``wall`` (real robots, whose drivers stamp in wall time:
     docs/deployment.md).  ``allow_unstable``: start it even if the stability check finds
-    the scenario's desired shape not locally exponentially stable.
+    the scenario's desired shape not locally exponentially stable.  ``start_timeout``
+    (wall s, 0: none): the simulator's or the monitor's start limit (their
+    ``start_timeout``): when it passes before the run starts, the node says who or what it
+    still waits for and ends with exit status 4.
     """
-    problem = option_problem(role, out, remaps, clock)
+    problem = option_problem(role, out, remaps, clock, start_timeout)
     if problem:
         say(f'[triflex] error: {problem}', err=True)
         return 2
@@ -183,12 +187,18 @@ def run_node(role: str, scenario: str = 'fig4_triangle', out=None, remaps=(),
     argv = processes.node_command(role, yaml, run_dir, sim_time=clock == 'sim')
     for rule in remaps:
         argv += ['-r', rule]
+    if start_timeout:
+        argv += ['-p', f'start_timeout:={start_timeout:g}']
     _announce(role, name, yaml, env, secure, clock, run_dir)
     return _foreground(role, argv, env, hub_gate)
 
 
-def option_problem(role: str, out, remaps: Sequence[str], clock: str) -> Optional[str]:
+def option_problem(role: str, out, remaps: Sequence[str], clock: str,
+                   start_timeout: float = 0.0) -> Optional[str]:
     """Why the options of ``role`` cannot go together (one line), or None."""
+    if start_timeout and paths.kind(role) not in ('simulator', 'monitor'):
+        return (f'--start-timeout is for the simulator or the monitor (they wait for the '
+                f'formation to start); {role} waits for no start')
     bad = [r for r in remaps if ':=' not in r or r.startswith(':=') or r.endswith(':=')]
     if bad:
         return f'--remap takes FROM:=TO (a ROS remapping), got {bad[0]!r}'
@@ -365,6 +375,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--listen', help='set by scripts/node.sh (TRIFLEX_LISTEN)')
     parser.add_argument('--allow-unstable', action='store_true',
                         help='run a desired shape that is not locally exponentially stable')
+    parser.add_argument('--start-timeout', type=run.positive_seconds, default=0.0, metavar='S',
+                        help='simulator or monitor: wall seconds the start may take; then it '
+                             'says who is missing and exits with status 4 (default: no limit)')
     args = parser.parse_intermixed_args(argv)
     rest = list(args.rest)
     index = rest.pop(0) if args.role in ('agent', 'relay') and rest else None
@@ -375,7 +388,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     except ValueError as exc:
         parser.error(str(exc))
     return run_node(role, rest[0] if rest else 'fig4_triangle', args.out, args.remap,
-                    args.clock, args.allow_unstable)
+                    args.clock, args.allow_unstable, args.start_timeout)
 
 
 if __name__ == '__main__':

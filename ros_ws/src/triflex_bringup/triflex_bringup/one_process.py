@@ -33,9 +33,9 @@ each with its ROS arguments.  The steps:
    reliable writers, destruction; the recorder last, after draining what is still queued
    for it, which closes its bag.
 
-Exit status: the monitor's (0; 3 when its output could not be written), 2 when a node
-refuses its parameters (logged in that node's log: ``cannot start: ...``), 1 when the
-recorder does not match the formation within 60 s.
+Exit status: the monitor's (0; 3 when its output could not be written, 4 when its start
+limit passed), 2 when a node refuses its parameters (logged in that node's log: ``cannot
+start: ...``), 1 when the recorder does not match the formation within 60 s.
 """
 
 from __future__ import annotations
@@ -242,6 +242,8 @@ def _run(plan: dict, stop: threading.Event) -> int:
             together.spin_until(monitor.finished.done)
             if monitor.output_error is not None:
                 together.status = 3
+            elif monitor.exit_status:           # its start limit passed (4)
+                together.status = monitor.exit_status
         else:
             together.spin_until(lambda: False)
         return together.status

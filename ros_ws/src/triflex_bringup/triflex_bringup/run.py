@@ -28,9 +28,10 @@ from triflex_bringup import paths
 from triflex_bringup.inputs import (LIVE_PORT, VIEW_ROLES, find_scenario, scenario_names,
                                     view_params)
 from triflex_bringup.processes import POLL, Graph, LaunchError
-from triflex_core.csvlog import OUTPUT_FAILED, numbered_index
+from triflex_core.csvlog import OUTPUT_FAILED, START_LIMIT, numbered_index
 
-__all__ = ['DOMAIN_IDS', 'DISCOVERY_RANGES', 'RunRole', 'EXTRA_ROLES', 'default_extras',
+__all__ = ['START_TIMEOUT', 'positive_seconds', 'DOMAIN_IDS', 'DISCOVERY_RANGES', 'RunRole',
+           'EXTRA_ROLES', 'default_extras',
            'RECORDED_FIRST', 'recorded_first', 'wait_for_recorder', 'available_rmw',
            'environment_problems',
            'run_folder_problem', 'check_inputs', 'claim_run_folder', 'shape_check',
@@ -131,6 +132,9 @@ def _print_summary(s: dict, wall: float) -> None:
         say(f"  shape: {s['shape_check']}")
 
 
+#: Wall seconds ``scripts/run.sh`` gives the formation to start (``--start-timeout``): on
+#: one machine it starts in 1 to 3 s.
+START_TIMEOUT = 120.0
 #: ROS_DOMAIN_ID values accepted: Fast DDS puts domain d on the UDP ports 7400 + 250 d
 #: (discovery multicast) to 7400 + 250 d + 11 + 2 p (participant p's unicast), which must
 #: stay below 65536: d = 232 leaves room for 62 participants, d = 233 for none.
@@ -310,7 +314,8 @@ def check_inputs(scenario: str, timeout: float, out=None, allow_unstable: bool =
 
 def run(scenario: str = 'fig4_triangle', timeout: float = 900.0, out=None,
         extras: Optional[Iterable[str]] = None, live_port: Optional[int] = None,
-        allow_unstable: bool = False, one_process: bool = False) -> int:
+        allow_unstable: bool = False, one_process: bool = False,
+        start_timeout: float = 0.0) -> int:
     """Run a scenario as ``scripts/run.sh`` does; the exit status.
 
     Before anything starts, every input is checked (:func:`check_inputs`): the
@@ -328,14 +333,17 @@ def run(scenario: str = 'fig4_triangle', timeout: float = 900.0, out=None,
     ``allow_unstable``: run a shape the stability check finds unstable (``shape_check``).
     ``one_process``: every node in one process, on one executor
     (:mod:`triflex_bringup.one_process`), each still logging to its own file.
+    ``start_timeout`` (wall s, 0: none; the command's default :data:`START_TIMEOUT`): when
+    the formation has not started by then, the simulator (or the monitor) says who it still
+    waits for and the run ends with status 4.
 
     Returns
     -------
     int
         0 when the monitor ended normally (else its status), 1 when a node
         exited early, no summary came within ``timeout`` wall seconds or none
-        was written, 2 when an input is refused (nothing started), 130 when
-        interrupted (SIGINT or SIGTERM).
+        was written, 2 when an input is refused (nothing started), 4 when the start limit
+        passed, 130 when interrupted (SIGINT or SIGTERM).
     """
     checked = check_inputs(scenario, timeout, out, allow_unstable)
     if isinstance(checked, int):
@@ -346,7 +354,7 @@ def run(scenario: str = 'fig4_triangle', timeout: float = 900.0, out=None,
         return 2
     roles = [r for r in EXTRA_ROLES if r.name in set(
         default_extras() if extras is None else extras)]
-    graph = _run_graph(run_dir, yaml, roles, live_port, shape_check(yaml))
+    graph = _run_graph(run_dir, yaml, roles, live_port, shape_check(yaml), start_timeout)
     follow = _Follow(graph.log_path('monitor', 1), sys.stdout.buffer)
     with _Interrupts() as interrupted:
         try:
@@ -442,16 +450,21 @@ def shape_check(yaml) -> str:
 
 
 def _run_graph(run_dir: Path, yaml: Path, roles: Sequence[RunRole],
-               live_port: Optional[int], shape: str = '') -> Graph:
+               live_port: Optional[int], shape: str = '', start_timeout: float = 0.0) -> Graph:
     """Return the processes of a run in ``run_dir``, a :class:`Graph`.
 
     They run on this environment's ``ROS_DOMAIN_ID`` (else a free one), with the viewing
-    nodes' values from the scenario when they are started.
+    nodes' values from the scenario when they are started, and the start limit: the
+    simulator's ``start_timeout``, and the monitor's 5 s later (the simulator, which knows
+    who is missing, speaks first).
     """
     params = view_params(yaml) if any(r.name in VIEW_ROLES for r in roles) else {}
     if live_port is not None:
         params.setdefault('live', {})['port'] = live_port
     params['monitor'] = {'shape_check': shape}
+    if start_timeout:
+        params['simulator'] = {'start_timeout': start_timeout}
+        params['monitor']['start_timeout'] = start_timeout + 5.0
     return Graph(run_dir / 'scenario.yaml', run_dir, out=run_dir,
                  domain_id=os.environ.get('ROS_DOMAIN_ID') or None,
                  ros_log_dir=run_dir / 'ros_log', pids_file=run_dir / 'pids', params=params)
@@ -530,6 +543,8 @@ def _watch_run(graph: Graph, follow: _Follow, t0: float, timeout: float,
             graph.signal([r for r, p in graph.procs.items()      # not the monitor's process
                           if p is not monitor and r not in keep])
         died = [r for r in graph.dead() if r != 'monitor']
+        if died and graph.procs[died[0]].returncode == START_LIMIT:
+            return _start_limit_passed(graph, died[0])
         if died:
             role = died[0]
             say(f'[triflex] error: {role} exited early (status '
@@ -540,6 +555,15 @@ def _watch_run(graph: Graph, follow: _Follow, t0: float, timeout: float,
             return 1
         time.sleep(POLL)
     return 0
+
+
+def _start_limit_passed(graph: Graph, role: str) -> int:
+    """Say why ``role`` ended with :data:`START_LIMIT` (its own line); the status."""
+    lines = [line.split(']: ', 1)[-1] for line in graph.log(role).splitlines()
+             if 'start_timeout of' in line]
+    say(f'[triflex] error: the run did not start: {role}: '
+        + (lines[-1] if lines else f'exit status {START_LIMIT}'), err=True)
+    return START_LIMIT
 
 
 def _stop_run(graph: Graph, roles: Sequence[RunRole], run_dir: Optional[Path] = None,
@@ -729,7 +753,7 @@ def monitor_failure(graph: Graph, status: Optional[int],
         lines = graph.log('monitor').splitlines()
     except OSError:
         lines = []
-    marks = ('could not write ', 'cannot start: ')
+    marks = ('could not write ', 'cannot start: ', 'start_timeout of ')
     for line in reversed(lines):
         message = line.split(']: ', 1)[-1]
         if message.startswith(marks):
@@ -742,7 +766,8 @@ def monitor_failure(graph: Graph, status: Optional[int],
     return f'the monitor exited with status {status} (log: {graph.log_path("monitor")})'
 
 
-def _seconds(text: str) -> float:
+def positive_seconds(text: str) -> float:
+    """Parse a positive number of seconds (an argparse type); refuse anything else."""
     try:
         value = float(text)
     except ValueError:
@@ -766,7 +791,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                description='Run a triflex scenario, each node in its own process.')
     r.add_argument('scenario', nargs='?', default='fig4_triangle',
                    help='a name from ros_ws/src/triflex_bringup/scenarios or a parameter file')
-    r.add_argument('--timeout', type=_seconds, default=900.0,
+    r.add_argument('--timeout', type=positive_seconds, default=900.0,
                    help='wall seconds to wait for the summary (default 900)')
     r.add_argument('--out', help='a new run folder, not one holding a run '
                    '(default: a fresh runs/<scenario>-<time>-<pid>)')
@@ -781,6 +806,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     r.add_argument('--allow-unstable', action='store_true',
                    help='run a desired shape that is not locally exponentially stable (the '
                    'summary says so)')
+    r.add_argument('--start-timeout', type=positive_seconds, default=START_TIMEOUT,
+                   metavar='S', help='wall seconds the start may take before the run ends, '
+                   f'naming who is missing, with status 4 (default {START_TIMEOUT:g})')
     r.add_argument('--one-process', action='store_true',
                    help='run every node in one process, on one executor (faster; the same '
                    'CSV in lockstep)')
@@ -789,7 +817,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     args.markers = args.markers or args.live        # the live view shows the markers too
     return run(args.scenario, args.timeout, args.out,
                [role.name for role in EXTRA_ROLES if getattr(args, role.name)], live_port,
-               args.allow_unstable, args.one_process)
+               args.allow_unstable, args.one_process, args.start_timeout)
 
 
 if __name__ == '__main__':

@@ -139,7 +139,8 @@ def run_node(factory: Callable[[], Node], args=None,
     """Build the node with ``factory`` and spin it; the process exit status.
 
     A node may expose ``finished`` (an rclpy Future): the process then ends
-    when it completes.  A node may expose ``publish_final()``: called once as it
+    when it completes, with the node's ``exit_status`` if it has one (else 0).
+    A node may expose ``publish_final()``: called once as it
     ends (after its spin, before :func:`flush_publishers`), for its last
     diagnostics, which say ``ended``, so a reader of the run (the bag) has its
     final counts.  ``loop(node, executor, stop)``, when given, replaces
@@ -183,4 +184,4 @@ def run_node(factory: Callable[[], Node], args=None,
         rclpy.try_shutdown()
         for s, h in previous.items():
             signal.signal(s, h)
-    return 0
+    return getattr(node, 'exit_status', 0) or 0

@@ -88,6 +88,9 @@ SIM_SPECS = tuple(ParamSpec(**{**s.__dict__, 'read_only': True})
           "keep it well below the agents' max_future (their watchdogs run on steady time)",
           bounds=(0.0, 10.0)),
     fixed('wait_for_monitor', True, '', 'Start only once ground_truth has a subscriber'),
+    fixed('start_timeout', 0.0, 's', 'Wall seconds the start may wait for the agents and the '
+          'monitor; when they pass, the simulator logs who it still waits for and ends with '
+          'exit status 4; 0: no limit', bounds=(0.0, 1e6)),
     fixed('waiting_report', 5.0, 's', 'Steady seconds between two lines naming who the start '
           'still waits for (each agent whose links have no peer, the monitor)',
           bounds=(0.1, 3600.0)),
@@ -156,6 +159,10 @@ MONITOR_SPECS = tuple(ParamSpec(**{**s.__dict__, 'read_only': True})
           'a unicycle is in the run'),
     fixed('hold_time', 2.0, 's', 'How long the errors must stay in band to call it converged',
           bounds=(0.0, 1e6)),
+    fixed('start_timeout', 0.0, 's', 'Wall seconds the monitor may wait for its first ground '
+          'truth; when they pass, it logs what it saw of the simulator and ends with exit '
+          'status 4 (max_time is simulated time: without a first sample it never comes); 0: '
+          'no limit', bounds=(0.0, 1e6)),
     fixed('max_time', 300.0, 's', 'Simulated time after which the run ends unconverged',
           bounds=(0.0, 1e9)),
     fixed('log_period', 10.0, 's', 'Simulated time between progress lines', bounds=(0.0, 1e9)),

@@ -59,8 +59,8 @@ from triflex_ros import cdr
 from triflex_ros.messages import stamp_to_ns
 from triflex_ros.params import CheckedNode, StartupError, declare
 from triflex_ros.runner import run_node
-from triflex_core.csvlog import (OUTPUT_FAILED, RESERVE_BYTES, LineFile, Reserve, numbered_files,
-                                 write_whole)
+from triflex_core.csvlog import (OUTPUT_FAILED, RESERVE_BYTES, START_LIMIT, LineFile, Reserve,
+                                 numbered_files, write_whole)
 from triflex_core import laws
 from triflex_core.control import ParameterError
 from triflex_core.metrics import (COLUMNS, METRIC_NAMES, ConvergenceTracker, formation_metrics,
@@ -114,6 +114,9 @@ class MonitorNode(CheckedNode):
         # The process ends with the run unless asked to keep publishing, and
         # always when its output cannot be written.
         self.finished = Future()
+        #: The process's exit status beside OUTPUT_FAILED: START_LIMIT when no ground truth
+        #: came within ``start_timeout``.
+        self.exit_status = 0
         self.output_error: Optional[dict] = None
         self._prev = None  # (t, centroid) of the previous sample
         self._wall_first = self._wall_last = None
@@ -142,6 +145,11 @@ class MonitorNode(CheckedNode):
                 0.05, self._subscribe_once_recorded, clock=Clock(clock_type=ClockType.STEADY_TIME))
         else:
             self._subscribe_truth()
+        self._start_timer = None
+        if v['start_timeout'] > 0:
+            self._start_timer = self.create_timer(
+                v['start_timeout'], self._start_limit,
+                clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.diagnostics = {}
         self._diag_sub = self.create_subscription(DiagnosticArray, DIAGNOSTICS,
                                                   self._on_diagnostics, DIAGNOSTICS_QOS)
@@ -201,6 +209,25 @@ class MonitorNode(CheckedNode):
         relative = [GROUND_TRUTH] + [t for i in self.graph.agents
                                      for t in (range_bearing_topic(i), cmd_vel_topic(i))]
         return {self._pub.topic_name, CLOCK} | {self.resolve_topic_name(t) for t in relative}
+
+    def _start_limit(self) -> None:
+        """``start_timeout`` has passed: without a sample, say what is missing and end (4)."""
+        self._start_timer.cancel()
+        if self.samples or self.finished.done():
+            return
+        if self._sub is None:
+            why = ('the recorder has not listed ' + ', '.join(
+                sorted(self._recorder_wants - self._recorded)) + ' as matched')
+        elif self.count_publishers(GROUND_TRUTH) == 0:
+            why = 'no simulator publishes ground_truth'
+        else:
+            why = ('the simulator publishes ground_truth but has not started (its log names '
+                   'who it waits for)')
+        self.exit_status = START_LIMIT
+        self.get_logger().error(
+            f"start_timeout of {self.params['start_timeout']:g} s passed without ground truth: "
+            f'{why} (exit status {START_LIMIT})')
+        self.finished.set_result(None)
 
     def _on_recorder_matched(self, msg) -> None:
         self._recorded = set(msg.data.splitlines())

@@ -85,6 +85,7 @@ from triflex_ros.messages import diagnostics_message, stamp_to_ns
 from triflex_ros.params import CheckedNode, StartupError, declare
 from triflex_ros.runner import FinalReport, run_node
 from triflex_core.control import ParameterError
+from triflex_core.csvlog import START_LIMIT
 from triflex_core.formation import Graph
 from triflex_core.specs.agent import expand_per_agent
 from triflex_core.specs.simulator import SIM_SPECS
@@ -195,6 +196,10 @@ class SimulatorNode(FinalReport, CheckedNode):
                           if values['duration'] > 0 else None)
         self._wait_for_monitor = values['wait_for_monitor']
         self._waiting_report = values['waiting_report']
+        self._start_timeout = values['start_timeout']
+        #: The process's exit status (:func:`triflex_ros.runner.run_node`): START_LIMIT once
+        #: ``start_timeout`` passed before the start.
+        self.exit_status = 0
         self._resend_after = values['resend_after']
         self._lockstep_timeout = values['lockstep_timeout']
         self.stepper = Stepper(
@@ -333,11 +338,25 @@ class SimulatorNode(FinalReport, CheckedNode):
     def _graph_ready(self) -> bool:
         missing = self._missing()
         now = time.monotonic()
-        if missing and now - self._waiting_said >= self._waiting_report:
+        waited = now - self._waiting_since
+        if missing and 0 < self._start_timeout <= waited:
+            self._give_up(waited, missing)
+        elif missing and now - self._waiting_said >= self._waiting_report:
             self._waiting_said = now
-            self.get_logger().info(f'still waiting after {now - self._waiting_since:.0f} s for '
+            self.get_logger().info(f'still waiting after {waited:.0f} s for '
                                    + '; '.join(missing))
         return not missing
+
+    def _give_up(self, waited: float, missing: List[str]) -> None:
+        """Say who is missing and end with :data:`START_LIMIT`: the start limit has passed."""
+        self._wait_timer.cancel()
+        self.exit_status = START_LIMIT
+        self.get_logger().error(
+            f'start_timeout of {self._start_timeout:g} s passed (waited {waited:.0f} s) '
+            'without the formation: no step was made; still missing ' + '; '.join(missing)
+            + f' (exit status {START_LIMIT})')
+        if not self.finished.done():
+            self.finished.set_result(0)
 
     def _monitor_listens(self) -> bool:
         # The monitor itself, not any reader of ground truth: a recorder or a `ros2 topic
