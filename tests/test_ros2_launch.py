@@ -50,18 +50,26 @@ def ended(proc, timeout):
         raise
 
 
-def test_the_formation_launch_writes_the_csv_of_run_sh_in_a_full_run_folder(
-        scenario, one_machine, tmp_path):
-    out = tmp_path / 'run'
+def formation_launch_matches(scenario, one_machine, tmp_path, out, *args):
+    """``ros2 launch triflex_bringup formation.launch.py`` of the short Fig. 4 (``args``
+    more) into ``out``: it must end with status 0, the CSV of ``scripts/run.sh`` and its
+    summary line; its output is returned."""
     with open(tmp_path / 'launch.log', 'w+') as log:
-        proc = launch(['formation.launch.py', f'scenario:={scenario}', f'out:={out}'], log,
-                      free_domain_id())
+        proc = launch(['formation.launch.py', f'scenario:={scenario}', f'out:={out}', *args],
+                      log, free_domain_id())
         status = ended(proc, 120)
         log.seek(0)
         text = log.read()
     assert status == 0, text[-4000:]
     assert (out / 'metrics.csv').read_bytes() == one_machine, text[-4000:]
     assert '[triflex] summary of fig4_triangle: NOT converged by t = 10.00 s' in text, text
+    return text
+
+
+def test_the_formation_launch_writes_the_csv_of_run_sh_in_a_full_run_folder(
+        scenario, one_machine, tmp_path):
+    out = tmp_path / 'run'
+    text = formation_launch_matches(scenario, one_machine, tmp_path, out)
     assert f'  CSV: {out / "metrics.csv"}' in text and f'  picture: {out / "formation.png"}' \
         in text, text[-4000:]
     for name in ('scenario.yaml', 'summary.json', 'formation.png', 'ros_log',
@@ -147,15 +155,7 @@ def test_the_launch_files_refuse_a_bad_scenario_before_starting_anything(tmp_pat
 def test_the_formation_launch_in_one_process_writes_the_same_csv_and_bag(
         scenario, one_machine, tmp_path):
     out = tmp_path / 'run'
-    with open(tmp_path / 'launch.log', 'w+') as log:
-        proc = launch(['formation.launch.py', f'scenario:={scenario}', f'out:={out}',
-                       'one_process:=true'], log, free_domain_id())
-        status = ended(proc, 120)
-        log.seek(0)
-        text = log.read()
-    assert status == 0, text[-4000:]
-    assert (out / 'metrics.csv').read_bytes() == one_machine, text[-4000:]
-    assert '[triflex] summary of fig4_triangle: NOT converged by t = 10.00 s' in text, text
+    text = formation_launch_matches(scenario, one_machine, tmp_path, out, 'one_process:=true')
     assert text.count('process started') == 1 and '[formation-' in text, text[-4000:]
     assert text.count('process has finished cleanly') == 1, text[-4000:]
     for node in NODES:
