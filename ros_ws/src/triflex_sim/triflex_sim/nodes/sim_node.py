@@ -411,13 +411,11 @@ class SimulatorNode(FinalReport, CheckedNode):
         self.sent[agent] += 1
 
     def _publish_step(self) -> None:
-        """Publish the clock, the measurements due at this step and the ground truth.
+        """Publish the measurements due at this step, the ground truth and the clock.
 
         The stepper notes which agents the step waits for.
         """
         ns = self.stamp_ns
-        if self._clock_pub is not None and self.step % self._clock_every == 0:
-            self._clock_pub.publish(cdr.clock_bytes(*divmod(ns, 1_000_000_000)))
         # Noise is drawn every step, whatever is lost, so a run's noise does
         # not depend on its losses.
         sends = self.stepper.publish_step(self.step, ns, self.world.measure(), time.monotonic())
@@ -429,9 +427,14 @@ class SimulatorNode(FinalReport, CheckedNode):
                 self._sent_at.pop(next(iter(self._sent_at)))
         for agent, src_ns, measurements in sends:
             self._send(agent, src_ns, measurements)
-        # The ground truth goes last: the agents' measurements are the
-        # critical path, the monitor only records.
+        # The ground truth after them: the agents' measurements are the critical path,
+        # the monitor only records.  The clock last: it wakes every node on simulated
+        # time, which only checks stamps against it (clock_period well below max_future);
+        # sent first it made the measurements of its step wait (10 agents free at 100 Hz:
+        # command age p99 about 3.5 ms).
         self._publish_truth()
+        if self._clock_pub is not None and self.step % self._clock_every == 0:
+            self._clock_pub.publish(cdr.clock_bytes(*divmod(ns, 1_000_000_000)))
 
     def _integrate(self, commands) -> bool:
         """One Euler step; False once the duration is reached."""
