@@ -6,7 +6,10 @@
   out, TwistStamped back: the message pair of the control loop) in one process and across two,
   with the SingleThreadedExecutor and the EventsExecutor (driven by ``spin_once``);
 * the bare message pattern of one lockstep step (:mod:`~tools.benchmark.pattern`), in one
-  process and across five;
+  process and across five, with message objects and as raw CDR (the nodes' way), and the
+  lockstep step over the raw one round by round;
+* where the one-process step's time goes (``profile``, :mod:`~tools.benchmark.profiling`):
+  cProfile's top entries;
 * lockstep throughput of the full system (:mod:`~tools.benchmark.system`: simulator, three
   agents, monitor), all in one process and as five processes, as a multiple of the fastest
   round trip of the same kind;
@@ -20,6 +23,8 @@
   ``solve_ivp`` (:mod:`~tools.benchmark.numeric`);
 * the cost per step with 1, 4 and 16 formations in one graph;
 * resident memory of each node process over a long lockstep run;
+* with ``--sizes``, the cost against size (:mod:`~tools.benchmark.size`): rings of n agents,
+  in one process and as processes, against the raw bare pattern of n agents;
 * across hosts (:mod:`~tools.benchmark.hosts`, root only): the round trip between two network
   namespace hosts and the lockstep step with one node on each of five, against that round trip
   and the same-machine one;
