@@ -5,7 +5,8 @@
      of them share a machine.  Discovery by multicast (239.255.0.1) with
      ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET, which scripts/lib/env.sh sets.
      Every participant announces itself each 1 s, not Fast DDS's 3 s, as in
-     fastdds_localhost.xml (why: docs/hosts.md). -->
+     fastdds_localhost.xml (why: docs/hosts.md).  Every writer heartbeats each
+     50 ms, as in fastdds_localhost.xml (why there). -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
     <transport_descriptor>
@@ -26,4 +27,9 @@
       </builtin>
     </rtps>
   </participant>
+  <data_writer profile_name="triflex_writer" is_default_profile="true">
+    <times>
+      <heartbeatPeriod><sec>0</sec><nanosec>50000000</nanosec></heartbeatPeriod>
+    </times>
+  </data_writer>
 </profiles>

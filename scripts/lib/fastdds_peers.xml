@@ -9,7 +9,8 @@
      a host nobody lists, and that lists nobody, is not found even where
      multicast works (measured: tests/test_hosts.py).
      Every participant announces itself each 1 s, not Fast DDS's 3 s, as in
-     fastdds_localhost.xml (why: docs/hosts.md). -->
+     fastdds_localhost.xml (why: docs/hosts.md); every writer heartbeats each
+     50 ms, as there too. -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
     <transport_descriptor>
@@ -35,4 +36,9 @@
       <useBuiltinTransports>false</useBuiltinTransports>
     </rtps>
   </participant>
+  <data_writer profile_name="triflex_writer" is_default_profile="true">
+    <times>
+      <heartbeatPeriod><sec>0</sec><nanosec>50000000</nanosec></heartbeatPeriod>
+    </times>
+  </data_writer>
 </profiles>
