@@ -2,7 +2,7 @@
 
     ros2 launch triflex_bringup formation.launch.py scenario:=fig4_triangle out:=DIR
         [bag:=true] [markers:=false] [live:=false] [live_port:=8765] [timeout:=900]
-        [one_process:=false] [allow_unstable:=false]
+        [one_process:=false] [allow_unstable:=false] [start_timeout:=120]
 
 ``scenario`` is a shipped scenario's name or a parameter file's path, checked first as
 ``scripts/run.sh`` checks it (one line per problem; nothing starts).  ``out`` is a new run
@@ -50,6 +50,8 @@ ARGUMENTS = (
     ('timeout', '900', 'wall seconds to wait for the summary'),
     ('allow_unstable', 'false', 'run a desired shape that is not locally exponentially stable'),
     ('one_process', 'false', 'every node in one process, on one executor (faster)'),
+    ('start_timeout', str(run.START_TIMEOUT), 'wall seconds the start may take; then the '
+     'simulator names who is missing and the run ends (0: no limit)'),
 )
 
 
@@ -247,6 +249,7 @@ def _formation(context):
     flags = {k: given[k].strip().lower() in ('true', '1', 'yes') for k in
              ('bag', 'markers', 'live', 'allow_unstable', 'one_process')}
     timeout = float(given['timeout'])
+    start_timeout = float(given['start_timeout'])
     checked = run.check_inputs(given['scenario'], timeout, given['out'] or None,
                                flags['allow_unstable'])
     if isinstance(checked, int):
@@ -263,6 +266,9 @@ def _formation(context):
     if flags['live']:
         params.setdefault('live', {})['port'] = int(given['live_port'])
     params['monitor'] = {'shape_check': run.shape_check(yaml)}
+    if start_timeout > 0:           # as scripts/run.sh: the simulator first, the monitor 5 s on
+        params['simulator'] = {'start_timeout': start_timeout}
+        params['monitor']['start_timeout'] = start_timeout + 5.0
     if flags['bag']:
         params['monitor']['wait_for_recorder'] = True
     agents = processes.formation_size(yaml)
