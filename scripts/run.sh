@@ -8,7 +8,7 @@
 # every topic into a rosbag2 bag (MCAP) in the run folder's bag/.
 #
 #   scripts/run.sh [SCENARIO] [--timeout SECONDS] [--out DIR] [--no-bag] [--markers]
-#                  [--live [PORT]] [--allow-unstable] [--one-process]
+#                  [--live [PORT]] [--allow-unstable] [--one-process] [--start-timeout S]
 #
 # SCENARIO is a name from ros_ws/src/triflex_bringup/scenarios (default
 # fig4_triangle) or the path of a ROS 2 parameter YAML file; it is checked
@@ -22,10 +22,12 @@
 # app on ws://127.0.0.1:8765 or PORT (docs/viewing.md).  A desired shape that is not
 # locally exponentially stable is refused (docs/inputs.md); --allow-unstable runs it anyway.
 # --one-process runs every node in one process on one executor (docs/performance.md):
-# faster, and in lockstep the same CSV.
+# faster, and in lockstep the same CSV.  --start-timeout S (default 120): a
+# formation not started after S wall seconds ends the run with status 4, the
+# simulator naming who it still waited for (docs/faults.md).
 set -euo pipefail
 
-usage() { sed -n '2,25p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,28p' "$0" | sed 's/^# \{0,1\}//'; }
 
 for arg in "$@"; do
     case "$arg" in -h|--help) usage; exit 0 ;; esac
