@@ -95,3 +95,16 @@ def test_run_script_forms_a_ten_agent_ring(tmp_path):
     assert (out / 'formation.png').stat().st_size > 20000
     print(f'\nring10 through scripts/run.sh: converged at t = {summary["settling_time"]:.2f} s '
           f'in {summary["wall_s"]:.1f} s of wall time')
+
+
+@pytest.mark.parametrize('script', ['run.sh', 'node.sh', 'certs.sh', 'check.sh', 'replay.sh'])
+def test_help_of_a_script_is_its_header_and_nothing_of_its_code(script):
+    """``--help`` prints the script's comment header: exit 0, no line of shell after it
+    (a header that grew past the lines ``usage`` prints once left ``set -euo pipefail``)."""
+    proc = subprocess.run([str(ROOT / 'scripts' / script), '--help'], capture_output=True,
+                          text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.strip().splitlines()
+    assert len(lines) > 3, proc.stdout
+    shell = [line for line in lines if line.startswith(('set -', 'usage()', '#!'))]
+    assert not shell, shell
