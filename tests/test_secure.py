@@ -328,3 +328,44 @@ def test_only_enrolled_hosts_join_and_a_strangers_cmd_vel_moves_no_agent(
           f'strangers sent {[seen["stranger_" + k]["sent"] for k in STRANGERS]} commands, '
           f'saw {[seen["stranger_" + k]["foreign"] for k in STRANGERS]}; handshakes '
           f'{ {k: v["said"][:60] for k, v in shake.items()} }; wire {wire}')
+
+
+@hosts_needed
+def test_a_member_whose_connection_is_killed_leaves_and_joins_again_as_a_new_process(
+        pki, tmp_path):
+    """Fast DDS 2.14.5 takes a member that connects again from the same process back never
+    (docs/security.md): with the gate's connection to agent 2's host killed on the hub's host
+    (``ss -K``) in a free 100 Hz run, agent 2 falls silent and is held still; after
+    ``rejoin_after`` (5 s) without a measurement it ends (status 5), ``scripts/node.sh``
+    starts it again as a new process, the hub takes that one, and the simulator says agent 2
+    speaks again."""
+    from scenarios import triangle_yaml
+    scenario = tmp_path / 'rejoin.yaml'
+    scenario.write_text(triangle_yaml('rejoin', simulator={'mode': 'free', 'rate_hz': 100.0,
+                                                           'command_timeout': 0.5},
+                                      monitor={'hold_time': 1000.0, 'max_time': 40.0}))
+    with netns.Hosts(5) as hosts, Graph(scenario, tmp_path / 'logs', env=base_env()) as graph:
+        spawn_secure_formation(graph, hosts, pki, scenario, tmp_path / 'run')
+        csv = tmp_path / 'run' / 'metrics.csv'
+        assert wait_until(lambda: csv.exists() and csv.stat().st_size > 20_000, 40), \
+            graph.tail('simulator')
+        kill = subprocess.run(hosts.prefix_argv(1, ['ss', '-K', 'dst', hosts.addresses[2]]),
+                              capture_output=True, text=True)
+        assert hosts.addresses[2] in kill.stdout, kill          # the connection was there
+        assert wait_until(lambda: 'agent2 speaks again' in graph.log('simulator'), 30), (
+            graph.tail('simulator', 30) + graph.tail('agent2', 30))
+        sim, agent = graph.log('simulator'), graph.log('agent2')
+    assert sim.index('agent2 silent for more than 0.5 s') < sim.index('agent2 speaks again')
+    assert agent.count('rejoin_after 5 s): the link to the simulator is gone') == 1, agent
+    assert agent.count('starting it again as a new process') == 1, agent
+    assert agent.count('agent 2 up') == 2, agent
+
+
+def wait_until(predicate, seconds):
+    """Poll ``predicate`` (another process's files and logs) until it holds or ``seconds``."""
+    deadline = time.monotonic() + seconds
+    while not predicate():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.1)
+    return True

@@ -45,10 +45,12 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
+from rclpy.task import Future
 from sensor_msgs.msg import JointState
 
 from triflex_core import laws
 from triflex_core.control import MeasurementError, ParameterError
+from triflex_core.csvlog import LINK_LOST
 from triflex_ros.interface import (DIAGNOSTICS, DIAGNOSTICS_QOS, STOP_STAMP_NS, cmd_vel_topic,
                                    frame_name, link_event_callbacks, link_qos,
                                    range_bearing_names, range_bearing_topic)
@@ -135,6 +137,10 @@ class AgentNode(FinalReport, CheckedNode):
     def _init_freshness(self, values) -> None:
         """Read the stamp limits and the watchdog's timeout; make its clock and stop stamp."""
         self._watchdog_timeout = values['watchdog_timeout']
+        self._rejoin_after = values['rejoin_after']
+        #: Done when the node should end by itself (``rejoin_after``), with ``exit_status``.
+        self.finished = Future()
+        self.exit_status = 0
         self._max_age_ns = int(values['max_age'] * 1e9)
         self._max_future_ns = int(values['max_future'] * 1e9)
         # The watchdog runs on a steady clock: a simulated clock (/clock) stops with the link
@@ -164,8 +170,9 @@ class AgentNode(FinalReport, CheckedNode):
 
     def _make_timers(self) -> None:
         """Make the steady timers: the watchdog's (if ``watchdog_timeout``), diagnostics."""
-        if self._watchdog_timeout > 0:
-            self._watchdog = self.create_timer(min(self._watchdog_timeout / 4.0, 0.25),
+        if self._watchdog_timeout > 0 or self._rejoin_after > 0:
+            period = min(t for t in (self._watchdog_timeout, self._rejoin_after) if t > 0)
+            self._watchdog = self.create_timer(min(period / 4.0, 0.25),
                                                self._check_watchdog, clock=self._steady)
         self._diag_timer = self.create_timer(1.0, self._publish_diagnostics, clock=self._steady)
 
@@ -312,7 +319,9 @@ class AgentNode(FinalReport, CheckedNode):
                 return                              # before it, no command was ever sent
             now_ns = self._steady.now().nanoseconds
             age = (now_ns - self._last_fresh_ns) * 1e-9
-            if age > self._watchdog_timeout and not self.stopped_by_watchdog:
+            if 0 < self._rejoin_after < age and not self.finished.done():
+                self._leave(age)
+            if 0 < self._watchdog_timeout < age and not self.stopped_by_watchdog:
                 self.stopped_by_watchdog = True
                 self.watchdog_trips += 1
                 # Stamped STOP_STAMP_NS (-1 s): no simulator takes it for an answer to a step.
@@ -323,6 +332,15 @@ class AgentNode(FinalReport, CheckedNode):
                 self._publish_diagnostics()             # the trip is seen at once
         except Exception as exc:
             self.get_logger().error(f'watchdog: {exc!r}', throttle_duration_sec=5.0)
+
+    def _leave(self, age: float) -> None:
+        """End with :data:`LINK_LOST`: no measurement for ``rejoin_after`` after some came."""
+        self.exit_status = LINK_LOST
+        self.get_logger().error(
+            f'no measurement for {age:.1f} s (rejoin_after {self._rejoin_after:g} s): the link '
+            f'to the simulator is gone; ending (exit status {LINK_LOST}) so that a new process '
+            'can join')
+        self.finished.set_result(None)
 
     def diagnostics(self) -> dict:
         """Counters of this node, by name.

@@ -41,9 +41,10 @@ from typing import List, Optional, Sequence, Tuple
 
 from triflex_bringup.cli import Parser, say
 from triflex_bringup import certs, gate, paths, processes, run
+from triflex_core.csvlog import LINK_LOST
 
-__all__ = ['CLOCKS', 'NETWORKS', 'INTERRUPTED', 'role_name', 'transports', 'joined', 'run_node',
-           'option_problem', 'node_environment', 'main']
+__all__ = ['CLOCKS', 'NETWORKS', 'INTERRUPTED', 'REJOIN_AFTER', 'role_name', 'transports',
+           'joined', 'run_node', 'option_problem', 'node_environment', 'main']
 
 #: The clocks an agent or the monitor can run on (``--clock``).
 CLOCKS = ('sim', 'wall')
@@ -51,6 +52,9 @@ CLOCKS = ('sim', 'wall')
 NETWORKS = ('local', 'lan', 'peers', 'secure')
 #: Exit status after SIGINT or SIGTERM (128 + SIGINT, as ``scripts/run.sh``).
 INTERRUPTED = 130
+#: Wall seconds without a measurement after which a secure agent leaves and is started
+#: again (its ``rejoin_after``): five times its watchdog's default.
+REJOIN_AFTER = 5.0
 _PR_SET_PDEATHSIG = 1
 
 
@@ -189,6 +193,11 @@ def run_node(role: str, scenario: str = 'fig4_triangle', out=None, remaps=(),
         argv += ['-r', rule]
     if start_timeout:
         argv += ['-p', f'start_timeout:={start_timeout:g}']
+    if secure and paths.kind(role) == 'agent':
+        # A secure member whose connection drops is taken back only as a new process (Fast
+        # DDS 2.14.5, docs/security.md): it leaves after REJOIN_AFTER s without a
+        # measurement, and _foreground starts it again.
+        argv += ['-p', f'rejoin_after:={REJOIN_AFTER:g}']
     _announce(role, name, yaml, env, secure, clock, run_dir)
     return _foreground(role, argv, env, hub_gate)
 
@@ -258,6 +267,9 @@ def _foreground(role: str, argv: Sequence[str], env: dict,
                 hub_gate: Optional[dict] = None) -> int:
     """Run ``argv`` as the child until it ends, after the hub's gate if ``hub_gate``.
 
+    A child that ends with :data:`~triflex_core.csvlog.LINK_LOST` (an agent whose link to
+    the simulator is gone: ``rejoin_after``) is started again, as a new process.
+
     SIGINT or SIGTERM is passed on to it once (SIGKILL after the grace period); a gate that
     ends before the node stops the node too.  The gate is stopped once the node has ended.
     Return the node's exit status, 130 when interrupted, 2 when the gate cannot start, 1
@@ -272,13 +284,19 @@ def _foreground(role: str, argv: Sequence[str], env: dict,
             gate_proc = _start_gate(hub_gate, env)
             if gate_proc is None:
                 return 2
-        try:
-            child = subprocess.Popen(argv, env=env, stdin=subprocess.DEVNULL,
-                                     process_group=0, preexec_fn=_die_with_parent)
-        except OSError as exc:
-            say(f'[triflex] error: cannot start {role}: {exc} (is ros_ws built?)', err=True)
-            return 1
-        status, gate_ended = _watch(child, got, gate_proc)
+        while True:
+            try:
+                child = subprocess.Popen(argv, env=env, stdin=subprocess.DEVNULL,
+                                         process_group=0, preexec_fn=_die_with_parent)
+            except OSError as exc:
+                say(f'[triflex] error: cannot start {role}: {exc} (is ros_ws built?)',
+                    err=True)
+                return 1
+            status, gate_ended = _watch(child, got, gate_proc)
+            if status != LINK_LOST or got or gate_ended:
+                break
+            say(f'[triflex] {role}: its link to the simulator is gone (no measurement for '
+                f'{REJOIN_AFTER:g} s; its log says so): starting it again as a new process')
     finally:
         _stop_gate(gate_proc)
         for s, h in handlers.items():

@@ -23,14 +23,18 @@ import errno
 import os
 from typing import Dict, List, Optional
 
-__all__ = ['OUTPUT_FAILED', 'START_LIMIT', 'RESERVE_BYTES', 'LineFile', 'Reserve', 'write_whole',
-           'numbered_name', 'numbered_index', 'numbered_files', 'read_rows']
+__all__ = ['OUTPUT_FAILED', 'START_LIMIT', 'LINK_LOST', 'RESERVE_BYTES', 'LineFile', 'Reserve',
+           'write_whole', 'numbered_name', 'numbered_index', 'numbered_files', 'read_rows']
 
 #: Exit status of a process that stopped because it could not write its output.
 OUTPUT_FAILED = 3
 #: Exit status of a node whose start limit (``start_timeout``, wall s) passed before its run
 #: could start: it has said who it still waited for.
 START_LIMIT = 4
+#: Exit status of an agent that has had no measurement for ``rejoin_after`` (wall s) after it
+#: had some: its link is gone, and it ends so that a new process can join
+#: (``scripts/node.sh`` starts one).
+LINK_LOST = 5
 #: Bytes the monitor keeps allocated for its summary and last log lines (16 KiB).
 RESERVE_BYTES = 16 * 1024
 

@@ -342,6 +342,12 @@ AGENT_SPECS = graph_specs('the agent measures its neighbours among them') + (
               'the last one, in steady wall time (it runs while a simulated clock stands '
               'still); 0 disables',
               bounds=(0.0, 3600.0), read_only=True),
+    ParamSpec('rejoin_after', 0.0, 's', 'End the node with exit status 5 when no usable '
+              'measurement came for this long (steady wall time) after one had: its link to '
+              'the simulator is gone for good (a secure member whose connection dropped: Fast '
+              'DDS 2.14 takes it back only from a new process), and scripts/node.sh starts it '
+              'again; 0: never (scripts/node.sh --network secure sets 5)',
+              bounds=(0.0, 3600.0), read_only=True),
     ParamSpec('max_age', 1.0, 's', "Drop a measurement stamped more than this before the "
               "node's now; 0 disables", bounds=(0.0, 3600.0), read_only=True),
     ParamSpec('max_future', 0.5, 's', "Drop a measurement stamped more than this after the "
