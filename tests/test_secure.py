@@ -352,8 +352,11 @@ def test_a_member_whose_connection_is_killed_leaves_and_joins_again_as_a_new_pro
         kill = subprocess.run(hosts.prefix_argv(1, ['ss', '-K', 'dst', hosts.addresses[2]]),
                               capture_output=True, text=True)
         assert hosts.addresses[2] in kill.stdout, kill          # the connection was there
+        cut = time.monotonic()
         assert wait_until(lambda: 'agent2 speaks again' in graph.log('simulator'), 30), (
             graph.tail('simulator', 30) + graph.tail('agent2', 30))
+        print(f'agent 2 speaks again {time.monotonic() - cut:.1f} s after its connection was '
+              'killed')
         sim, agent = graph.log('simulator'), graph.log('agent2')
     assert sim.index('agent2 silent for more than 0.5 s') < sim.index('agent2 speaks again')
     assert agent.count('rejoin_after 5 s): the link to the simulator is gone') == 1, agent
