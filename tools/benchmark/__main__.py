@@ -105,14 +105,23 @@ def _rounds(args, label: str, measure, base_fn) -> Dict:
     got = []
     for _ in range(args.repeats):
         base = base_fn('events', args.round_trips)['latency_us']['mean']
-        r = measure()
-        got.append((r['us_per_step'] / base, base, r))
-    got.sort(key=lambda g: g[0])
-    ratio, base, r = got[len(got) // 2]
+        got.append((base, measure()))
+    return _median_round(label, got)
+
+
+def _median_round(label: str, got) -> Dict:
+    """The measurement of the round with the median ratio to its round trip, logged.
+
+    ``got`` holds ``(round trip us, measurement)`` per round; the measurement returned has
+    ``round_trips_per_step``, ``baseline_us``, ``ratios`` and ``us_all`` added.
+    """
+    ranked = sorted(((r['us_per_step'] / base, base, r) for base, r in got),
+                    key=lambda g: g[0])
+    ratio, base, r = ranked[len(ranked) // 2]
     r.update(round_trips_per_step=ratio, baseline_us=base,
-             ratios=[g[0] for g in got], us_all=[g[2]['us_per_step'] for g in got])
+             ratios=[g[0] for g in ranked], us_all=[g[2]['us_per_step'] for g in ranked])
     log(f'[bench] {label}: {r["us_per_step"]:7.1f} us = {ratio:.2f} x a {base:.1f} us round '
-        f'trip (median of {len(got)}; ratios {min(r["ratios"]):.2f} to '
+        f'trip (median of {len(ranked)}; ratios {min(r["ratios"]):.2f} to '
         f'{max(r["ratios"]):.2f})')
     return r
 
@@ -170,16 +179,9 @@ def _step_rounds(res: Dict, args, key: str, where: str, measures: Dict, base_fn)
     names = {'objects': 'message pattern of a step alone', 'raw': 'the same as raw CDR',
              'lockstep': 'lockstep step'}
     for name in measures:
-        got = sorted(((r[name]['us_per_step'] / base, base, r[name]) for base, r in rounds),
-                     key=lambda g: g[0])
-        ratio, base, r = got[len(got) // 2]
-        r.update(round_trips_per_step=ratio, baseline_us=base,
-                 ratios=[g[0] for g in got], us_all=[g[2]['us_per_step'] for g in got])
+        r = _median_round(f'{names[name]}, {where}', [(base, r[name]) for base, r in rounds])
         table = 'lockstep' if name == 'lockstep' else 'skeleton'
         res[table][key if name != 'raw' else f'{key}/raw'] = r
-        log(f'[bench] {names[name]}, {where}: {r["us_per_step"]:7.1f} us = {ratio:.2f} x a '
-            f'{base:.1f} us round trip (median of {len(got)}; ratios {min(r["ratios"]):.2f} '
-            f'to {max(r["ratios"]):.2f})')
     over = sorted(r['lockstep']['us_per_step'] / r['raw']['us_per_step'] for _, r in rounds)
     objects = sorted(r['lockstep']['us_per_step'] / r['objects']['us_per_step']
                      for _, r in rounds)

@@ -108,12 +108,7 @@ def skeleton(steps: int, kind: str = 'events', processes: bool = False,
             ex.add_node(n)
         deadline = time.monotonic() + timeout
         wait_matched(ex, matched, deadline)
-        t0 = time.perf_counter()
-        publish_step()
-        while ((state['got'] < len(ids) or state['k'] < steps or state['seen'] < steps)
-               and time.monotonic() < deadline):
-            ex.spin_once(timeout_sec=0.5)
-        wall = time.perf_counter() - t0
+        wall = _drive(ex, state, publish_step, len(ids), steps, deadline)
         ex.shutdown(timeout_sec=1.0)
         done = state['k']
         rss = [_rss_kib(p.pid) for p in children]
@@ -126,6 +121,16 @@ def skeleton(steps: int, kind: str = 'events', processes: bool = False,
             n.destroy_node()
         rclpy.try_shutdown(context=ctx)
         stop_processes(children)
+
+
+def _drive(ex, state, publish_step, agents: int, steps: int, deadline: float) -> float:
+    """Start the first step and spin until ``steps`` are done (or ``deadline``); wall s."""
+    t0 = time.perf_counter()
+    publish_step()
+    while ((state['got'] < agents or state['k'] < steps or state['seen'] < steps)
+           and time.monotonic() < deadline):
+        ex.spin_once(timeout_sec=0.5)
+    return time.perf_counter() - t0
 
 
 def _rss_kib(pid: int):
@@ -170,25 +175,20 @@ def _skeleton_simulator(sim, steps: int, processes: bool, ids=(1, 2, 3), raw: bo
     truth_pub = sim.create_publisher(PoseArray, GROUND_TRUTH, TRUTH_QOS)
     truth = PoseArray(poses=[Pose() for _ in ids])
     state = {'k': 0, 'got': 0, 'seen': steps if processes else 0}
-    if raw:
-        return _raw_simulator(sim, state, meas, truth_pub, truth, steps, ids)
+    send, stamp_of = (_raw_codec if raw else _object_codec)(meas, truth_pub, truth)
 
     def publish_step():
         state['k'] += 1
         state['got'] = 0
-        for pub, msg in meas:
-            msg.header.stamp.sec = state['k']
-            pub.publish(msg)
-        truth.header.stamp.sec = state['k']
-        truth_pub.publish(truth)
+        send(state['k'])
 
     def on_cmd(msg):
-        if msg.header.stamp.sec == state['k']:
+        if stamp_of(msg) == state['k']:
             state['got'] += 1
             if state['got'] == len(ids) and state['k'] < steps:
                 publish_step()
     for i in ids:
-        sim.create_subscription(TwistStamped, cmd_vel_topic(i), on_cmd, LINK_QOS)
+        sim.create_subscription(TwistStamped, cmd_vel_topic(i), on_cmd, LINK_QOS, raw=raw)
 
     def matched():
         return (truth_pub.get_subscription_count() > 0
@@ -197,39 +197,31 @@ def _skeleton_simulator(sim, steps: int, processes: bool, ids=(1, 2, 3), raw: bo
     return state, publish_step, matched
 
 
-def _raw_simulator(sim, state, meas, truth_pub, truth, steps, ids):
-    """:func:`_skeleton_simulator`'s step and answers with CDR bytes (``raw``)."""
+def _object_codec(meas, truth_pub, truth):
+    """``send(k)``: the step's messages as message objects stamped ``k``; ``stamp_of(msg)``."""
+    def send(k):
+        for pub, msg in meas:
+            msg.header.stamp.sec = k
+            pub.publish(msg)
+        truth.header.stamp.sec = k
+        truth_pub.publish(truth)
+    return send, lambda msg: msg.header.stamp.sec
+
+
+def _raw_codec(meas, truth_pub, truth):
+    """:func:`_object_codec` with CDR bytes: serialized once, the stamp written in place."""
     import struct
-
-    from geometry_msgs.msg import TwistStamped
-
-    from triflex_ros.interface import LINK_QOS, cmd_vel_topic
     frames = [(pub, bytearray(serialized(msg))) for pub, msg in meas]
     truth_frame = bytearray(serialized(truth))
     stamp = struct.Struct('<i')
 
-    def publish_step():
-        state['k'] += 1
-        state['got'] = 0
+    def send(k):
         for pub, frame in frames:
-            stamp.pack_into(frame, STAMP.start, state['k'])
+            stamp.pack_into(frame, STAMP.start, k)
             pub.publish(bytes(frame))
-        stamp.pack_into(truth_frame, STAMP.start, state['k'])
+        stamp.pack_into(truth_frame, STAMP.start, k)
         truth_pub.publish(bytes(truth_frame))
-
-    def on_cmd(data):
-        if stamp.unpack_from(data, STAMP.start)[0] == state['k']:
-            state['got'] += 1
-            if state['got'] == len(ids) and state['k'] < steps:
-                publish_step()
-    for i in ids:
-        sim.create_subscription(TwistStamped, cmd_vel_topic(i), on_cmd, LINK_QOS, raw=True)
-
-    def matched():
-        return (truth_pub.get_subscription_count() > 0
-                and all(p.get_subscription_count() > 0 for p, _ in frames)
-                and all(sim.count_publishers(cmd_vel_topic(i)) > 0 for i in ids))
-    return state, publish_step, matched
+    return send, lambda data: stamp.unpack_from(data, STAMP.start)[0]
 
 
 def skeleton_one_process(steps: int, kind: str = 'events', raw: bool = False) -> Dict:

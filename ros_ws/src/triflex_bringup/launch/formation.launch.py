@@ -38,7 +38,7 @@ from launch_ros.actions import Node
 
 from triflex_bringup import paths, processes, run
 from triflex_bringup.cli import say
-from triflex_bringup.inputs import LIVE_PORT, VIEW_ROLES, view_params
+from triflex_bringup.inputs import LIVE_PORT
 
 ARGUMENTS = (
     ('scenario', 'fig4_triangle', 'a shipped scenario or the path of a parameter file'),
@@ -262,13 +262,8 @@ def _formation(context):
     extras = ['recorder'] if flags['bag'] else []
     extras += ['markers'] if flags['markers'] or flags['live'] else []
     extras += ['live'] if flags['live'] else []
-    params = view_params(yaml) if any(r in VIEW_ROLES for r in extras) else {}
-    if flags['live']:
-        params.setdefault('live', {})['port'] = int(given['live_port'])
-    params['monitor'] = {'shape_check': run.shape_check(yaml)}
-    if start_timeout > 0:           # as scripts/run.sh: the simulator first, the monitor 5 s on
-        params['simulator'] = {'start_timeout': start_timeout}
-        params['monitor']['start_timeout'] = start_timeout + 5.0
+    params = run.run_params(yaml, extras, int(given['live_port']) if flags['live'] else None,
+                            run.shape_check(yaml), start_timeout)
     if flags['bag']:
         params['monitor']['wait_for_recorder'] = True
     agents = processes.formation_size(yaml)

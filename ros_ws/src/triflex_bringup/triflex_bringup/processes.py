@@ -205,11 +205,7 @@ def stop_processes(procs: Iterable[subprocess.Popen], grace: float = GRACE,
     """
     procs = list(procs)
     for p in procs:
-        if p.poll() is None:
-            try:
-                p.send_signal(sig)
-            except ProcessLookupError:      # exited between poll and kill
-                pass
+        _send(p, sig)
     deadline = time.monotonic() + grace
     for p in procs:
         try:
@@ -221,6 +217,15 @@ def stop_processes(procs: Iterable[subprocess.Popen], grace: float = GRACE,
             p.kill()
     for p in procs:
         p.wait()
+
+
+def _send(p: subprocess.Popen, sig: int) -> None:
+    """Send ``sig`` to ``p`` if it still runs."""
+    if p.poll() is None:
+        try:
+            p.send_signal(sig)
+        except ProcessLookupError:      # exited between poll and kill
+            pass
 
 
 def _read_status_kib(pid: int) -> Optional[Dict[str, int]]:
@@ -391,8 +396,7 @@ class Graph:
         """
         p = self.procs[name]
         self._stopped.add(p.pid)
-        if p.poll() is None:
-            p.send_signal(sig)
+        _send(p, sig)
         return p.wait(timeout=timeout)
 
     def restart(self, role: str, sig: int = signal.SIGTERM,
@@ -543,10 +547,7 @@ class Graph:
             p = self.procs.get(name)
             if p is not None and p.poll() is None:
                 self._stopped.add(p.pid)
-                try:
-                    p.send_signal(sig)
-                except ProcessLookupError:      # exited between poll and kill
-                    pass
+                _send(p, sig)
 
     def __enter__(self) -> 'Graph':
         return self

@@ -35,6 +35,7 @@ __all__ = ['START_TIMEOUT', 'positive_seconds', 'DOMAIN_IDS', 'DISCOVERY_RANGES'
            'RECORDED_FIRST', 'recorded_first', 'wait_for_recorder', 'available_rmw',
            'environment_problems',
            'run_folder_problem', 'check_inputs', 'claim_run_folder', 'shape_check',
+           'run_params',
            'report_run', 'run',
            'main']
 
@@ -449,22 +450,33 @@ def shape_check(yaml) -> str:
     return f'NOT STABLE, run anyway ({ALLOW_UNSTABLE}): {shape.text}'
 
 
+def run_params(yaml: Path, roles: Iterable[str], live_port: Optional[int] = None,
+               shape: str = '', start_timeout: float = 0.0) -> dict:
+    """Return what a run gives its nodes beside the scenario: role -> parameter -> value.
+
+    The viewing nodes' values from the scenario when ``roles`` has one, the live view's
+    ``live_port``, the monitor's ``shape_check`` (``shape``), and the start limit: the
+    simulator's ``start_timeout``, and the monitor's 5 s later (the simulator, which knows
+    who is missing, speaks first).  ``scripts/run.sh`` and ``formation.launch.py`` both.
+    """
+    params = view_params(yaml) if any(r in VIEW_ROLES for r in roles) else {}
+    if live_port is not None:
+        params.setdefault('live', {})['port'] = live_port
+    params['monitor'] = {'shape_check': shape}
+    if start_timeout > 0:
+        params['simulator'] = {'start_timeout': start_timeout}
+        params['monitor']['start_timeout'] = start_timeout + 5.0
+    return params
+
+
 def _run_graph(run_dir: Path, yaml: Path, roles: Sequence[RunRole],
                live_port: Optional[int], shape: str = '', start_timeout: float = 0.0) -> Graph:
     """Return the processes of a run in ``run_dir``, a :class:`Graph`.
 
-    They run on this environment's ``ROS_DOMAIN_ID`` (else a free one), with the viewing
-    nodes' values from the scenario when they are started, and the start limit: the
-    simulator's ``start_timeout``, and the monitor's 5 s later (the simulator, which knows
-    who is missing, speaks first).
+    They run on this environment's ``ROS_DOMAIN_ID`` (else a free one), with
+    :func:`run_params`.
     """
-    params = view_params(yaml) if any(r.name in VIEW_ROLES for r in roles) else {}
-    if live_port is not None:
-        params.setdefault('live', {})['port'] = live_port
-    params['monitor'] = {'shape_check': shape}
-    if start_timeout:
-        params['simulator'] = {'start_timeout': start_timeout}
-        params['monitor']['start_timeout'] = start_timeout + 5.0
+    params = run_params(yaml, [r.name for r in roles], live_port, shape, start_timeout)
     return Graph(run_dir / 'scenario.yaml', run_dir, out=run_dir,
                  domain_id=os.environ.get('ROS_DOMAIN_ID') or None,
                  ros_log_dir=run_dir / 'ros_log', pids_file=run_dir / 'pids', params=params)
@@ -559,11 +571,26 @@ def _watch_run(graph: Graph, follow: _Follow, t0: float, timeout: float,
 
 def _start_limit_passed(graph: Graph, role: str) -> int:
     """Say why ``role`` ended with :data:`START_LIMIT` (its own line); the status."""
-    lines = [line.split(']: ', 1)[-1] for line in graph.log(role).splitlines()
-             if 'start_timeout of' in line]
+    said = _last_said(graph, role, ('start_timeout of ',))
     say(f'[triflex] error: the run did not start: {role}: '
-        + (lines[-1] if lines else f'exit status {START_LIMIT}'), err=True)
+        + (said or f'exit status {START_LIMIT}'), err=True)
     return START_LIMIT
+
+
+def _last_said(graph: Graph, role: str, marks: Tuple[str, ...]) -> Optional[str]:
+    """Return the last message of ``role``'s log that starts with one of ``marks``, or None.
+
+    A message is a log line past its ``[level] [stamp] [name]: `` head.
+    """
+    try:
+        lines = graph.log(role).splitlines()
+    except OSError:
+        return None
+    for line in reversed(lines):
+        message = line.split(']: ', 1)[-1]
+        if message.startswith(marks):
+            return message
+    return None
 
 
 def _stop_run(graph: Graph, roles: Sequence[RunRole], run_dir: Optional[Path] = None,
@@ -634,12 +661,15 @@ def _draw_run(summary: dict, run_dir: Path, say_it: bool = True) -> str:
     return line
 
 
-#: Topics the recorder must have matched before the monitor starts: the simulator's and
-#: the agents' (their publishers exist by then).
 def recorded_first(n: int) -> Tuple[str, ...]:
-    """Return the topics the recorder must have matched in a formation of ``n`` agents."""
-    return ('/ground_truth', '/clock') + tuple(
-        f'/agent{i}/{t}' for i in range(1, n + 1) for t in ('range_bearing', 'cmd_vel'))
+    """Return the topics the recorder must have matched in a formation of ``n`` agents.
+
+    :func:`triflex_ros.interface.first_step_topics` of agents 1 .. ``n``, as the recorder
+    of a run (in the root namespace) names them.
+    """
+    from triflex_ros.interface import first_step_topics
+    return tuple(t if t.startswith('/') else '/' + t
+                 for t in first_step_topics(range(1, n + 1)))
 
 
 #: :func:`recorded_first` of the paper's three agents.
@@ -749,15 +779,10 @@ def monitor_failure(graph: Graph, status: Optional[int],
     error = (summary or {}).get('output_error')
     if error:
         return f"the monitor {error['message']}"
-    try:
-        lines = graph.log('monitor').splitlines()
-    except OSError:
-        lines = []
-    marks = ('could not write ', 'cannot start: ', 'start_timeout of ')
-    for line in reversed(lines):
-        message = line.split(']: ', 1)[-1]
-        if message.startswith(marks):
-            return f'the monitor {message}'
+    message = _last_said(graph, 'monitor',
+                         ('could not write ', 'cannot start: ', 'start_timeout of '))
+    if message is not None:
+        return f'the monitor {message}'
     if status == OUTPUT_FAILED:
         return (f'the monitor could not write its output in {graph.out} (status {status}; '
                 'the folder is full, too large or read-only, and its log says no more)')

@@ -19,7 +19,7 @@ topic                      type                             frame
 
 from __future__ import annotations
 
-from typing import Dict, Iterable, List
+from typing import Dict, Iterable, List, Tuple
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -27,8 +27,8 @@ from triflex_core.specs.agent import LINK_QOS_KINDS, MODE_LINK_QOS, link_qos_of
 
 __all__ = [
     'AGENTS', 'SIMULATOR', 'MONITOR', 'WORLD_FRAME', 'GROUND_TRUTH', 'METRICS', 'DIAGNOSTICS',
-    'CLOCK', 'TOPIC_TYPES', 'topic_types', 'agent_name', 'frame_name', 'range_bearing_topic',
-    'cmd_vel_topic',
+    'CLOCK', 'TOPIC_TYPES', 'topic_types', 'first_step_topics', 'agent_name', 'frame_name',
+    'range_bearing_topic', 'cmd_vel_topic',
     'range_channel', 'bearing_channel', 'range_bearing_names', 'parse_channel',
     'LINK_QOS', 'SENSOR_LINK_QOS', 'LINK_QOS_KINDS', 'MODE_LINK_QOS', 'link_qos',
     'link_qos_of', 'STOP_STAMP_NS', 'link_event_callbacks',
@@ -106,6 +106,18 @@ def parse_channel(name: str):
     if kind not in (RANGE_SUFFIX, BEARING_SUFFIX):
         return None
     return int(digits), kind
+
+
+def first_step_topics(agents: Iterable[int]) -> Tuple[str, ...]:
+    """Return the topics a recorder must have matched before a run's first step.
+
+    The simulator's and the ``agents``' publications, relative to the formation's namespace
+    (but ``/clock``): the ground truth, the clock, then each agent's ``range_bearing`` and
+    ``cmd_vel``.  A bag then has the run from its first step (the monitor's
+    ``wait_for_recorder``, ``scripts/run.sh``'s check of the recorder).
+    """
+    return (GROUND_TRUTH, CLOCK) + tuple(t for i in agents
+                                         for t in (range_bearing_topic(i), cmd_vel_topic(i)))
 
 
 def topic_types(n: int = len(AGENTS)) -> Dict[str, str]:
