@@ -42,7 +42,7 @@ import json
 import math
 import os
 import time
-from typing import Optional
+from typing import Optional, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseArray
@@ -51,10 +51,10 @@ from rclpy.task import Future
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from triflex_ros.interface import (CLOCK, DIAGNOSTICS, DIAGNOSTICS_QOS, GROUND_TRUTH,
-                                   METRICS, LATCHED_QOS, METRICS_QOS, MONITOR, RECORDER,
-                                   RECORDER_MATCHED, TRUTH_QOS, WORLD_FRAME, cmd_vel_topic,
-                                   range_bearing_topic)
+from triflex_ros.interface import (DIAGNOSTICS, DIAGNOSTICS_QOS, GROUND_TRUTH, METRICS,
+                                   LATCHED_QOS, METRICS_QOS, MONITOR, RECORDER,
+                                   RECORDER_MATCHED, TRUTH_QOS, WORLD_FRAME,
+                                   first_step_topics)
 from triflex_ros import cdr
 from triflex_ros.messages import stamp_to_ns
 from triflex_ros.params import CheckedNode, StartupError, declare
@@ -129,6 +129,24 @@ class MonitorNode(CheckedNode):
             self._open_output(v['output_dir'])
         self._pub = self.create_publisher(JointState, METRICS, METRICS_QOS)
         self._metrics_writer = cdr.JointStateWriter(WORLD_FRAME, self.names, len(self.names))
+        self._take_truth(v)
+        self.diagnostics = {}
+        self._diag_sub = self.create_subscription(DiagnosticArray, DIAGNOSTICS,
+                                                  self._on_diagnostics, DIAGNOSTICS_QOS)
+        self.get_logger().info(
+            (f'monitor up: d1={self.d1:g} m d2={self.d2:g} m d3*={self.d3_target:g} m'
+             if self.paper else
+             f'monitor up: {self.graph.n} agents on a {self.graph.topology}, law '
+             f'{v["law"]}, desired side lengths '
+             + ' '.join(f'{d:.4g}' for d in self.target.distances) + ' m')
+            + (f', writing {self.csv_path}' if self.csv_path else ''))
+
+    def _take_truth(self, v) -> None:
+        """Subscribe to ground truth now, or once the recorder has matched (``wait_for_recorder``).
+
+        And arm the start limit (``start_timeout``) on a steady clock.
+        """
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._sub = None
         self._recorder_wait = None
         if v['wait_for_recorder']:
@@ -141,25 +159,14 @@ class MonitorNode(CheckedNode):
             self._recorded = set()
             self._recorder_sub = self.create_subscription(
                 String, RECORDER_MATCHED, self._on_recorder_matched, LATCHED_QOS)
-            self._recorder_wait = self.create_timer(
-                0.05, self._subscribe_once_recorded, clock=Clock(clock_type=ClockType.STEADY_TIME))
+            self._recorder_wait = self.create_timer(0.05, self._subscribe_once_recorded,
+                                                    clock=steady)
         else:
             self._subscribe_truth()
         self._start_timer = None
         if v['start_timeout'] > 0:
-            self._start_timer = self.create_timer(
-                v['start_timeout'], self._start_limit,
-                clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self.diagnostics = {}
-        self._diag_sub = self.create_subscription(DiagnosticArray, DIAGNOSTICS,
-                                                  self._on_diagnostics, DIAGNOSTICS_QOS)
-        self.get_logger().info(
-            (f'monitor up: d1={self.d1:g} m d2={self.d2:g} m d3*={self.d3_target:g} m'
-             if self.paper else
-             f'monitor up: {self.graph.n} agents on a {self.graph.topology}, law '
-             f'{v["law"]}, desired side lengths '
-             + ' '.join(f'{d:.4g}' for d in self.target.distances) + ' m')
-            + (f', writing {self.csv_path}' if self.csv_path else ''))
+            self._start_timer = self.create_timer(v['start_timeout'], self._start_limit,
+                                                  clock=steady)
 
     def _read_formation(self, v) -> None:
         """Read the graph and what the formation should reach: the metrics and their band."""
@@ -203,12 +210,11 @@ class MonitorNode(CheckedNode):
     def _recorded_topics(self) -> set:
         """Return the topics the recorder must have matched before the first step.
 
-        Metrics, the ground truth, ``/clock`` and every agent's measurements and commands
-        (as this node's namespace resolves them).
+        Metrics and :func:`~triflex_ros.interface.first_step_topics` (as this node's
+        namespace resolves them).
         """
-        relative = [GROUND_TRUTH] + [t for i in self.graph.agents
-                                     for t in (range_bearing_topic(i), cmd_vel_topic(i))]
-        return {self._pub.topic_name, CLOCK} | {self.resolve_topic_name(t) for t in relative}
+        return {self._pub.topic_name} | {self.resolve_topic_name(t)
+                                         for t in first_step_topics(self.graph.agents)}
 
     def _start_limit(self) -> None:
         """``start_timeout`` has passed: without a sample, say what is missing and end (4)."""
@@ -309,18 +315,12 @@ class MonitorNode(CheckedNode):
     def _handle(self, msg: PoseArray) -> None:
         """Use one sample: its metrics, CSV row, publication, progress line and verdict.
 
-        The per-sample path, so its steps stay inline; the rare ones are methods.
+        The per-sample path, so most of its steps stay inline; the rare ones are methods.
         """
         if self.summary is not None:
             return
         n = self.graph.n
-        if isinstance(msg, bytes):
-            (sec, nanosec), _, poses = cdr.read_pose_array(msg)
-            t_ns = sec * 1_000_000_000 + nanosec
-        else:
-            poses = [(p.position.x, p.position.y, p.position.z, p.orientation.x,
-                      p.orientation.y, p.orientation.z, p.orientation.w) for p in msg.poses]
-            t_ns = stamp_to_ns(msg.header.stamp)
+        t_ns, poses = _poses_of(msg)
         if len(poses) != n:
             raise ValueError(f'ground truth has {len(poses)} poses, expected {n}')
         t = t_ns * 1e-9
@@ -330,12 +330,7 @@ class MonitorNode(CheckedNode):
         if self._prev is not None:
             self._note_gap(self._prev[0], t_ns)
         xy = [(p[0], p[1]) for p in poses]
-        if n == 3:
-            cx = (xy[0][0] + xy[1][0] + xy[2][0]) / 3.0
-            cy = (xy[0][1] + xy[1][1] + xy[2][1]) / 3.0
-        else:
-            cx = math.fsum(p[0] for p in xy) / n
-            cy = math.fsum(p[1] for p in xy) / n
+        cx, cy = _centroid(xy)
         speed = NAN
         if self._prev is not None:
             dt = (t_ns - self._prev[0]) * 1e-9
@@ -501,6 +496,27 @@ class MonitorNode(CheckedNode):
             if self._reserve is not None:
                 self._reserve.release()
         return super().destroy_node()
+
+
+def _poses_of(msg) -> Tuple[int, list]:
+    """Return the stamp (ns) and the poses ``(x, y, z, qx, qy, qz, qw)`` of a ground truth.
+
+    ``msg`` is its CDR bytes (as the monitor takes it) or a ``PoseArray``.
+    """
+    if isinstance(msg, bytes):
+        (sec, nanosec), _, poses = cdr.read_pose_array(msg)
+        return sec * 1_000_000_000 + nanosec, poses
+    return stamp_to_ns(msg.header.stamp), [
+        (p.position.x, p.position.y, p.position.z, p.orientation.x, p.orientation.y,
+         p.orientation.z, p.orientation.w) for p in msg.poses]
+
+
+def _centroid(xy) -> Tuple[float, float]:
+    """Return the mean of the points ``xy`` (m); three summed in order, more with fsum."""
+    n = len(xy)
+    if n == 3:          # the paper's triangle: the sums the recorded CSVs were written with
+        return ((xy[0][0] + xy[1][0] + xy[2][0]) / 3.0, (xy[0][1] + xy[1][1] + xy[2][1]) / 3.0)
+    return math.fsum(p[0] for p in xy) / n, math.fsum(p[1] for p in xy) / n
 
 
 def main(args=None):

@@ -200,29 +200,35 @@ class RecorderNode(CheckedNode):
                 if topic not in self._subs and len(types) == 1:
                     self._subscribe(topic, types[0])
                 sub = self._subs.get(topic)
-                # The publishers' details only when their number or the reader's matches
-                # changed: asking for them on every topic each period was about 8 % of the
-                # recorder's time (py-spy, Fig. 4).
-                seen = (self.count_publishers(topic), sub,
-                        sub.get_publisher_count() if sub is not None else 0)
-                if sub is not None and self._seen_publishers.get(topic) != seen:
-                    self._seen_publishers[topic] = seen
-                    infos = self.get_publishers_info_by_topic(topic)
-                    if infos and not _compatible(self._qos_of[topic], infos):
-                        # e.g. free mode's best-effort links, subscribed at start as
-                        # reliable (which never matches a best-effort writer): follow them
-                        self.get_logger().info(f'{topic}: following the offered QoS')
-                        self._subscribe(topic, self._types[topic])
-                        sub = self._subs[topic]
-                    matched = min(sub.get_publisher_count(), len(infos))
-                    if matched > self._matched.get(topic, 0):
-                        self._matched[topic] = matched
-                        self.get_logger().info(f'matched {topic}: {matched} publishers')
-                        self._matched_msg.data = '\n'.join(sorted(self._matched))
-                        self._matched_pub.publish(self._matched_msg)
-                    self._note_offers(topic, infos)
+                if sub is not None:
+                    self._look_at(topic, sub)
         except Exception as exc:  # never raise out of a timer
             self.get_logger().error(f'topic discovery failed: {exc!r}', throttle_duration_sec=5.0)
+
+    def _look_at(self, topic: str, sub) -> None:
+        """Follow the publishers of ``topic`` (read by ``sub``): their QoS, the matches, offers.
+
+        Only when their number or the reader's matches changed: asking for their details on
+        every topic each period was about 8 % of the recorder's time (py-spy, Fig. 4).
+        """
+        seen = (self.count_publishers(topic), sub, sub.get_publisher_count())
+        if self._seen_publishers.get(topic) == seen:
+            return
+        self._seen_publishers[topic] = seen
+        infos = self.get_publishers_info_by_topic(topic)
+        if infos and not _compatible(self._qos_of[topic], infos):
+            # e.g. free mode's best-effort links, subscribed at start as reliable (which
+            # never matches a best-effort writer): follow them
+            self.get_logger().info(f'{topic}: following the offered QoS')
+            self._subscribe(topic, self._types[topic])
+            sub = self._subs[topic]
+        matched = min(sub.get_publisher_count(), len(infos))
+        if matched > self._matched.get(topic, 0):
+            self._matched[topic] = matched
+            self.get_logger().info(f'matched {topic}: {matched} publishers')
+            self._matched_msg.data = '\n'.join(sorted(self._matched))
+            self._matched_pub.publish(self._matched_msg)
+        self._note_offers(topic, infos)
 
     def _note_offers(self, topic: str, infos=None) -> None:
         if infos is None:
