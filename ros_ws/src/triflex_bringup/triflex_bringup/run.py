@@ -32,7 +32,7 @@ from triflex_core.csvlog import OUTPUT_FAILED, START_LIMIT, numbered_index
 
 __all__ = ['START_TIMEOUT', 'positive_seconds', 'DOMAIN_IDS', 'DISCOVERY_RANGES', 'RunRole',
            'EXTRA_ROLES', 'default_extras',
-           'RECORDED_FIRST', 'recorded_first', 'wait_for_recorder', 'available_rmw',
+           'recorded_first', 'wait_for_recorder', 'available_rmw',
            'environment_problems',
            'run_folder_problem', 'check_inputs', 'claim_run_folder', 'shape_check',
            'run_params',
@@ -667,13 +667,11 @@ def recorded_first(n: int) -> Tuple[str, ...]:
     :func:`triflex_ros.interface.first_step_topics` of agents 1 .. ``n``, as the recorder
     of a run (in the root namespace) names them.
     """
+    # Imported here: triflex_ros.interface loads rclpy, whose rcl exits (status 102) on an
+    # RMW_IMPLEMENTATION not installed before check_inputs can refuse it in one line.
     from triflex_ros.interface import first_step_topics
     return tuple(t if t.startswith('/') else '/' + t
                  for t in first_step_topics(range(1, n + 1)))
-
-
-#: :func:`recorded_first` of the paper's three agents.
-RECORDED_FIRST = recorded_first(3)
 
 
 def wait_for_recorder(graph: Graph, timeout: float, topics: Optional[Sequence[str]] = None
