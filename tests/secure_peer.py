@@ -8,6 +8,16 @@ wall seconds (sooner once it saw every topic of EXPECT) it subscribes to
 ``cmd_vel`` of 5 m/s to each of the three agents; it prints (JSON) the topics
 and the nodes it saw, the measurements it received and the commands it sent.
 
+``python tests/secure_peer.py act SECONDS ANSWER`` is a ROS node (``PEER_NAME``) that tries
+what a member may or may not do, in this order: if ANSWER is 1 it answers each of agent 2's
+measurements as agent 2 does, a ``cmd_vel`` of 5 m/s stamped with the measurement's stamp
+(in lockstep, an answer the simulator took would change the run); it asks the simulator to
+set ``waiting_report`` (a change of state: the operator's), then asks it for ``mode`` (a
+read, open to every member: its answer shows that what came after a refusal still
+arrives).  For SECONDS wall seconds at most (sooner once it answered 50, the read was
+answered, and the change was answered or not 3 s after the read); prints (JSON) what
+each request got and how many measurements it answered.
+
 ``python tests/secure_peer.py handshake ADDRESS PORT [HOSTDIR]`` makes one TLS
 handshake with the hub at ADDRESS:PORT with Python's own ssl module, with the
 key and certificate of HOSTDIR (none if omitted), trusting no one (the server
@@ -94,6 +104,67 @@ def peer(seconds, publish, expect=()):
     node.destroy_node()
     rclpy.try_shutdown()
     return None
+
+
+def act(seconds, answer):
+    """See the module's text."""
+    import os
+    import rclpy
+    from geometry_msgs.msg import TwistStamped
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import GetParameters, SetParameters
+    from sensor_msgs.msg import JointState
+    from triflex_ros.interface import LINK_QOS
+
+    rclpy.init(args=[])
+    node = rclpy.create_node(os.environ.get('PEER_NAME', 'actor'), enable_rosout=False,
+                             start_parameter_services=False)
+    answered = [0]
+    if answer:
+        pub = node.create_publisher(TwistStamped, 'agent2/cmd_vel', LINK_QOS)
+
+        def reply(msg):
+            cmd = TwistStamped()
+            cmd.header.stamp, cmd.header.frame_id = msg.header.stamp, 'agent2'
+            cmd.twist.linear.x = 5.0
+            pub.publish(cmd)
+            answered[0] += 1
+        node.create_subscription(JointState, 'agent2/range_bearing', reply, LINK_QOS)
+    setter = node.create_client(SetParameters, '/simulator/set_parameters')
+    getter = node.create_client(GetParameters, '/simulator/get_parameters')
+    value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=5.0)
+    asks = {'set': (setter, SetParameters.Request(
+        parameters=[Parameter(name='waiting_report', value=value)])),
+        'get': (getter, GetParameters.Request(names=['mode']))}
+    got, futures = {}, {}
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        rclpy.spin_once(node, timeout_sec=0.05)
+        for what, (client, request) in asks.items():
+            if what not in futures and client.service_is_ready():
+                futures[what] = client.call_async(request)
+        for what, future in futures.items():
+            if what not in got and future.done():
+                got[what] = _said(what, future.result())
+                got.setdefault('at', {})[what] = time.monotonic()
+        # a set still unanswered 3 s after the get, asked after it, is not coming
+        settled = 'set' in got or time.monotonic() > got.get('at', {}).get('get', 1e18) + 3
+        if 'get' in got and settled and (answered[0] >= 50 or not answer):
+            break
+    got.pop('at', None)
+    for what in asks:
+        got.setdefault(what, 'asked, no answer' if what in futures else 'no service')
+    print(json.dumps({'answered': answered[0], **got}), flush=True)
+    node.destroy_node()
+    rclpy.try_shutdown()
+    return None
+
+
+def _said(what, result):
+    """A service's answer as a few words: a get's value, a set's verdict and reason."""
+    if what == 'get':
+        return [v.string_value for v in result.values]
+    return [{'successful': r.successful, 'reason': r.reason} for r in result.results]
 
 
 def handshake(address, port, hostdir=None):
@@ -232,6 +303,8 @@ if __name__ == '__main__':
     if mode == 'peer' and len(args) in (2, 3):
         expect = args[2].split(',') if len(args) == 3 and args[2] else ()
         result = peer(float(args[0]), args[1] == '1', expect)
+    elif mode == 'act' and len(args) == 2:
+        result = act(float(args[0]), args[1] == '1')
     elif mode == 'handshake' and len(args) in (2, 3):
         result = handshake(*args)
     elif mode == 'sniff' and len(args) == 2:
@@ -242,6 +315,7 @@ if __name__ == '__main__':
         result = arrivals(float(args[0]))
     else:
         sys.exit('usage: python tests/secure_peer.py peer SECONDS 0|1 [EXPECT,...] | '
+                 'act SECONDS 0|1 | '
                  'handshake ADDRESS PORT [HOSTDIR] | sniff SECONDS ADDRESS,... | '
                  'churn ADDRESS PORT RATE ON OFF KIND,... [HOSTDIR] | arrivals SECONDS')
     if result is not None:

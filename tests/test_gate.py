@@ -9,18 +9,22 @@ each client socket is bound to a source address of its own on loopback (``127.0.
 """
 
 import asyncio
+import json
 import socket
 import ssl
 import time
 
 import pytest
 
-from triflex_bringup import certs, gate
+from triflex_bringup import certs, gate, rtps
 
 pytestmark = pytest.mark.pure
 
 GATE_ADDRESS = '127.0.0.2'
 TIMEOUT = 0.5               # s, the handshake timeout of these gates
+#: What a member sends: one frame of Fast DDS's TCP framing, a control message (logical
+#: port 0), which the gate carries as it is whatever the member's roles.
+HELLO = rtps.frame(b'hello, hub', 0)
 
 
 @pytest.fixture(scope='module')
@@ -29,9 +33,10 @@ def pki(tmp_path_factory):
     top = tmp_path_factory.mktemp('gate_pki')
     certs.make_ca(top / 'formation')
     certs.make_ca(top / 'other', 'another CA')
-    return {'hub': certs.make_host(top / 'formation', 'hub'),
-            'member': certs.make_host(top / 'formation', 'member'),
-            'other': certs.make_host(top / 'other', 'intruder'),
+    return {'hub': certs.make_host(top / 'formation', 'hub', ['simulator']),
+            'member': certs.make_host(top / 'formation', 'member', ['viewer']),
+            'robot3': certs.make_host(top / 'formation', 'robot3', ['agent3']),
+            'other': certs.make_host(top / 'other', 'intruder', ['agent1']),
             'ca': top / 'formation' / certs.CA_CERT}
 
 
@@ -42,9 +47,11 @@ def free_port():
         return s.getsockname()[1]
 
 
-def tls_client(pki, port, folder, source, payload=b'hello'):
+def tls_client(pki, port, folder, source, payload=None):
     """Connect from ``source`` with the certificate of ``folder`` (None: none), send
-    ``payload``; what came back (bytes), or the exception's name, and the wall time (s)."""
+    ``payload`` (default :data:`HELLO`); what came back (bytes), or the exception's name, and
+    the wall time (s)."""
+    payload = HELLO if payload is None else payload
     ctx = ssl.SSLContext(ssl.PROTOCOL_TLS_CLIENT)
     ctx.check_hostname = False
     ctx.load_verify_locations(str(pki['ca']))
@@ -56,14 +63,14 @@ def tls_client(pki, port, folder, source, payload=b'hello'):
                                       source_address=(source, 0)) as raw:
             with ctx.wrap_socket(raw) as tls:
                 tls.sendall(payload)
-                return tls.recv(100), time.monotonic() - t0
+                return tls.recv(65536), time.monotonic() - t0
     except (OSError, ssl.SSLError) as exc:
         return type(exc).__name__, time.monotonic() - t0
 
 
 async def echo(reader, writer):
     """The stand-in hub: send back what comes."""
-    while data := await reader.read(100):
+    while data := await reader.read(65536):
         writer.write(data)
         await writer.drain()
     writer.close()
@@ -126,14 +133,47 @@ def test_only_a_member_is_carried_to_the_hub_and_each_refusal_has_its_reason(pki
             return run, member, none, other
 
     run, member, none, other = asyncio.run(main())
-    assert member[0] == b'hello'                            # through the gate and back
-    assert none[0] != b'hello' and other[0] != b'hello', (none, other)
+    assert member[0] == HELLO                            # through the gate and back
+    assert none[0] != HELLO and other[0] != HELLO, (none, other)
     g = run.gate
     assert g.admitted == 1 and g.open == 0 and g.pending == 0
     assert g.refused == {'no certificate': 1, 'unknown CA': 1,
                          'closed during the handshake': 1}, g.refused
-    assert any('admitted CN=member from 127.0.0.3' in line for line in run.lines), run.lines
+    assert any('admitted CN=member [viewer] from 127.0.0.3' in line
+               for line in run.lines), run.lines
     assert 'in all: admitted 1, refused 3' in run.lines[-1], run.lines
+
+
+def test_what_a_member_may_not_write_never_reaches_the_hub_and_is_reported_by_name(
+        pki, tmp_path):
+    from test_roles import PREFIX, SEDP_READER, USER_WRITER, announcement, message
+    report = tmp_path / 'gate_report.json'
+    cmd = message(announcement('rt/agent2/cmd_vel', USER_WRITER, sn=3))
+
+    async def main():
+        async with Running(pki, report_file=report) as run:
+            robot3 = await in_thread(tls_client, pki, run.port, pki['robot3'], '127.0.0.3', cmd)
+            await asyncio.sleep(0.1)
+            during = json.loads(report.read_text())
+            # the same participant's name on a second connection at once: closed
+            twin = await in_thread(tls_client, pki, run.port, pki['robot3'], '127.0.0.4',
+                                   message(announcement('rt/agent3/cmd_vel', USER_WRITER)))
+            return run, robot3, during, twin
+
+    run, robot3, during, twin = asyncio.run(main())
+    # the hub (an echo here) got a GAP in place of the announcement
+    assert robot3[0] == message(rtps.gap(SEDP_READER, rtps.SEDP_PUB_WRITER, 3)), robot3
+    said = [line for line in run.lines if 'refused from' in line]
+    assert said == ['[triflex] gate: refused from CN=robot3 [agent3] at 127.0.0.3: writer on '
+                    'rt/agent2/cmd_vel (not its role); the hub never gets it'], run.lines
+    assert during['refused'] == [{'who': 'CN=robot3 [agent3]', 'address': '127.0.0.3',
+                                  'what': 'writer on rt/agent2/cmd_vel', 'count': 1}], during
+    assert json.loads(report.read_text())['refused'] == during['refused']
+    assert 'refused by role: 1 messages; CN=robot3 [agent3] at 127.0.0.3: writer on ' \
+        'rt/agent2/cmd_vel 1' in run.lines[-1], run.lines[-1]
+    # the first connection had closed: its name was free again for the second
+    assert twin[0] == message(announcement('rt/agent3/cmd_vel', USER_WRITER)), twin
+    assert PREFIX not in run.gate._prefixes
 
 
 def test_silent_handshakers_time_out_are_bounded_and_hold_up_no_member(pki):
@@ -151,7 +191,7 @@ def test_silent_handshakers_time_out_are_bounded_and_hold_up_no_member(pki):
             return run, member, pending
 
     run, member, pending = asyncio.run(main())
-    assert member[0] == b'hello' and member[1] < TIMEOUT, member   # not behind the silent
+    assert member[0] == HELLO and member[1] < TIMEOUT, member   # not behind the silent
     assert pending == 4                     # four of one address at once: two turned away
     assert run.gate.refused == {'too many handshakes': 2, 'handshake timeout': 4}, \
         run.gate.refused
@@ -167,7 +207,7 @@ def test_the_gate_listens_only_once_the_hub_does(pki):
             return early, late
 
     early, late = asyncio.run(main())
-    assert early[0] == 'ConnectionRefusedError' and late[0] == b'hello', (early, late)
+    assert early[0] == 'ConnectionRefusedError' and late[0] == HELLO, (early, late)
 
 
 def test_what_the_gate_refuses_to_start_with(pki, tmp_path):

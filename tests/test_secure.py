@@ -38,6 +38,10 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 NODE_SH = str(ROOT / 'scripts' / 'node.sh')
 PEER = str(ROOT / 'tests' / 'secure_peer.py')
 STRANGERS = ('none', 'self', 'other', 'plain')
+#: The role each host folder's certificate names: host n runs ROLES[n - 1]; the member
+#: reads only; the console is a person's, who may change the simulator's parameters.
+HOST_ROLES = {'host1': 'simulator', 'host2': 'agent1', 'host3': 'agent2', 'host4': 'agent3',
+              'host5': 'monitor', 'member': 'viewer', 'console': 'operator'}
 
 
 @pytest.fixture(scope='module')
@@ -47,11 +51,11 @@ def pki(tmp_path_factory):
     top = tmp_path_factory.mktemp('pki')
     ca = top / 'formation'
     certs.make_ca(ca)
-    for name in [f'host{n}' for n in range(1, 6)] + ['member']:
-        certs.make_host(ca, name)
+    for name, role in HOST_ROLES.items():
+        certs.make_host(ca, name, [role])
     other = top / 'other'
     certs.make_ca(other, 'another CA')
-    certs.make_host(other, 'intruder')
+    certs.make_host(other, 'intruder', ['agent1'])
     (other / 'intruder' / certs.CA_CERT).write_bytes((ca / certs.CA_CERT).read_bytes())
     selfie = certs.self_signed(top / 'selfie')
     (selfie / certs.CA_CERT).write_bytes((ca / certs.CA_CERT).read_bytes())
@@ -194,7 +198,9 @@ def stranger_profile(pki, kind, hub):
 def peer_jobs(pki, hub, peer_env, tmp_path):
     """The peers to start, ``(host, argv, env)`` each, their profiles written to
     ``tmp_path``: on host 6 one stranger of each kind, sending cmd_vel to the agents all the
-    while, and on host 7 an enrolled member listening to /clock and /ground_truth."""
+    while, and on host 7 an enrolled member listening to /clock and /ground_truth, robot3
+    (host 4's certificate, role agent3) answering agent 2's measurements and asking the
+    simulator for a change and a read, and the console (role operator) asking the same."""
     jobs = []
     for kind in STRANGERS:
         profile = tmp_path / f'stranger_{kind}.xml'
@@ -207,6 +213,12 @@ def peer_jobs(pki, hub, peer_env, tmp_path):
     jobs.append((7, [sys.executable, PEER, 'peer', '20', '0', '/clock,/ground_truth'],
                  dict(peer_env, FASTRTPS_DEFAULT_PROFILES_FILE=str(member),
                       OPENSSL_CONF=str(certs.OPENSSL_CONF), PEER_NAME='member')))
+    for name, folder, answer in (('robot3', 'host4', '1'), ('console', 'console', '0')):
+        profile = tmp_path / f'{name}.xml'
+        profile.write_text(certs.profile_xml(pki['ca'] / folder, hub=hub))
+        jobs.append((7, [sys.executable, PEER, 'act', '30', answer],
+                     dict(peer_env, FASTRTPS_DEFAULT_PROFILES_FILE=str(profile),
+                          OPENSSL_CONF=str(certs.OPENSSL_CONF), PEER_NAME=name)))
     return jobs
 
 
@@ -316,6 +328,22 @@ def test_only_enrolled_hosts_join_and_a_strangers_cmd_vel_moves_no_agent(
     # ... while an enrolled host on the same footing saw it
     m = seen['member']
     assert {'/clock', '/ground_truth'} <= set(m['foreign']) and m['received'] > 0, m
+    # robot3's certificate read agent 2's measurements and answered them, and the simulator
+    # never had its answers (the CSV below) nor its request for a change, while its read,
+    # asked after both, was answered; the console's change reached the simulator (refused
+    # there: its parameters are read-only)
+    r, c = seen['robot3'], seen['console']
+    assert r['answered'] >= 50 and r['set'] == 'asked, no answer' and r['get'] == ['lockstep'], r
+    assert c['get'] == ['lockstep'] and len(c['set']) == 1, c
+    assert not c['set'][0]['successful'] and 'read-only' in c['set'][0]['reason'], c
+    # named by its certificate, in the simulator's log and diagnostics and the summary
+    named = f'CN=host4 [agent3] at {hosts.addresses[6]}'
+    said = json.loads((out / 'summary.json').read_text())['diagnostics']['simulator']
+    refused = said['refused by role']
+    assert refused.count(named) == 2 and 'writer on rt/agent2/cmd_vel' in refused and \
+        'rq/simulator/set_parametersRequest' in refused, said
+    assert 'CN=host2' not in refused and 'CN=console' not in refused, refused
+    assert f'the gate refused {named}: writer on rt/agent2/cmd_vel' in logs['simulator']
     assert shake['member']['accepted'], shake
     assert not any(shake[k]['accepted'] for k in ('none', 'self', 'other')), shake
     # lockstep: a command of theirs applied would change the trajectory

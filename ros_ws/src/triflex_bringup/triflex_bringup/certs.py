@@ -7,16 +7,19 @@ authority (CA).  This module makes them, with the ``cryptography`` package:
 
 * ``ca DIR [--name NAME] [--days N]``: the CA, ``DIR/ca.key.pem`` (mode 0600;
   keep it off the robots) and ``DIR/ca.cert.pem``;
-* ``host DIR NAME [--days N]``: one host's folder ``DIR/NAME`` with
-  ``key.pem`` (0600), ``cert.pem`` (signed by the CA of ``DIR``) and a copy of
-  ``ca.cert.pem``: the folder to copy to that machine (``--certs``);
+* ``host DIR NAME ROLE... [--days N]``: one host's folder ``DIR/NAME`` with
+  ``key.pem`` (0600), ``cert.pem`` (signed by the CA of ``DIR``, naming the host's roles:
+  :mod:`triflex_bringup.roles`) and a copy of ``ca.cert.pem``: the folder to copy to that
+  machine (``--certs``);
 * ``check HOSTDIR``: the checks :func:`check_host` makes before a node starts;
 * ``profile HOSTDIR (--listen PORT | --hub HOST[:PORT]) [--domain D]``: prints
   the Fast DDS XML profile of :func:`profile_xml` (for ``ros2`` command-line
   checks from a machine of the formation, docs/security.md).
 
 Keys are ECDSA P-256 and certificates are signed with SHA-256.  Fast DDS checks
-no host name, so what admits a host is only its CA: use one per formation.
+no host name, so what admits a host is only its CA: use one per formation.  What a member
+may write is its certificate's roles (``urn:triflex:role:ROLE`` subject alternative names),
+judged by the gate; a node is started only with a certificate that names its role.
 
 The hub (the simulator) does no TLS itself: its participant listens in plain TCP on
 ``127.0.0.1:PORT``, announcing the machine's public addresses at that port, where the
@@ -36,9 +39,11 @@ from typing import List, Optional, Sequence, Tuple
 from xml.sax.saxutils import escape
 
 from triflex_bringup import paths
+from triflex_bringup import roles as roles_mod
 
 __all__ = ['KEY', 'CERT', 'CA_CERT', 'CA_KEY', 'make_ca', 'make_host', 'self_signed',
-           'check_host', 'tls_port', 'parse_hub', 'hub_problems', 'profile_xml', 'secure_env',
+           'check_host', 'roles_of', 'node_role_problem', 'tls_port', 'parse_hub',
+           'hub_problems', 'profile_xml', 'secure_env',
            'OPENSSL_CONF', 'GATED_TRANSPORT', 'main']
 
 KEY, CERT, CA_CERT, CA_KEY = 'key.pem', 'cert.pem', 'ca.cert.pem', 'ca.key.pem'
@@ -70,7 +75,8 @@ def _key_pem(key) -> bytes:
                              serialization.NoEncryption())
 
 
-def _cert(subject: str, key, issuer: str, issuer_key, days: float, ca: bool):
+def _cert(subject: str, key, issuer: str, issuer_key, days: float, ca: bool,
+          roles: Sequence[str] = ()):
     x509, hashes, _, _, eku, NameOID = _crypto()
     now = datetime.datetime.now(datetime.timezone.utc)
     builder = (x509.CertificateBuilder()
@@ -97,7 +103,9 @@ def _cert(subject: str, key, issuer: str, issuer_key, days: float, ca: bool):
             name = x509.IPAddress(ipaddress.ip_address(subject))
         except ValueError:
             name = x509.DNSName(subject)
-        builder = builder.add_extension(x509.SubjectAlternativeName([name]), critical=False)
+        uris = [x509.UniformResourceIdentifier(roles_mod.ROLE_URI + r) for r in roles]
+        builder = builder.add_extension(x509.SubjectAlternativeName([name] + uris),
+                                        critical=False)
     return builder.sign(issuer_key, hashes.SHA256())
 
 
@@ -127,19 +135,21 @@ def make_ca(directory, name: str = 'triflex formation CA', days: float = 3650) -
     return d / CA_CERT
 
 
-def make_host(directory, name: str, days: float = 365) -> Path:
+def make_host(directory, name: str, roles: Sequence[str], days: float = 365) -> Path:
     """Make host ``name``'s folder ``directory/name`` and return it.
 
-    The folder holds ``key.pem``, ``cert.pem`` signed by the CA of ``directory``, and
-    ``ca.cert.pem``.
+    The folder holds ``key.pem``, ``cert.pem`` signed by the CA of ``directory`` and naming
+    ``roles`` (:mod:`triflex_bringup.roles`: ``agent3`` for robot 3, ``simulator`` and
+    ``monitor`` for a laptop that runs both, ``viewer`` to read only), and ``ca.cert.pem``.
 
     Raises
     ------
     FileNotFoundError
         If ``directory`` holds no CA (:func:`make_ca` first).
     ValueError
-        If ``name`` is not a plain folder name.
+        If ``name`` is not a plain folder name, or ``roles`` is empty or names no role.
     """
+    roles = roles_mod.check_roles([roles] if isinstance(roles, str) else roles)
     x509, _, serialization, _, _, _ = _crypto()
     d = Path(directory)
     if not name or '/' in name or name in ('.', '..'):
@@ -150,7 +160,7 @@ def make_host(directory, name: str, days: float = 365) -> Path:
     ca_pem = (d / CA_CERT).read_bytes()
     ca = x509.load_pem_x509_certificate(ca_pem)
     key = _new_key()
-    cert = _cert(name, key, ca.subject, ca_key, days, ca=False)
+    cert = _cert(name, key, ca.subject, ca_key, days, ca=False, roles=roles)
     host = d / name
     _write(host / KEY, _key_pem(key), private=True)
     _write(host / CERT, cert.public_bytes(serialization.Encoding.PEM))
@@ -212,6 +222,45 @@ def check_host(directory) -> List[str]:
     if (d / KEY).stat().st_mode & 0o077:
         problems.append(f'{d / KEY} is readable by others (chmod 600 it)')
     return problems
+
+
+def roles_of(directory) -> frozenset:
+    """Return the roles the certificate of host folder ``directory`` names (none: empty).
+
+    Raises
+    ------
+    OSError, ValueError
+        If the certificate cannot be read.
+    """
+    x509 = _crypto()[0]
+    cert = x509.load_pem_x509_certificate((Path(directory) / CERT).read_bytes())
+    try:
+        names = cert.extensions.get_extension_for_class(x509.SubjectAlternativeName).value
+    except x509.ExtensionNotFound:
+        return frozenset()
+    return roles_mod.roles_of_uris(names.get_values_for_type(x509.UniformResourceIdentifier))
+
+
+def node_role_problem(directory, node: str) -> Optional[str]:
+    """Why the certificate of host folder ``directory`` may not run node ``node``, or None.
+
+    ``node`` is a role of ``scripts/node.sh`` (``simulator``, ``agent2``, ``relay2``,
+    ``monitor``); it needs the role that writes its topics (:func:`roles.node_role`).
+    """
+    needed = roles_mod.node_role(node)
+    try:
+        have = roles_of(directory)
+    except (OSError, ValueError) as exc:
+        return f'{directory}: unreadable certificate ({exc})'
+    if needed is None or needed in have:
+        return None
+    if not have:
+        return (f'{Path(directory) / CERT} names no role (made before roles were): the gate '
+                f'would take nothing {node} writes; make it again with scripts/certs.sh host '
+                f'CA_DIR NAME {needed}')
+    return (f'{Path(directory) / CERT} names the roles {", ".join(sorted(have))}, not '
+            f'{needed}: {node} needs a certificate of role {needed} (scripts/certs.sh host '
+            f'CA_DIR NAME {needed})')
 
 
 def tls_port(domain) -> int:
@@ -399,10 +448,15 @@ def secure_env(role: str, env) -> Tuple[dict, List[str], List[str]]:
     the machine) unless ``TRIFLEX_GATE`` is ``off`` (Fast DDS's own TLS acceptor, which a
     stranger can stall: for the comparison of docs/security.md only); the changes then hold
     what the caller starts it with, key ``'gate'``: ``{'certs', 'port', 'addresses'}``.
+    ``TRIFLEX_ROLES=off`` has the gate carry members' bytes without judging their roles (for
+    the measurement of the check's cost only).  The node's certificate must name the role
+    that writes its topics (:func:`node_role_problem`).
     """
     certs = env.get('TRIFLEX_CERTS', '')
     domain = env.get('ROS_DOMAIN_ID') or '0'
     problems = _environment_problems(env, certs)
+    if certs and not problems:
+        problems += [p for p in [node_role_problem(certs, role)] if p]
     listen, hub, more = _endpoints(role, env, domain)
     problems += more
     gated = listen is not None and env.get('TRIFLEX_GATE', 'on') != 'off'
@@ -433,9 +487,9 @@ def _environment_problems(env, certs: str) -> List[str]:
     if env.get('ROS_AUTOMATIC_DISCOVERY_RANGE', 'SUBNET') != 'SUBNET':
         problems.append('the secure set-up needs ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET (with '
                         'LOCALHOST the RMW adds shared memory and UDP, which bypass TLS)')
-    if env.get('TRIFLEX_GATE', 'on') not in ('on', 'off'):
-        problems.append(f"TRIFLEX_GATE takes on (the default) or off, not "
-                        f"{env['TRIFLEX_GATE']!r}")
+    for name in ('TRIFLEX_GATE', 'TRIFLEX_ROLES'):
+        if env.get(name, 'on') not in ('on', 'off'):
+            problems.append(f"{name} takes on (the default) or off, not {env[name]!r}")
     return problems
 
 
@@ -522,6 +576,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     p = sub.add_parser('host', help="make host NAME's folder DIR/NAME, signed by DIR's CA")
     p.add_argument('dir')
     p.add_argument('name')
+    p.add_argument('roles', nargs='+', metavar='ROLE',
+                   help='what the host may write: simulator, monitor, agentK (agent K and '
+                        'relay K), operator (parameter changes), viewer (read only)')
     p.add_argument('--days', type=float, default=365)
     p = sub.add_parser('check', help='check a host folder')
     p.add_argument('dir')
@@ -535,7 +592,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         if args.command == 'ca':
             print(make_ca(args.dir, args.name, args.days))
         elif args.command == 'host':
-            print(make_host(args.dir, args.name, args.days))
+            print(make_host(args.dir, args.name, args.roles, args.days))
         elif args.command == 'check':
             problems = check_host(args.dir)
             for line in problems:

@@ -15,7 +15,13 @@ public IPv4 address of the machine:
   :data:`MAX_PENDING_PER_ADDRESS` from one address; a connection beyond them is closed at
   once;
 * only after a verified handshake does the gate connect to the hub on loopback and carry
-  the bytes both ways (TCP_NODELAY on both legs); when one leg ends it closes the other.
+  the bytes both ways (TCP_NODELAY on both legs); when one leg ends it closes the other;
+* what a member sends the hub is judged by the roles its certificate names
+  (:mod:`triflex_bringup.roles`, :class:`triflex_bringup.rtps.MemberFilter`): a writer its
+  roles may not have (robot3's certificate announcing ``agent2/cmd_vel``) never reaches the
+  hub, nor does a message under another participant's name; each refusal is logged at once,
+  naming the certificate, and written to the report file (``--report``) that the
+  simulator puts in its diagnostics.
 
 A stranger's connection never reaches Fast DDS.  The gate logs that it listens, each
 member it admits, and every :data:`REPORT_PERIOD` seconds with refusals the connections it
@@ -34,6 +40,8 @@ import argparse
 import asyncio
 import ctypes
 import errno
+import json
+import os
 import signal
 import socket
 import ssl
@@ -43,9 +51,12 @@ from collections import Counter
 from pathlib import Path
 from typing import Callable, Dict, List, Optional, Sequence
 
+from triflex_bringup import roles as roles_mod
+from triflex_bringup import rtps
+
 __all__ = ['HANDSHAKE_TIMEOUT', 'MAX_PENDING', 'MAX_PENDING_PER_ADDRESS', 'REPORT_PERIOD',
            'HUB_HOST', 'server_context', 'public_addresses', 'bound_sockets', 'hub_listening',
-           'refusal_reason', 'Gate', 'main']
+           'refusal_reason', 'peer_roles', 'Gate', 'main']
 
 #: Wall seconds a connection has to complete its TLS handshake.
 HANDSHAKE_TIMEOUT = 5.0
@@ -54,6 +65,8 @@ MAX_PENDING = 64
 MAX_PENDING_PER_ADDRESS = 8
 #: Wall seconds between two lines on the refused connections (none when none were).
 REPORT_PERIOD = 10.0
+#: Wall seconds between two updates of the report file (``--report``), when it changed.
+REPORT_FILE_PERIOD = 1.0
 #: Where the hub's Fast DDS participant listens (plain TCP, the gate's port).
 HUB_HOST = '127.0.0.1'
 #: Wall seconds the gate waits for the hub to take a member's connection.
@@ -256,21 +269,40 @@ def _subject(writer: asyncio.StreamWriter) -> str:
     return 'CN=?'
 
 
+def peer_roles(writer: asyncio.StreamWriter) -> frozenset:
+    """Return the roles the peer certificate names (:mod:`triflex_bringup.roles`)."""
+    cert = writer.get_extra_info('peercert') or {}
+    return roles_mod.roles_of_uris(v for k, v in cert.get('subjectAltName', ()) if k == 'URI')
+
+
+def _named(subject: str, roles) -> str:
+    """``'CN=robot3 [agent3]'``: a certificate as the log and the report name it."""
+    return f"{subject} [{', '.join(sorted(roles)) or 'no role'}]"
+
+
 def _reasons(counts: Counter) -> str:
     """``'reason n, reason n'``, by reason."""
     return ', '.join(f'{why} {n}' for why, n in sorted(counts.items()))
 
 
-async def _pipe(reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
-    """Copy ``reader`` to ``writer`` until either ends, then close ``writer``."""
+async def _pipe(reader: asyncio.StreamReader, writer: asyncio.StreamWriter,
+                judge: Optional[Callable[[bytes], bytes]] = None) -> None:
+    """Copy ``reader`` to ``writer`` until either ends, then close ``writer``.
+
+    ``judge`` takes each chunk read and returns what to write (:meth:`Gate._judged`); a
+    :class:`~triflex_bringup.rtps.FrameError` it raises ends the copy.
+    """
     try:
         while True:
             data = await reader.read(CHUNK)
             if not data:
                 break
-            writer.write(data)
-            await writer.drain()
-    except (OSError, ssl.SSLError, asyncio.IncompleteReadError):
+            if judge is not None:
+                data = judge(data)
+            if data:
+                writer.write(data)
+                await writer.drain()
+    except (OSError, ssl.SSLError, asyncio.IncompleteReadError, rtps.FrameError):
         pass
     finally:
         writer.close()
@@ -293,6 +325,11 @@ class Gate:
         Takes each line of the log (default: print it, flushed).
     hub_host : str
         The hub's address (default :data:`HUB_HOST`).
+    check_roles : bool
+        Judge what members send by their roles (the default; False carries their bytes
+        unread, for the measurement of what the check costs: docs/security.md).
+    report_file : path, optional
+        Where the refusals by role are written (JSON, :meth:`write_report`).
 
     Attributes
     ----------
@@ -305,12 +342,15 @@ class Gate:
         Handshakes under way now.
     open : int
         Members' connections being carried now.
+    unannounced : int
+        Samples dropped from writers not yet announced, in all connections closed so far.
     """
 
     def __init__(self, context: ssl.SSLContext, hub_port: int,
                  handshake_timeout: float = HANDSHAKE_TIMEOUT, max_pending: int = MAX_PENDING,
                  max_pending_per_address: int = MAX_PENDING_PER_ADDRESS,
-                 log: Optional[Callable[[str], None]] = None, hub_host: str = HUB_HOST):
+                 log: Optional[Callable[[str], None]] = None, hub_host: str = HUB_HOST,
+                 check_roles: bool = True, report_file=None):
         if not handshake_timeout > 0:
             raise ValueError(f'the handshake timeout is a positive time (s), not '
                              f'{handshake_timeout}')
@@ -324,6 +364,12 @@ class Gate:
         self.pending, self.open = 0, 0
         self._pending_by: Dict[str, int] = Counter()
         self._reported: Counter = Counter()
+        self.check_roles, self.report_file = bool(check_roles), report_file
+        self._members: Dict[int, tuple] = {}      # live connections' (who, address, filter)
+        self._closed_by_role: Counter = Counter()
+        self.unannounced = 0
+        self._prefixes: Dict[bytes, int] = {}     # GUID prefix -> id of the filter that has it
+        self._report_written: Optional[Counter] = None
 
     async def handle(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
         """Serve one accepted connection: admit it, verify it, carry it (never raises)."""
@@ -337,14 +383,30 @@ class Gate:
                 return
             self.admitted += 1
             self.open += 1
-            self.log(f'[triflex] gate: admitted {_subject(writer)} from {peer[0]}:{peer[1]} '
+            who = _named(_subject(writer), peer_roles(writer))
+            self.log(f'[triflex] gate: admitted {who} from {peer[0]}:{peer[1]} '
                      f'({self.open} members connected)')
+            member = rtps.MemberFilter(peer_roles(writer), self._claimer(who)) \
+                if self.check_roles else None
+            if member is not None:
+                self._members[id(member)] = (who, peer[0], member)
             try:
-                await self._carry(reader, writer, *hub)
+                await self._carry(reader, writer, *hub, self._judged(member, who, peer[0]))
             finally:
                 self.open -= 1
+                if member is not None:
+                    self._closed(who, peer[0], member)
         except Exception as exc:  # one connection's trouble never ends the gate
             self._refuse(f'error: {type(exc).__name__}', writer)
+
+    def _closed(self, who: str, address: str, member: rtps.MemberFilter) -> None:
+        """Keep what a closed connection's filter counted; free its GUID prefix."""
+        del self._members[id(member)]
+        for what, n in member.refused.items():
+            self._closed_by_role[(who, address, what)] += n
+        self.unannounced += member.unannounced
+        if member.prefix is not None and self._prefixes.get(member.prefix) == id(member):
+            del self._prefixes[member.prefix]
 
     async def _handshake(self, address: str, writer: asyncio.StreamWriter) -> bool:
         """Run the TLS handshake of a connection from ``address`` if there is room for it."""
@@ -377,11 +439,93 @@ class Gate:
             return None
 
     @staticmethod
-    async def _carry(reader, writer, hub_reader, hub_writer) -> None:
-        """Carry bytes between the member and the hub until either side closes."""
+    async def _carry(reader, writer, hub_reader, hub_writer, judge=None) -> None:
+        """Carry bytes between the member and the hub until either side closes.
+
+        What the member sends goes through ``judge`` (:meth:`_judged`) if given.
+        """
         _nodelay(writer)
         _nodelay(hub_writer)
-        await asyncio.gather(_pipe(reader, hub_writer), _pipe(hub_reader, writer))
+        await asyncio.gather(_pipe(reader, hub_writer, judge), _pipe(hub_reader, writer))
+
+    def _claimer(self, who: str):
+        """Return ``claim(prefix, member)`` of member ``who``'s filter.
+
+        A GUID prefix belongs to one connection at a time
+        (:class:`~triflex_bringup.rtps.MemberFilter`).
+        """
+        def claim(prefix: bytes, member: rtps.MemberFilter) -> Optional[str]:
+            holder = self._prefixes.get(prefix)
+            if holder is not None and holder in self._members:
+                name = self._members[holder][0]
+                self.log(f'[triflex] gate: refused {who}: its participant name (GUID prefix '
+                         f'{prefix.hex()}) is already used by {name}; connection closed')
+                return f'GUID prefix of {name}'
+            self._prefixes[prefix] = id(member)
+            return None
+        return claim
+
+    def _judged(self, member: Optional[rtps.MemberFilter], who: str, address: str):
+        """Return the ``judge`` of :func:`_pipe` for one member (None without the role check).
+
+        Its stream is cut into frames, each frame judged, each new refusal logged at once.
+        """
+        if member is None:
+            return None
+        frames = rtps.Frames()
+
+        def judge(data: bytes) -> bytes:
+            out = []
+            for whole in frames.feed(data):
+                kept, new = member.judge(whole)
+                if kept is not None:
+                    out.append(kept)
+                for what in new:
+                    self.log(f'[triflex] gate: refused from {who} at {address}: {what} '
+                             '(not its role); the hub never gets it')
+                if new:
+                    self.write_report()
+            return b''.join(out)
+        return judge
+
+    @property
+    def by_role(self) -> Counter:
+        """Messages refused by role, by ``(certificate, address, what)``.
+
+        The connections now open and those closed, added up.
+        """
+        total = Counter(self._closed_by_role)
+        for who, address, member in self._members.values():
+            for what, n in member.refused.items():
+                total[(who, address, what)] += n
+        return total
+
+    def write_report(self) -> None:
+        """Write the refusals by role to the report file, if there is one and they changed.
+
+        JSON: ``{"refused": [{"who", "address", "what", "count"}, ...], "admitted",
+        "open"}``, replaced whole (written beside it, then renamed), so a reader never sees
+        half of it.  A failure to write is logged once and never ends the gate.
+        """
+        if self.report_file is None:
+            return
+        counts = self.by_role
+        state = (counts, self.admitted, self.open)
+        if state == self._report_written:
+            return
+        body = {'refused': [{'who': w, 'address': a, 'what': what, 'count': n}
+                            for (w, a, what), n in sorted(counts.items())],
+                'admitted': self.admitted, 'open': self.open}
+        path = Path(self.report_file)
+        try:
+            tmp = path.with_name(path.name + '.tmp')
+            tmp.write_text(json.dumps(body, indent=1) + '\n', encoding='utf-8')
+            os.replace(tmp, path)
+            self._report_written = state
+        except OSError as exc:
+            if self._report_written != 'failed':
+                self.log(f'[triflex] gate: cannot write its report {path}: {exc.strerror}')
+            self._report_written = 'failed'
 
     def _refuse(self, reason: str, writer: asyncio.StreamWriter) -> None:
         self.refused[reason] += 1
@@ -400,15 +544,24 @@ class Gate:
         self._reported = Counter(self.refused)
         head = 'stopped' if final else f'refused {sum(new.values())} ({_reasons(new)})'
         total = sum(self.refused.values())
-        return (f'[triflex] gate: {head}; in all: admitted {self.admitted}, refused {total}'
+        line = (f'[triflex] gate: {head}; in all: admitted {self.admitted}, refused {total}'
                 + (f' ({_reasons(self.refused)})' if total else '')
                 + f'; {self.open} members connected')
+        if final and self.check_roles:
+            by_role, live = self.by_role, self._members.values()
+            line += (f'; refused by role: {sum(by_role.values())} messages'
+                     + ''.join(f'; {w} at {a}: {what} {n}'
+                               for (w, a, what), n in sorted(by_role.items()))
+                     + f'; samples of writers not yet announced dropped: '
+                     f'{self.unannounced + sum(m.unannounced for *_, m in live)}')
+        return line
 
     async def serve(self, socks: Sequence[socket.socket], stop: asyncio.Event,
                     report_period: float = REPORT_PERIOD) -> None:
         """Serve the bound sockets ``socks`` once the hub listens, until ``stop`` is set.
 
-        Log that it listens, then the refusals every ``report_period`` s, then the totals.
+        Log that it listens, then the refusals every ``report_period`` s, then the totals;
+        the report file is brought up to date every :data:`REPORT_FILE_PERIOD` s.
         """
         where = ', '.join('%s:%d' % s.getsockname()[:2] for s in socks)
         if not await self._hub_up(stop):
@@ -420,18 +573,28 @@ class Gate:
         self.log(f'[triflex] gate: listening on {where} (TLS, mutual: a client certificate of '
                  f'the formation CA, handshake within {self.handshake_timeout:g} s, at most '
                  f'{self.max_pending} at once, {self.max_per_address} per address); members '
-                 f'carried to the hub on {self.hub_host}:{self.hub_port} (plain TCP)')
+                 f'carried to the hub on {self.hub_host}:{self.hub_port} (plain TCP), '
+                 + ('what each sends judged by the roles its certificate names'
+                    if self.check_roles else 'their roles NOT checked'))
+        self.write_report()
+        loop = asyncio.get_running_loop()
+        next_line = loop.time() + report_period
         try:
             while not stop.is_set():
                 try:
-                    await asyncio.wait_for(stop.wait(), timeout=report_period)
+                    await asyncio.wait_for(stop.wait(), timeout=min(report_period,
+                                                                    REPORT_FILE_PERIOD))
                 except asyncio.TimeoutError:
-                    line = self.report()
-                    if line:
-                        self.log(line)
+                    self.write_report()
+                    if loop.time() >= next_line:
+                        next_line += report_period
+                        line = self.report()
+                        if line:
+                            self.log(line)
         finally:
             for server in servers:
                 server.close()
+            self.write_report()
             self.log(self.report(final=True))
 
     async def _hub_up(self, stop: asyncio.Event) -> bool:
@@ -449,7 +612,8 @@ async def _run(args, socks: List[socket.socket]) -> int:
     """Serve until SIGTERM or SIGINT (exit status 0)."""
     gate = Gate(server_context(args.certs), args.hub_port or args.port,
                 handshake_timeout=args.handshake_timeout, max_pending=args.max_pending,
-                max_pending_per_address=args.max_pending_per_address)
+                max_pending_per_address=args.max_pending_per_address,
+                check_roles=args.roles == 'on', report_file=args.report)
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGTERM, signal.SIGINT):
@@ -482,6 +646,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--max-pending-per-address', type=int,
                         default=MAX_PENDING_PER_ADDRESS)
     parser.add_argument('--report-period', type=float, default=REPORT_PERIOD)
+    parser.add_argument('--report', help='a file the refusals by role are written to (JSON)')
+    parser.add_argument('--roles', choices=('on', 'off'), default='on',
+                        help="judge what members send by their certificates' roles (off: "
+                             'for the measurement of its cost only)')
     args = parser.parse_args(argv)
     try:
         socks = _sockets(args)

@@ -198,6 +198,9 @@ def run_node(role: str, scenario: str = 'fig4_triangle', out=None, remaps=(),
         # DDS 2.14.5, docs/security.md): it leaves after REJOIN_AFTER s without a
         # measurement, and _foreground starts it again.
         argv += ['-p', f'rejoin_after:={REJOIN_AFTER:g}']
+    if hub_gate is not None:
+        # the gate's refusals by role, in the simulator's diagnostics and the summary
+        argv += ['-p', f"gate_report:={hub_gate['report']}"]
     _announce(role, name, yaml, env, secure, clock, run_dir)
     return _foreground(role, argv, env, hub_gate)
 
@@ -245,6 +248,8 @@ def node_environment(role: str) -> Optional[Tuple[dict, List[str], Optional[dict
     profile = Path(folder) / f'fastdds_secure_{role}.xml'
     profile.write_text(changes.pop('profile_xml'), encoding='utf-8')
     hub_gate = changes.pop('gate', None)
+    if hub_gate is not None:
+        hub_gate['report'] = str(Path(folder) / 'gate_report.json')
     env.update(changes, FASTRTPS_DEFAULT_PROFILES_FILE=str(profile))
     return env, lines, hub_gate
 
@@ -350,7 +355,8 @@ def _start_gate(hub_gate: dict, env: dict) -> Optional[subprocess.Popen]:
         return None
     try:
         argv = [sys.executable, '-m', 'triflex_bringup.gate', '--certs', hub_gate['certs'],
-                '--port', str(hub_gate['port'])]
+                '--port', str(hub_gate['port']), '--report', hub_gate['report'],
+                '--roles', env.get('TRIFLEX_ROLES', 'on')]
         for sock in socks:
             argv += ['--fd', str(sock.fileno())]
         return subprocess.Popen(argv, env=env, stdin=subprocess.DEVNULL, process_group=0,

@@ -91,6 +91,10 @@ SIM_SPECS = tuple(ParamSpec(**{**s.__dict__, 'read_only': True})
     fixed('start_timeout', 0.0, 's', 'Wall seconds the start may wait for the agents and the '
           'monitor; when they pass, the simulator logs who it still waits for and ends with '
           'exit status 4; 0: no limit', bounds=(0.0, 1e6)),
+    fixed('gate_report', '', '', "The secure hub's gate report (JSON, written by "
+          'triflex_bringup.gate: what each certificate sent that its roles do not allow); its '
+          "refusals go into the diagnostics by certificate name ('' none: scripts/node.sh "
+          'sets it behind the gate)'),
     fixed('waiting_report', 5.0, 's', 'Steady seconds between two lines naming who the start '
           'still waits for (each agent whose links have no peer, the monitor)',
           bounds=(0.1, 3600.0)),

@@ -197,6 +197,8 @@ class SimulatorNode(FinalReport, CheckedNode):
         self._wait_for_monitor = values['wait_for_monitor']
         self._waiting_report = values['waiting_report']
         self._start_timeout = values['start_timeout']
+        self._gate_report = values['gate_report']
+        self._gate_refused: dict = {}
         #: The process's exit status (:func:`triflex_ros.runner.run_node`): START_LIMIT once
         #: ``start_timeout`` passed before the start.
         self.exit_status = 0
@@ -603,10 +605,37 @@ class SimulatorNode(FinalReport, CheckedNode):
             self._publish_diagnostics()
 
     def diagnostics(self) -> dict:
-        """Counters of this node, by name: the stepper's and the messages sent to each agent."""
-        return {'steps': self.step, **self.stepper.counters(),
-                **{f'sent agent{i}': self.sent[i] for i in self.agents},
-                'sent ground truth': self.truth_sent}
+        """Counters of this node, by name: the stepper's and the messages sent to each agent.
+
+        Behind the secure gate (``gate_report``) also what it refused by role: ``refused by
+        role`` names each certificate and what it tried (:func:`refusals_line`).
+        """
+        values = {'steps': self.step, **self.stepper.counters(),
+                  **{f'sent agent{i}': self.sent[i] for i in self.agents},
+                  'sent ground truth': self.truth_sent}
+        if self._gate_report:
+            values.update(self._refused_by_role())
+        return values
+
+    def _refused_by_role(self) -> dict:
+        """Return the gate's refusals by role, from its report; log each new one once."""
+        try:
+            with open(self._gate_report, encoding='utf-8') as fh:
+                refused = json.load(fh).get('refused', [])
+            now = {(r['who'], r['address'], r['what']): int(r['count']) for r in refused}
+        except FileNotFoundError:
+            now = {}
+        except (OSError, ValueError, TypeError, KeyError, AttributeError) as exc:
+            self.get_logger().warning(f'the gate report {self._gate_report} is unreadable '
+                                      f'({exc!r})', throttle_duration_sec=30.0)
+            now = dict(self._gate_refused)
+        for key in sorted(set(now) - set(self._gate_refused)):
+            who, address, what = key
+            self.get_logger().warning(f'the gate refused {who} at {address}: {what} (not its '
+                                      'role)')
+        self._gate_refused = now
+        return {'refused by role': refusals_line(now),
+                'refused by role, messages': sum(now.values())}
 
     def _publish_diagnostics(self) -> None:
         try:
@@ -620,6 +649,15 @@ class SimulatorNode(FinalReport, CheckedNode):
         except Exception as exc:  # never raise out of a callback
             self.get_logger().error(f'diagnostics not published: {exc!r}',
                                     throttle_duration_sec=5.0)
+
+
+def refusals_line(refused: dict) -> str:
+    """``'CN=robot3 [agent3] at 10.0.0.7: writer on rt/agent2/cmd_vel 12; ...'`` or ``'none'``.
+
+    ``refused`` maps ``(certificate, address, what)`` to a count (the gate's report).
+    """
+    return '; '.join(f'{who} at {address}: {what} {n}'
+                     for (who, address, what), n in sorted(refused.items())) or 'none'
 
 
 def main(args=None):
