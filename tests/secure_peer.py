@@ -114,7 +114,7 @@ def act(seconds, answer):
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import GetParameters, SetParameters
     from sensor_msgs.msg import JointState
-    from triflex_ros.interface import LINK_QOS
+    from triflex_ros.interface import LINK_QOS, SENSOR_LINK_QOS
 
     rclpy.init(args=[])
     node = rclpy.create_node(os.environ.get('PEER_NAME', 'actor'), enable_rosout=False,
@@ -129,7 +129,8 @@ def act(seconds, answer):
             cmd.twist.linear.x = 5.0
             pub.publish(cmd)
             answered[0] += 1
-        node.create_subscription(JointState, 'agent2/range_bearing', reply, LINK_QOS)
+        # best effort: it takes lockstep's reliable measurements and free mode's alike
+        node.create_subscription(JointState, 'agent2/range_bearing', reply, SENSOR_LINK_QOS)
     setter = node.create_client(SetParameters, '/simulator/set_parameters')
     getter = node.create_client(GetParameters, '/simulator/get_parameters')
     value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=5.0)

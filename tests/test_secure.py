@@ -366,14 +366,22 @@ def test_a_member_whose_connection_is_killed_leaves_and_joins_again_as_a_new_pro
     (``ss -K``) in a free 100 Hz run, agent 2 falls silent and is held still; after
     ``rejoin_after`` (5 s) without a measurement it ends (status 5), ``scripts/node.sh``
     starts it again as a new process, the hub takes that one, and the simulator says agent 2
-    speaks again."""
+    speaks again.  All the while robot3's certificate (role agent3) answers agent 2's
+    measurements from a sixth host: in free mode as in lockstep the gate takes none of it."""
     from scenarios import triangle_yaml
     scenario = tmp_path / 'rejoin.yaml'
     scenario.write_text(triangle_yaml('rejoin', simulator={'mode': 'free', 'rate_hz': 100.0,
                                                            'command_timeout': 0.5},
                                       monitor={'hold_time': 1000.0, 'max_time': 40.0}))
-    with netns.Hosts(5) as hosts, Graph(scenario, tmp_path / 'logs', env=base_env()) as graph:
+    with netns.Hosts(6) as hosts, Graph(scenario, tmp_path / 'logs', env=base_env()) as graph:
         spawn_secure_formation(graph, hosts, pki, scenario, tmp_path / 'run')
+        robot3 = tmp_path / 'robot3.xml'
+        robot3.write_text(certs.profile_xml(pki['ca'] / 'host4', hub=(
+            hosts.addresses[0], certs.tls_port(graph.env['ROS_DOMAIN_ID']))))
+        graph.spawn('robot3', hosts.prefix_argv(6, [
+            'env', f'FASTRTPS_DEFAULT_PROFILES_FILE={robot3}', 'PEER_NAME=robot3',
+            f'OPENSSL_CONF={certs.OPENSSL_CONF}', 'ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET',
+            sys.executable, PEER, 'act', '8', '1']))
         csv = tmp_path / 'run' / 'metrics.csv'
         assert wait_until(lambda: csv.exists() and csv.stat().st_size > 20_000, 40), \
             graph.tail('simulator')
@@ -386,6 +394,12 @@ def test_a_member_whose_connection_is_killed_leaves_and_joins_again_as_a_new_pro
         print(f'agent 2 speaks again {time.monotonic() - cut:.1f} s after its connection was '
               'killed')
         sim, agent = graph.log('simulator'), graph.log('agent2')
+        assert graph.wait('robot3', timeout=20) == 0, graph.tail('robot3')
+        seen = json.loads([line for line in graph.log('robot3').splitlines()
+                           if line.startswith('{')][-1])
+    assert seen['answered'] >= 50, seen
+    assert f'the gate refused CN=host4 [agent3] at {hosts.addresses[5]}: writer on ' \
+        'rt/agent2/cmd_vel' in sim, sim[-3000:]
     assert sim.index('agent2 silent for more than 0.5 s') < sim.index('agent2 speaks again')
     assert agent.count('rejoin_after 5 s): the link to the simulator is gone') == 1, agent
     assert agent.count('starting it again as a new process') == 1, agent

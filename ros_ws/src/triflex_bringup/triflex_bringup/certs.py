@@ -599,7 +599,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                 print(f'[triflex] error: {line}', file=sys.stderr)
             if problems:
                 return 2
-            print(f'[triflex] {args.dir}: fit to join (key, certificate and CA agree)')
+            have = roles_of(args.dir)
+            print(f'[triflex] {args.dir}: fit to join (key, certificate and CA agree); '
+                  + (f"roles {', '.join(sorted(have))}" if have else
+                     'no role: the gate takes from it only what any member may write'))
         else:
             hub = parse_hub(args.hub, args.domain) if args.hub else None
             problems = check_host(args.dir) + (hub_problems(hub[0]) if hub else [])

@@ -29,6 +29,7 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
 from triflex_core.control import ParameterError
+from triflex_core.csvlog import LINK_LOST
 from triflex_ros.params import StartupError
 
 __all__ = ['make_executor', 'spin', 'flush_publishers', 'finish_node', 'FinalReport',
@@ -175,6 +176,8 @@ def run_node(factory: Callable[[], Node], args=None,
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        if node is not None and getattr(node, 'exit_status', 0) == LINK_LOST:
+            _leave_at_once(LINK_LOST)
         if node is not None:
             finish_node(node)
         if executor is not None:
@@ -185,3 +188,22 @@ def run_node(factory: Callable[[], Node], args=None,
         for s, h in previous.items():
             signal.signal(s, h)
     return getattr(node, 'exit_status', 0) or 0
+
+
+def _leave_at_once(status: int) -> None:
+    """End the process with ``status`` now, without tearing down its node or context.
+
+    For a node whose link is gone (:data:`~triflex_core.csvlog.LINK_LOST`): nothing it would
+    send on the way out can arrive, and Fast DDS 2.14.5 tearing down a TCP participant whose
+    connection was cut and redials aborted the process (``terminate called after throwing an
+    instance of 'std::system_error'`` in ``destroy_node``, 1 run of the rejoin test in 2 on
+    2026-12-17), which ``scripts/node.sh`` cannot tell from a crash.  The kernel closes its
+    sockets.
+    """
+    import sys
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    os._exit(status)
