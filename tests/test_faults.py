@@ -202,6 +202,28 @@ def test_the_watchdog_trips_on_steady_time_while_the_node_clock_stands_still(ros
         p.close()
 
 
+def test_an_agent_that_never_had_a_measurement_leaves_after_join_within(ros_context):
+    """A secure member whose connection came up and carried nothing never gets a
+    measurement: with ``join_within`` it ends (LINK_LOST) that long after its start, for
+    ``scripts/node.sh`` to start it again; one that got a measurement in time stays."""
+    from triflex_core.csvlog import LINK_LOST
+    t0 = time.monotonic()
+    p = Prober(ros_context, 1, join_within=0.6)
+    try:
+        assert spin_until(p.executor, lambda: p.agent.finished.done(), 3)
+        assert p.agent.exit_status == LINK_LOST and 0.6 <= time.monotonic() - t0 < 3
+    finally:
+        p.close()
+    p = Prober(ros_context, 1, join_within=0.6)
+    try:
+        p.send(measurements=[(2, 35.0, 0.0)])
+        assert spin_until(p.executor, lambda: len(p.cmds) == 1, 5)
+        spin_until(p.executor, lambda: p.agent.finished.done(), 1.0)
+        assert not p.agent.finished.done() and p.agent.exit_status == 0
+    finally:
+        p.close()
+
+
 def test_an_agent_on_other_links_than_the_simulators_is_told_so(ros_context):
     """A sensor_data agent (best effort) and a reliable simulator: its commands could never
     reach the simulator (a reliable reader, a best-effort writer), and both ends log it."""

@@ -176,6 +176,42 @@ def test_what_a_member_may_not_write_never_reaches_the_hub_and_is_reported_by_na
     assert PREFIX not in run.gate._prefixes
 
 
+def silent_member(pki, port, seconds):
+    """A member that completes its handshake, then says nothing: when the gate closed it (s
+    after the handshake; None if it did not within ``seconds``)."""
+    ctx = ssl.SSLContext(ssl.PROTOCOL_TLS_CLIENT)
+    ctx.check_hostname = False
+    ctx.load_verify_locations(str(pki['ca']))
+    ctx.load_cert_chain(str(pki['robot3'] / certs.CERT), str(pki['robot3'] / certs.KEY))
+    with socket.create_connection((GATE_ADDRESS, port), timeout=seconds,
+                                  source_address=('127.0.0.5', 0)) as raw:
+        with ctx.wrap_socket(raw) as tls:
+            t0 = time.monotonic()
+            try:
+                tls.recv(1)             # b'' (or a reset) once the gate closes it
+            except socket.timeout:
+                return None
+            except OSError:
+                pass
+            return time.monotonic() - t0
+
+
+def test_a_member_silent_after_its_handshake_is_dropped_by_name(pki):
+    async def main():
+        async with Running(pki, silent_after=0.3) as run:
+            closed = await in_thread(silent_member, pki, run.port, 3.0)
+            speaks = await in_thread(tls_client, pki, run.port, pki['member'], '127.0.0.3')
+            return run, closed, speaks
+
+    run, closed, speaks = asyncio.run(main())
+    assert closed is not None and 0.25 < closed < 1.5, closed
+    assert speaks[0] == HELLO                     # a member that speaks at once is carried
+    said = [line for line in run.lines if 'gate: dropped' in line]
+    assert len(said) == 1 and 'dropped CN=robot3 [agent3] from 127.0.0.5:' in said[0] and \
+        'nothing in 0.3 s after its handshake' in said[0], run.lines
+    assert run.gate.silent == 1 and 'dropped silent 1' in run.lines[-1], run.lines[-1]
+
+
 def test_silent_handshakers_time_out_are_bounded_and_hold_up_no_member(pki):
     async def main():
         async with Running(pki, max_pending=6, max_pending_per_address=4) as run:

@@ -138,7 +138,9 @@ class AgentNode(FinalReport, CheckedNode):
         """Read the stamp limits and the watchdog's timeout; make its clock and stop stamp."""
         self._watchdog_timeout = values['watchdog_timeout']
         self._rejoin_after = values['rejoin_after']
-        #: Done when the node should end by itself (``rejoin_after``), with ``exit_status``.
+        self._join_within = values['join_within']
+        #: Done when the node should end by itself (``rejoin_after``, ``join_within``), with
+        #: ``exit_status``.
         self.finished = Future()
         self.exit_status = 0
         self._max_age_ns = int(values['max_age'] * 1e9)
@@ -170,8 +172,11 @@ class AgentNode(FinalReport, CheckedNode):
 
     def _make_timers(self) -> None:
         """Make the steady timers: the watchdog's (if ``watchdog_timeout``), diagnostics."""
-        if self._watchdog_timeout > 0 or self._rejoin_after > 0:
-            period = min(t for t in (self._watchdog_timeout, self._rejoin_after) if t > 0)
+        limits = [t for t in (self._watchdog_timeout, self._rejoin_after, self._join_within)
+                  if t > 0]
+        if limits:
+            self._started_ns = self._steady.now().nanoseconds
+            period = min(limits)
             self._watchdog = self.create_timer(min(period / 4.0, 0.25),
                                                self._check_watchdog, clock=self._steady)
         self._diag_timer = self.create_timer(1.0, self._publish_diagnostics, clock=self._steady)
@@ -315,9 +320,12 @@ class AgentNode(FinalReport, CheckedNode):
     # -- watchdog and diagnostics ---------------------------------------------
     def _check_watchdog(self) -> None:
         try:
-            if self._last_fresh_ns is None:         # armed by the first usable measurement:
-                return                              # before it, no command was ever sent
             now_ns = self._steady.now().nanoseconds
+            if self._last_fresh_ns is None:         # armed by the first usable measurement:
+                waited = (now_ns - self._started_ns) * 1e-9     # before it, no command was sent
+                if 0 < self._join_within < waited and not self.finished.done():
+                    self._never_joined(waited)
+                return
             age = (now_ns - self._last_fresh_ns) * 1e-9
             if 0 < self._rejoin_after < age and not self.finished.done():
                 self._leave(age)
@@ -340,6 +348,16 @@ class AgentNode(FinalReport, CheckedNode):
             f'no measurement for {age:.1f} s (rejoin_after {self._rejoin_after:g} s): the link '
             f'to the simulator is gone; ending (exit status {LINK_LOST}) so that a new process '
             'can join')
+        self.finished.set_result(None)
+
+    def _never_joined(self, waited: float) -> None:
+        """End with :data:`LINK_LOST`: no measurement within ``join_within`` of the start."""
+        self.exit_status = LINK_LOST
+        self.get_logger().error(
+            f'no measurement in {waited:.1f} s since it started (join_within '
+            f'{self._join_within:g} s): its link to the simulator carries nothing, or the '
+            f'simulator is not up; ending (exit status {LINK_LOST}) so that a new process can '
+            'join')
         self.finished.set_result(None)
 
     def diagnostics(self) -> dict:

@@ -16,6 +16,8 @@ public IPv4 address of the machine:
   once;
 * only after a verified handshake does the gate connect to the hub on loopback and carry
   the bytes both ways (TCP_NODELAY on both legs); when one leg ends it closes the other;
+  a member that says nothing in :data:`SILENT_AFTER` seconds after its handshake is
+  dropped and logged by name, and its Fast DDS dials again;
 * what a member sends the hub is judged by the roles its certificate names
   (:mod:`triflex_bringup.roles`, :class:`triflex_bringup.rtps.MemberFilter`): a writer its
   roles may not have (robot3's certificate announcing ``agent2/cmd_vel``) never reaches the
@@ -49,7 +51,7 @@ import struct
 import sys
 from collections import Counter
 from pathlib import Path
-from typing import Callable, Dict, List, Optional, Sequence
+from typing import Awaitable, Callable, Dict, List, Optional, Sequence
 
 from triflex_bringup import roles as roles_mod
 from triflex_bringup import rtps
@@ -69,6 +71,9 @@ REPORT_PERIOD = 10.0
 REPORT_FILE_PERIOD = 1.0
 #: Where the hub's Fast DDS participant listens (plain TCP, the gate's port).
 HUB_HOST = '127.0.0.1'
+#: Wall seconds a member may say nothing after its handshake: Fast DDS's first words (the
+#: binding of its connection) come within milliseconds.
+SILENT_AFTER = 5.0
 #: Wall seconds the gate waits for the hub to take a member's connection.
 HUB_CONNECT_TIMEOUT = 2.0
 #: Bytes read at once from either leg.
@@ -286,15 +291,20 @@ def _reasons(counts: Counter) -> str:
 
 
 async def _pipe(reader: asyncio.StreamReader, writer: asyncio.StreamWriter,
-                judge: Optional[Callable[[bytes], bytes]] = None) -> None:
+                judge: Optional[Callable[[bytes], bytes]] = None,
+                first: Optional[Awaitable[bytes]] = None) -> None:
     """Copy ``reader`` to ``writer`` until either ends, then close ``writer``.
 
     ``judge`` takes each chunk read and returns what to write (:meth:`Gate._judged`); a
-    :class:`~triflex_bringup.rtps.FrameError` it raises ends the copy.
+    :class:`~triflex_bringup.rtps.FrameError` it raises ends the copy.  ``first``, if given,
+    is awaited for the first chunk in place of a read (:meth:`Gate._first_words`).
     """
     try:
         while True:
-            data = await reader.read(CHUNK)
+            if first is not None:
+                data, first = await first, None
+            else:
+                data = await reader.read(CHUNK)
             if not data:
                 break
             if judge is not None:
@@ -330,6 +340,9 @@ class Gate:
         unread, for the measurement of what the check costs: docs/security.md).
     report_file : path, optional
         Where the refusals by role are written (JSON, :meth:`write_report`).
+    silent_after : float
+        Wall seconds a member may say nothing after its handshake before it is dropped
+        (default :data:`SILENT_AFTER`).
 
     Attributes
     ----------
@@ -344,13 +357,16 @@ class Gate:
         Members' connections being carried now.
     unannounced : int
         Samples dropped from writers not yet announced, in all connections closed so far.
+    silent : int
+        Members dropped for saying nothing after their handshake.
     """
 
     def __init__(self, context: ssl.SSLContext, hub_port: int,
                  handshake_timeout: float = HANDSHAKE_TIMEOUT, max_pending: int = MAX_PENDING,
                  max_pending_per_address: int = MAX_PENDING_PER_ADDRESS,
                  log: Optional[Callable[[str], None]] = None, hub_host: str = HUB_HOST,
-                 check_roles: bool = True, report_file=None):
+                 check_roles: bool = True, report_file=None,
+                 silent_after: float = SILENT_AFTER):
         if not handshake_timeout > 0:
             raise ValueError(f'the handshake timeout is a positive time (s), not '
                              f'{handshake_timeout}')
@@ -365,6 +381,9 @@ class Gate:
         self._pending_by: Dict[str, int] = Counter()
         self._reported: Counter = Counter()
         self.check_roles, self.report_file = bool(check_roles), report_file
+        if not silent_after > 0:
+            raise ValueError(f'silent_after is a positive time (s), not {silent_after}')
+        self.silent_after, self.silent = float(silent_after), 0
         self._members: Dict[int, tuple] = {}      # live connections' (who, address, filter)
         self._closed_by_role: Counter = Counter()
         self.unannounced = 0
@@ -391,7 +410,9 @@ class Gate:
             if member is not None:
                 self._members[id(member)] = (who, peer[0], member)
             try:
-                await self._carry(reader, writer, *hub, self._judged(member, who, peer[0]))
+                first = self._first_words(reader, writer, who, f'{peer[0]}:{peer[1]}')
+                await self._carry(reader, writer, *hub, self._judged(member, who, peer[0]),
+                                  first)
             finally:
                 self.open -= 1
                 if member is not None:
@@ -439,14 +460,33 @@ class Gate:
             return None
 
     @staticmethod
-    async def _carry(reader, writer, hub_reader, hub_writer, judge=None) -> None:
+    async def _carry(reader, writer, hub_reader, hub_writer, judge=None, first=None) -> None:
         """Carry bytes between the member and the hub until either side closes.
 
-        What the member sends goes through ``judge`` (:meth:`_judged`) if given.
+        What the member sends goes through ``judge`` (:meth:`_judged`) if given; its first
+        chunk comes from ``first`` (:meth:`_first_words`) if given.  When the member's leg
+        ends, the hub's is closed, and the member's when the hub's ends.
         """
         _nodelay(writer)
         _nodelay(hub_writer)
-        await asyncio.gather(_pipe(reader, hub_writer, judge), _pipe(hub_reader, writer))
+        await asyncio.gather(_pipe(reader, hub_writer, judge, first), _pipe(hub_reader, writer))
+
+    async def _first_words(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter,
+                           who: str, where: str) -> bytes:
+        """Return a member's first bytes after its handshake; b'' if none in :attr:`silent_after`.
+
+        A member's Fast DDS speaks at once (it binds its connection); one that says nothing is
+        dropped, logged with its name and how long it was silent, and its Fast DDS dials
+        again: the hub never bound that connection to it, so it takes the new one.
+        """
+        try:
+            return await asyncio.wait_for(reader.read(CHUNK), timeout=self.silent_after)
+        except asyncio.TimeoutError:
+            self.silent += 1
+            self.log(f'[triflex] gate: dropped {who} from {where}: nothing in '
+                     f'{self.silent_after:g} s after its handshake (its Fast DDS dials again)')
+            writer.close()
+            return b''
 
     def _claimer(self, who: str):
         """Return ``claim(prefix, member)`` of member ``who``'s filter.
@@ -546,6 +586,7 @@ class Gate:
         total = sum(self.refused.values())
         line = (f'[triflex] gate: {head}; in all: admitted {self.admitted}, refused {total}'
                 + (f' ({_reasons(self.refused)})' if total else '')
+                + (f', dropped silent {self.silent}' if self.silent else '')
                 + f'; {self.open} members connected')
         if final and self.check_roles:
             by_role, live = self.by_role, self._members.values()
@@ -613,7 +654,8 @@ async def _run(args, socks: List[socket.socket]) -> int:
     gate = Gate(server_context(args.certs), args.hub_port or args.port,
                 handshake_timeout=args.handshake_timeout, max_pending=args.max_pending,
                 max_pending_per_address=args.max_pending_per_address,
-                check_roles=args.roles == 'on', report_file=args.report)
+                check_roles=args.roles == 'on', report_file=args.report,
+                silent_after=args.silent_after)
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGTERM, signal.SIGINT):
@@ -646,6 +688,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--max-pending-per-address', type=int,
                         default=MAX_PENDING_PER_ADDRESS)
     parser.add_argument('--report-period', type=float, default=REPORT_PERIOD)
+    parser.add_argument('--silent-after', type=float, default=SILENT_AFTER)
     parser.add_argument('--report', help='a file the refusals by role are written to (JSON)')
     parser.add_argument('--roles', choices=('on', 'off'), default='on',
                         help="judge what members send by their certificates' roles (off: "

@@ -43,8 +43,8 @@ from triflex_bringup.cli import Parser, say
 from triflex_bringup import certs, gate, paths, processes, run
 from triflex_core.csvlog import LINK_LOST
 
-__all__ = ['CLOCKS', 'NETWORKS', 'INTERRUPTED', 'REJOIN_AFTER', 'role_name', 'transports',
-           'joined', 'run_node', 'option_problem', 'node_environment', 'main']
+__all__ = ['CLOCKS', 'NETWORKS', 'INTERRUPTED', 'REJOIN_AFTER', 'JOIN_WITHIN', 'role_name',
+           'transports', 'joined', 'run_node', 'option_problem', 'node_environment', 'main']
 
 #: The clocks an agent or the monitor can run on (``--clock``).
 CLOCKS = ('sim', 'wall')
@@ -55,6 +55,9 @@ INTERRUPTED = 130
 #: Wall seconds without a measurement after which a secure agent leaves and is started
 #: again (its ``rejoin_after``): five times its watchdog's default.
 REJOIN_AFTER = 5.0
+#: Wall seconds without any measurement since its start after which a secure agent leaves and
+#: is started again (its ``join_within``): a connection that came up and carried nothing.
+JOIN_WITHIN = 30.0
 _PR_SET_PDEATHSIG = 1
 
 
@@ -197,7 +200,7 @@ def run_node(role: str, scenario: str = 'fig4_triangle', out=None, remaps=(),
         # A secure member whose connection drops is taken back only as a new process (Fast
         # DDS 2.14.5, docs/security.md): it leaves after REJOIN_AFTER s without a
         # measurement, and _foreground starts it again.
-        argv += ['-p', f'rejoin_after:={REJOIN_AFTER:g}']
+        argv += ['-p', f'rejoin_after:={REJOIN_AFTER:g}', '-p', f'join_within:={JOIN_WITHIN:g}']
     if hub_gate is not None:
         # the gate's refusals by role, in the simulator's diagnostics and the summary
         argv += ['-p', f"gate_report:={hub_gate['report']}"]

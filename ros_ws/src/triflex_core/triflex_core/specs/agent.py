@@ -348,6 +348,11 @@ AGENT_SPECS = graph_specs('the agent measures its neighbours among them') + (
               'DDS 2.14 takes it back only from a new process), and scripts/node.sh starts it '
               'again; 0: never (scripts/node.sh --network secure sets 5)',
               bounds=(0.0, 3600.0), read_only=True),
+    ParamSpec('join_within', 0.0, 's', 'End the node with exit status 5 when no usable '
+              'measurement came within this long (steady wall time) after it started: a '
+              'secure member whose connection came up and carried nothing never joins, and '
+              'scripts/node.sh starts it again as a new process; 0: never (scripts/node.sh '
+              '--network secure sets 30)', bounds=(0.0, 3600.0), read_only=True),
     ParamSpec('max_age', 1.0, 's', "Drop a measurement stamped more than this before the "
               "node's now; 0 disables", bounds=(0.0, 3600.0), read_only=True),
     ParamSpec('max_future', 0.5, 's', "Drop a measurement stamped more than this after the "
