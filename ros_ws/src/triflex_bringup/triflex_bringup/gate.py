@@ -516,13 +516,19 @@ class Gate:
 
         def judge(data: bytes) -> bytes:
             out = []
-            for whole in frames.feed(data):
+            try:
+                wholes = frames.feed(data)
+            except rtps.FrameError as exc:
+                self.log(f'[triflex] gate: closed {who} at {address}: {exc}')
+                raise
+            for whole in wholes:
                 kept, new = member.judge(whole)
                 if kept is not None:
                     out.append(kept)
                 for what in new:
-                    self.log(f'[triflex] gate: refused from {who} at {address}: {what} '
-                             '(not its role); the hub never gets it')
+                    why = ' (not its role)' if what.startswith('writer on ') else ''
+                    self.log(f'[triflex] gate: refused from {who} at {address}: {what}{why}; '
+                             'the hub never gets it')
                 if new:
                     self.write_report()
             return b''.join(out)

@@ -631,8 +631,8 @@ class SimulatorNode(FinalReport, CheckedNode):
             now = dict(self._gate_refused)
         for key in sorted(set(now) - set(self._gate_refused)):
             who, address, what = key
-            self.get_logger().warning(f'the gate refused {who} at {address}: {what} (not its '
-                                      'role)')
+            why = ' (not its role)' if what.startswith('writer on ') else ''
+            self.get_logger().warning(f'the gate refused {who} at {address}: {what}{why}')
         self._gate_refused = now
         return {'refused by role': refusals_line(now),
                 'refused by role, messages': sum(now.values())}
