@@ -17,6 +17,7 @@ import os
 import re
 import shutil
 import signal
+import subprocess
 import sys
 import time
 from dataclasses import dataclass
@@ -136,6 +137,12 @@ def _print_summary(s: dict, wall: float) -> None:
 #: Wall seconds ``scripts/run.sh`` gives the formation to start (``--start-timeout``): on
 #: one machine it starts in 1 to 3 s.
 START_TIMEOUT = 120.0
+#: Wall seconds of quiet after which a run's recorder, stopped last, closes its bag (its
+#: ``drain_time``; 0.3 s by default): what it is still to take is queued already
+#: (:func:`run_params`).
+RUN_DRAIN_TIME = 0.05
+#: Wall seconds the drawing of ``formation.png`` may take after the run (:class:`_Picture`).
+PICTURE_TIMEOUT = 120.0
 #: ROS_DOMAIN_ID values accepted: Fast DDS puts domain d on the UDP ports 7400 + 250 d
 #: (discovery multicast) to 7400 + 250 d + 11 + 2 p (participant p's unicast), which must
 #: stay below 65536: d = 232 leaves room for 62 participants, d = 233 for none.
@@ -455,14 +462,19 @@ def run_params(yaml: Path, roles: Iterable[str], live_port: Optional[int] = None
     """Return what a run gives its nodes beside the scenario: role -> parameter -> value.
 
     The viewing nodes' values from the scenario when ``roles`` has one, the live view's
-    ``live_port``, the monitor's ``shape_check`` (``shape``), and the start limit: the
+    ``live_port``, the monitor's ``shape_check`` (``shape``), the start limit: the
     simulator's ``start_timeout``, and the monitor's 5 s later (the simulator, which knows
-    who is missing, speaks first).  ``scripts/run.sh`` and ``formation.launch.py`` both.
+    who is missing, speaks first); and the recorder's ``drain_time``,
+    :data:`RUN_DRAIN_TIME`: a run stops it once every other node has ended, and each of
+    those waited, as it ended, until its readers (the recorder's among them) had
+    acknowledged what it sent (``triflex_ros.runner.flush_publishers``), so what is left to
+    take is already queued.  ``scripts/run.sh`` and ``formation.launch.py`` both.
     """
     params = view_params(yaml) if any(r in VIEW_ROLES for r in roles) else {}
     if live_port is not None:
         params.setdefault('live', {})['port'] = live_port
     params['monitor'] = {'shape_check': shape}
+    params['recorder'] = {'drain_time': RUN_DRAIN_TIME}
     if start_timeout > 0:
         params['simulator'] = {'start_timeout': start_timeout}
         params['monitor']['start_timeout'] = start_timeout + 5.0
@@ -594,13 +606,14 @@ def _last_said(graph: Graph, role: str, marks: Tuple[str, ...]) -> Optional[str]
 
 
 def _stop_run(graph: Graph, roles: Sequence[RunRole], run_dir: Optional[Path] = None,
-              own: Optional[int] = None) -> Optional[str]:
-    """Stop every node, the ``first`` roles (the recorder) last; the picture's line, if drawn.
+              own: Optional[int] = None) -> Optional[_Picture]:
+    """Stop every node, the ``first`` roles (the recorder) last; the picture, if drawn.
 
-    They stop last so that they have all the others sent.  While they end (the recorder
+    They stop last so that they have all the others sent.  As they end (the recorder
     takes what is still queued for it and closes its bag, about 0.5 s), ``formation.png``
-    of a run that ended well is drawn (``run_dir`` given; ``own`` the monitor's status):
-    the line :func:`report_run` prints for it is returned, else None.
+    of a run that ended well (``run_dir`` given; ``own`` the monitor's status) starts being
+    drawn by a process of its own (:class:`_Picture`, returned; else None), which goes on
+    while :func:`report_run` checks the bag.
     """
     last = [r.name for r in roles if r.first and r.name in graph.procs]
     graph.stop(names=[n for n in graph.procs if n not in last])
@@ -608,13 +621,49 @@ def _stop_run(graph: Graph, roles: Sequence[RunRole], run_dir: Optional[Path] = 
     picture = None
     summary = graph.summary() if run_dir is not None else None
     if summary is not None and monitor_failure(graph, own, summary) is None:
-        picture = _draw_run(summary, run_dir, say_it=False)
+        picture = _Picture(summary, run_dir)
     graph.stop()
     return picture
 
 
+class _Picture:
+    """``formation.png`` of a run, drawn by a process of its own (``triflex-plot``).
+
+    It takes the other core while the bag is checked (0.5 s of a Fig. 4 run's end, the
+    drawing 0.7 s: docs/performance.md).  :meth:`line` waits for it and returns the line
+    :func:`report_run` prints: the picture's path, or a warning with the reason.
+    """
+
+    def __init__(self, summary: dict, run_dir: Path):
+        csv_path = summary.get('csv') or str(run_dir / 'metrics.csv')
+        try:
+            self.proc: Optional[subprocess.Popen] = subprocess.Popen(
+                [sys.executable, '-m', 'triflex_sim.viz.plotting', csv_path,
+                 '-o', str(run_dir / 'formation.png')], stdin=subprocess.DEVNULL,
+                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            self.failed = ''
+        except OSError as exc:
+            self.proc, self.failed = None, f'cannot start the drawing: {exc.strerror}'
+
+    def line(self) -> str:
+        """Return ``'  picture: PATH'``, or ``'[triflex] warning: no picture (REASON)'``."""
+        if self.proc is None:
+            return f'[triflex] warning: no picture ({self.failed})'
+        try:
+            out, err = self.proc.communicate(timeout=PICTURE_TIMEOUT)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.communicate()
+            return f'[triflex] warning: no picture (not drawn in {PICTURE_TIMEOUT:g} s)'
+        said = out.strip().splitlines()
+        if self.proc.returncode == 0 and said:
+            return f'  picture: {said[-1]}'
+        why = (err.strip().splitlines() or [f'exit status {self.proc.returncode}'])[-1]
+        return f"[triflex] warning: no picture ({why.removeprefix('error: ')})"
+
+
 def report_run(graph: Graph, run_dir: Path, status: int, own: Optional[int], wall: float,
-               interrupted: bool, picture: Optional[str] = None) -> int:
+               interrupted: bool, picture=None) -> int:
     """Print the summary, the bag's line and the picture's; return the run's exit status.
 
     The exit status is ``status`` (the watch's), made 1 when the monitor wrote no summary
@@ -623,7 +672,8 @@ def report_run(graph: Graph, run_dir: Path, status: int, own: Optional[int], wal
     ``graph`` is the run's processes once stopped: a :class:`Graph`, or what the launch
     file keeps of its processes (``out``, ``summary()``, ``returncodes()``, ``log(role)``,
     ``log_path(role)``).  ``own``: the monitor's exit status when it ended by itself.
-    ``picture``: the picture's line when :func:`_stop_run` has drawn it already.
+    ``picture``: the picture :func:`_stop_run` started (its line is printed after the bag's
+    check, which runs while it is drawn), or its line.
     """
     summary = graph.summary()
     failure = None if interrupted else monitor_failure(graph, own, summary)
@@ -632,7 +682,8 @@ def report_run(graph: Graph, run_dir: Path, status: int, own: Optional[int], wal
     if 'recorder' in graph.returncodes():
         _print_bag(run_dir, graph, summary)
     if picture is not None:
-        say(picture, err=picture.startswith('[triflex] warning'))
+        line = picture if isinstance(picture, str) else picture.line()
+        say(line, err=line.startswith('[triflex] warning'))
     elif summary is not None and not interrupted and failure is None:
         _draw_run(summary, run_dir)
     if failure is not None:
@@ -644,11 +695,8 @@ def report_run(graph: Graph, run_dir: Path, status: int, own: Optional[int], wal
     return status
 
 
-def _draw_run(summary: dict, run_dir: Path, say_it: bool = True) -> str:
-    """Draw ``formation.png`` of the run's CSV; its line (or a warning why not), said.
-
-    ``say_it`` False: the line is only returned.
-    """
+def _draw_run(summary: dict, run_dir: Path) -> None:
+    """Draw ``formation.png`` of the run's CSV here; say its line (or a warning why not)."""
     png = run_dir / 'formation.png'
     try:
         from triflex_sim.viz.plotting import plot_run
@@ -656,9 +704,7 @@ def _draw_run(summary: dict, run_dir: Path, say_it: bool = True) -> str:
         line = f'  picture: {plot_run(csv_path, str(png))}'
     except (OSError, ValueError) as exc:
         line = f'[triflex] warning: no picture ({exc})'
-    if say_it:
-        say(line, err=line.startswith('[triflex] warning'))
-    return line
+    say(line, err=line.startswith('[triflex] warning'))
 
 
 def recorded_first(n: int) -> Tuple[str, ...]:
