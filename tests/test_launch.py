@@ -102,6 +102,25 @@ def test_paths_and_command_lines(tmp_path):
     assert 1 <= int(launch.environment(base={})['ROS_DOMAIN_ID']) <= 100
 
 
+def test_a_process_the_stop_has_to_kill_is_named_and_the_run_warns_of_it(tmp_path, capsys):
+    """A process that ignores SIGTERM is killed after the grace period; the graph names it
+    (``killed``) and the run's report warns that what it had left is lost."""
+    from triflex_bringup import run
+    with launch.Graph(source.SCENARIOS / 'fig4_triangle.yaml', tmp_path, grace=0.3) as graph:
+        graph.spawn('stubborn', [sys.executable, '-c', 'import signal, time; signal.signal('
+                                 'signal.SIGTERM, signal.SIG_IGN); print("up", flush=True); '
+                                 'time.sleep(60)'])
+        graph.spawn('willing', [sys.executable, '-c', 'import time; print("up", flush=True); '
+                                'time.sleep(60)'])
+        assert wait_for(lambda: graph.log('stubborn') and graph.log('willing'), 10.0)
+        graph.stop()
+        assert graph.killed == {'stubborn'}, graph.returncodes()
+        run._say_killed(graph)
+    said = capsys.readouterr().err
+    assert said.count('warning: ') == 1 and ('stubborn did not end within 0.3 s of SIGTERM and '
+                                             'was killed') in said, said
+
+
 def test_a_waiting_simulator_names_who_is_missing_and_since_when(tmp_path):
     """With agents 1 and 2 up and neither agent 3 nor the monitor, the simulator's log says
     every ``waiting_report`` s (here 1 s; 5 s by default) who the start still waits for, by

@@ -197,8 +197,8 @@ def read_summary(folder) -> Optional[dict]:
 
 
 def stop_processes(procs: Iterable[subprocess.Popen], grace: float = GRACE,
-                   sig: int = signal.SIGTERM) -> None:
-    """Stop ``procs`` and reap them all.
+                   sig: int = signal.SIGTERM) -> List[subprocess.Popen]:
+    """Stop ``procs`` and reap them all; return those that had to be killed.
 
     Send ``sig`` to each one still running, then SIGKILL to any left after ``grace`` wall
     seconds (one deadline for all).
@@ -212,11 +212,12 @@ def stop_processes(procs: Iterable[subprocess.Popen], grace: float = GRACE,
             p.wait(timeout=max(0.0, deadline - time.monotonic()))
         except subprocess.TimeoutExpired:
             pass
-    for p in procs:
-        if p.poll() is None:
-            p.kill()
+    killed = [p for p in procs if p.poll() is None]
+    for p in killed:
+        p.kill()
     for p in procs:
         p.wait()
+    return killed
 
 
 def _send(p: subprocess.Popen, sig: int) -> None:
@@ -268,6 +269,9 @@ class Graph:
     ----------
     procs : dict
         The latest process of each name (``subprocess.Popen``).
+    killed : set
+        Names of the processes :meth:`stop` had to kill, SIGKILL after the grace period
+        (``scripts/run.sh`` warns of each).
     starts : dict
         How many times each name was started.
     env : dict
@@ -300,6 +304,8 @@ class Graph:
         self._all: List[subprocess.Popen] = []     # every process ever started, to reap
         self._nodes: List[str] = []                # names started as triflex nodes
         self._stopped = set()                      # pids the graph signalled itself
+        #: Names of processes :meth:`stop` had to kill (SIGKILL after the grace period).
+        self.killed = set()
 
     # -- starting ----------------------------------------------------------------
 
@@ -533,7 +539,8 @@ class Graph:
         procs = self._all if names is None else [self.procs[n] for n in names
                                                  if n in self.procs]
         self._stopped.update(p.pid for p in procs)
-        stop_processes(procs, self.grace if grace is None else grace)
+        gone = stop_processes(procs, self.grace if grace is None else grace)
+        self.killed.update(name for name, p in self.procs.items() if p in gone)
         return {name: p.poll() for name, p in self.procs.items()}
 
     close = stop

@@ -679,6 +679,7 @@ def report_run(graph: Graph, run_dir: Path, status: int, own: Optional[int], wal
     failure = None if interrupted else monitor_failure(graph, own, summary)
     if summary is not None:
         _print_summary(summary, wall)
+    _say_killed(graph)
     if 'recorder' in graph.returncodes():
         _print_bag(run_dir, graph, summary)
     if picture is not None:
@@ -693,6 +694,16 @@ def report_run(graph: Graph, run_dir: Path, status: int, own: Optional[int], wal
             f'(log: {graph.log_path("monitor")})', err=True)
         return status or 1
     return status
+
+
+def _say_killed(graph) -> None:
+    """Warn of each node the stop had to kill (``graph.killed``): its last words are lost."""
+    from triflex_bringup.processes import GRACE
+    grace = getattr(graph, 'grace', GRACE)
+    for role in sorted(getattr(graph, 'killed', ())):
+        say(f'[triflex] warning: {role} did not end within {grace:g} s of SIGTERM and was '
+            f'killed: what it had still to send or write is lost (log: '
+            f'{graph.log_path(role)})', err=True)
 
 
 def _draw_run(summary: dict, run_dir: Path) -> None:
