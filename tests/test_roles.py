@@ -211,6 +211,31 @@ def test_no_member_speaks_for_another_participant():
     assert judge.refused == {said: 4}
 
 
+def test_no_discovery_sample_goes_round_the_checks():
+    """Fast DDS's SPDP reader takes samples from writers it does not know: a participant's
+    announcement sent as another discovery writer's, or from a made-up built-in writer, or
+    naming another participant's GUID anywhere, does not reach it."""
+    judge = rtps.MemberFilter({'agent2'})
+    spdp_reader = rtps.DISCOVERY[rtps.SPDP_WRITER]
+    fake = b'\x00\x03\x00\x00' + plist([(rtps.PID_PARTICIPANT_GUID, OTHER + b'\0\0\x01\xc1'),
+                                         (rtps.PID_ENDPOINT_GUID, PREFIX + USER_WRITER)])
+    out, new = judge.judge(message(data(rtps.SEDP_PUB_WRITER, 4, fake, reader=spdp_reader)))
+    assert new == ['a discovery sample for another reader']
+    assert out == message(rtps.gap(spdp_reader, rtps.SEDP_PUB_WRITER, 4))
+    out, new = judge.judge(message(data(rtps.SEDP_PUB_WRITER, 5, fake, reader=SEDP_READER)))
+    assert new == ['speaks for another participant'] and rtps.gap(
+        SEDP_READER, rtps.SEDP_PUB_WRITER, 5) in out
+    made_up = bytes.fromhex('004000c2')
+    assert judge.judge(message(data(made_up, 1, fake, reader=spdp_reader))) == (
+        None, ['a built-in writer no participant has'])
+    own = b'\x00\x03\x00\x00' + plist([(rtps.PID_PARTICIPANT_GUID, PREFIX + b'\0\0\x01\xc1')])
+    f = message(data(rtps.SPDP_WRITER, 1, own, reader=spdp_reader))
+    assert judge.judge(f) == (f, [])
+    # the type lookup service's writers are a participant's too
+    f = message(data(bytes.fromhex('000300c3'), 1))
+    assert judge.judge(f) == (f, [])
+
+
 def test_a_name_another_connection_has_closes_the_connection():
     taken = {}
 

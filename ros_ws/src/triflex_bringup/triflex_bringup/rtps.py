@@ -49,9 +49,20 @@ SPDP_WRITER = bytes.fromhex('000100c2')
 SEDP_PUB_WRITER = bytes.fromhex('000003c2')
 SEDP_SUB_WRITER = bytes.fromhex('000004c2')
 LIVELINESS_WRITER = bytes.fromhex('000200c2')
+#: Each discovery writer and the one reader its samples are for (besides "unknown", 0).
+DISCOVERY = {SPDP_WRITER: bytes.fromhex('000100c7'), SEDP_PUB_WRITER: bytes.fromhex('000003c7'),
+             SEDP_SUB_WRITER: bytes.fromhex('000004c7'),
+             LIVELINESS_WRITER: bytes.fromhex('000200c7')}
+#: The built-in writers a participant has (RTPS 2.3, 9.3.1.3; the type lookup service's,
+#: XTypes 1.3, 7.6.3.3.4); a sample of any other built-in kind is no participant's.
+BUILTIN_WRITERS = frozenset(DISCOVERY) | {bytes.fromhex('000002c2'), bytes.fromhex('000300c3'),
+                                          bytes.fromhex('000301c3')}
+UNKNOWN_ENTITY = bytes(4)
 # parameter ids (9.6.2.2.2)
 PID_SENTINEL, PID_TOPIC_NAME, PID_PARTICIPANT_GUID = 0x0001, 0x0005, 0x0050
-PID_ENDPOINT_GUID, PID_KEY_HASH = 0x005a, 0x0070
+PID_GROUP_GUID, PID_ENDPOINT_GUID, PID_KEY_HASH = 0x0052, 0x005a, 0x0070
+#: Parameters that name a participant or an endpoint by its GUID.
+_GUID_PIDS = (PID_PARTICIPANT_GUID, PID_GROUP_GUID, PID_ENDPOINT_GUID)
 #: Submessages that only set the context of those after them (time, source, destination).
 _CONTEXT = frozenset({PAD, INFO_TS, INFO_SRC, 0x0d, 0x0e, 0x0f})
 #: Where the writer's id sits in a submessage, by kind (after the 4-byte header).
@@ -249,12 +260,18 @@ class MemberFilter:
             else:
                 self.unannounced += 1
             return b''
-        if writer not in (SEDP_PUB_WRITER, SEDP_SUB_WRITER, SPDP_WRITER, LIVELINESS_WRITER):
+        if writer not in BUILTIN_WRITERS:
+            self._refuse('a built-in writer no participant has', new)
+            return b''
+        if writer not in DISCOVERY:
             return sub
+        reader = sub[at - 4:at]
         if sid == DATA_FRAG:
             what = 'a discovery sample in fragments'
         elif sid != DATA:
             return sub
+        elif reader not in (UNKNOWN_ENTITY, DISCOVERY[writer]):
+            what = 'a discovery sample for another reader'
         else:
             what = self._discovery(writer, flags, sub)
         if what is None:
@@ -287,9 +304,10 @@ class MemberFilter:
         if not plain:
             return 'a discovery sample not in PL_CDR'
         params = parameters(sub, payload_at + 4, scheme[1] == 3)
+        if any(params[pid][:12] != self.prefix for pid in _GUID_PIDS if pid in params):
+            return 'speaks for another participant'
         if writer == SPDP_WRITER:
-            guid = params.get(PID_PARTICIPANT_GUID, b'')
-            return None if guid[:12] == self.prefix else 'speaks for another participant'
+            return None if PID_PARTICIPANT_GUID in params else 'a participant without its GUID'
         guid = params.get(PID_ENDPOINT_GUID) or key
         if guid is None or guid[:12] != self.prefix:
             return 'speaks for another participant'
