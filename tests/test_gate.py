@@ -158,9 +158,12 @@ def test_what_a_member_may_not_write_never_reaches_the_hub_and_is_reported_by_na
             # the same participant's name on a second connection at once: closed
             twin = await in_thread(tls_client, pki, run.port, pki['robot3'], '127.0.0.4',
                                    message(announcement('rt/agent3/cmd_vel', USER_WRITER)))
-            return run, robot3, during, twin
+            # another certificate under robot3's participant name, robot3 away: closed
+            other = await in_thread(tls_client, pki, run.port, pki['member'], '127.0.0.6',
+                                    message(announcement('rt/rosout', USER_WRITER)))
+            return run, robot3, during, twin, other
 
-    run, robot3, during, twin = asyncio.run(main())
+    run, robot3, during, twin, other = asyncio.run(main())
     # the hub (an echo here) got a GAP in place of the announcement
     assert robot3[0] == message(rtps.gap(SEDP_READER, rtps.SEDP_PUB_WRITER, 3)), robot3
     said = [line for line in run.lines if 'refused from' in line]
@@ -174,6 +177,10 @@ def test_what_a_member_may_not_write_never_reaches_the_hub_and_is_reported_by_na
     # the first connection had closed: its name was free again for the second
     assert twin[0] == message(announcement('rt/agent3/cmd_vel', USER_WRITER)), twin
     assert PREFIX not in run.gate._prefixes
+    # ... and for good the name of robot3's certificate, not of another
+    assert other[0] in (b'', 'ConnectionResetError'), other
+    assert any(f'refused CN=member [viewer]: its participant name (GUID prefix {PREFIX.hex()}) '
+               "is CN=robot3 [agent3]'s" in line for line in run.lines), run.lines
 
 
 def silent_member(pki, port, seconds):

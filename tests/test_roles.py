@@ -218,7 +218,7 @@ def test_no_discovery_sample_goes_round_the_checks():
     judge = rtps.MemberFilter({'agent2'})
     spdp_reader = rtps.DISCOVERY[rtps.SPDP_WRITER]
     fake = b'\x00\x03\x00\x00' + plist([(rtps.PID_PARTICIPANT_GUID, OTHER + b'\0\0\x01\xc1'),
-                                         (rtps.PID_ENDPOINT_GUID, PREFIX + USER_WRITER)])
+                                        (rtps.PID_ENDPOINT_GUID, PREFIX + USER_WRITER)])
     out, new = judge.judge(message(data(rtps.SEDP_PUB_WRITER, 4, fake, reader=spdp_reader)))
     assert new == ['a discovery sample for another reader']
     assert out == message(rtps.gap(spdp_reader, rtps.SEDP_PUB_WRITER, 4))
@@ -234,6 +234,72 @@ def test_no_discovery_sample_goes_round_the_checks():
     # the type lookup service's writers are a participant's too
     f = message(data(bytes.fromhex('000300c3'), 1))
     assert judge.judge(f) == (f, [])
+
+
+def raw_announcement(*params, sn=1, oti=16, flags=0x05):
+    """A DATA(w) of USER_WRITER, its parameter list as given (``(pid, bytes)``, each value
+    padded to 4 bytes), the offset to its inline QoS and its flags as given."""
+    padded = [(pid, v + b'\0' * (-len(v) % 4)) for pid, v in params]
+    listed = b''.join(struct.pack('<HH', pid, len(v)) + v for pid, v in padded)
+    payload = b'\x00\x03\x00\x00' + listed + struct.pack('<HH', 1, 0)
+    body = struct.pack('<HH', 0, oti) + SEDP_READER + rtps.SEDP_PUB_WRITER + \
+        struct.pack('<iI', 0, sn) + bytes(max(0, oti - 16)) + payload
+    return struct.pack('<BBH', rtps.DATA, flags, len(body)) + body
+
+
+def test_a_sample_is_read_as_fast_dds_reads_it_or_refused():
+    """Where Fast DDS 2.14 reads a discovery sample otherwise than a first reading would
+    (found by a review against its code), the judge reads it as Fast DDS does or refuses it:
+    a topic name with a NUL inside or a short length (Fast DDS reads to the first NUL), a
+    parameter twice (Fast DDS keeps the last) or with a flag bit, parameters and
+    submessages 4-aligned, the inline QoS at its place, a key payload."""
+    guid = (rtps.PID_ENDPOINT_GUID, PREFIX + USER_WRITER)
+    cmd = b'rt/agent2/cmd_vel'
+    cases = {
+        'NUL inside': [guid, (rtps.PID_TOPIC_NAME, struct.pack('<I', 20) + cmd + b'\0x\0\0')],
+        'short length': [guid, (rtps.PID_TOPIC_NAME, struct.pack('<I', 4) + cmd + b'\0\0\0')],
+        'twice': [guid, (rtps.PID_TOPIC_NAME, cdr_string('rt/agent3/cmd_vel')),
+                  (rtps.PID_TOPIC_NAME, cdr_string('rt/agent2/cmd_vel'))],
+        'flag bit': [guid, (0x4005, cdr_string('rt/agent3/cmd_vel')),
+                     (rtps.PID_TOPIC_NAME, cdr_string('rt/agent2/cmd_vel'))],
+    }
+    for name, params in cases.items():
+        judge = rtps.MemberFilter({'agent3'})
+        out, new = judge.judge(message(raw_announcement(*params)))
+        assert out == message(rtps.gap(SEDP_READER, rtps.SEDP_PUB_WRITER, 1)), (name, new)
+        assert judge.judge(message(data(USER_WRITER, 1)))[0] is None, name
+    # a parameter whose length is not a multiple of 4: the next starts 4-aligned
+    judge = rtps.MemberFilter({'agent3'})
+    vendor = struct.pack('<HH', 0x8001, 1) + b'\x00\x00\x00\x00'
+    topic = (rtps.PID_TOPIC_NAME, cdr_string('rt/agent2/cmd_vel'))
+    payload = b'\x00\x03\x00\x00' + vendor + plist([guid, topic])
+    out, new = judge.judge(message(data(rtps.SEDP_PUB_WRITER, 1, payload, reader=SEDP_READER)))
+    assert new == ['writer on rt/agent2/cmd_vel'], new
+    # a PAD of length 1: the next submessage starts 4 bytes on, as Fast DDS reads it
+    judge = rtps.MemberFilter({'agent3'})
+    pad = struct.pack('<BBH', rtps.PAD, 1, 1) + b'\0\0\0\0'
+    out, new = judge.judge(message(pad, announcement('rt/agent2/cmd_vel', USER_WRITER)))
+    assert new == ['writer on rt/agent2/cmd_vel'], new
+    # a vendor's own parameter (Fast DDS's product version, 0x8007) is no type name
+    judge = rtps.MemberFilter({'agent3'})
+    f = message(raw_announcement(guid, (0x8007, b'\x02\x0e\x05\x00'),
+                                 (rtps.PID_TOPIC_NAME, cdr_string('rt/agent3/cmd_vel'))))
+    assert judge.judge(f) == (f, [])
+    # the inline QoS elsewhere than Fast DDS puts it, a key payload (K flag)
+    for raw in (raw_announcement(guid, (rtps.PID_TOPIC_NAME, cdr_string('rt/agent3/cmd_vel')),
+                                 oti=20),
+                raw_announcement(guid, (rtps.PID_TOPIC_NAME, cdr_string('rt/agent3/cmd_vel')),
+                                 flags=0x09)):
+        judge = rtps.MemberFilter({'agent3'})
+        assert judge.judge(message(raw))[1][0] in ('a discovery sample with its inline QoS out '
+                                                   'of place', 'a discovery sample as a key')
+    # a key hash in the data naming another participant (Fast DDS takes it for the GUID)
+    judge = rtps.MemberFilter({'agent3'})
+    out, new = judge.judge(message(raw_announcement(
+        (rtps.PID_ENDPOINT_GUID, PREFIX + USER_WRITER),
+        (rtps.PID_TOPIC_NAME, cdr_string('rt/agent3/cmd_vel')),
+        (rtps.PID_KEY_HASH, OTHER + USER_WRITER))))
+    assert new == ['speaks for another participant'], new
 
 
 def test_a_name_another_connection_has_closes_the_connection():

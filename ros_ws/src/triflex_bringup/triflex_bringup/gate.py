@@ -42,6 +42,7 @@ import argparse
 import asyncio
 import ctypes
 import errno
+import hashlib
 import json
 import os
 import signal
@@ -280,6 +281,13 @@ def peer_roles(writer: asyncio.StreamWriter) -> frozenset:
     return roles_mod.roles_of_uris(v for k, v in cert.get('subjectAltName', ()) if k == 'URI')
 
 
+def _fingerprint(writer: asyncio.StreamWriter) -> str:
+    """Return the SHA-256 of the peer certificate (hex): which certificate, not which name."""
+    ssl_object = writer.get_extra_info('ssl_object')
+    der = ssl_object.getpeercert(binary_form=True) if ssl_object is not None else None
+    return hashlib.sha256(der or b'').hexdigest()
+
+
 def _named(subject: str, roles) -> str:
     """``'CN=robot3 [agent3]'``: a certificate as the log and the report name it."""
     return f"{subject} [{', '.join(sorted(roles)) or 'no role'}]"
@@ -388,6 +396,7 @@ class Gate:
         self._closed_by_role: Counter = Counter()
         self.unannounced = 0
         self._prefixes: Dict[bytes, int] = {}     # GUID prefix -> id of the filter that has it
+        self._owners: Dict[bytes, tuple] = {}     # GUID prefix -> (certificate, name) for good
         self._report_written: Optional[Counter] = None
 
     async def handle(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
@@ -405,7 +414,8 @@ class Gate:
             who = _named(_subject(writer), peer_roles(writer))
             self.log(f'[triflex] gate: admitted {who} from {peer[0]}:{peer[1]} '
                      f'({self.open} members connected)')
-            member = rtps.MemberFilter(peer_roles(writer), self._claimer(who)) \
+            member = rtps.MemberFilter(peer_roles(writer),
+                                       self._claimer(who, _fingerprint(writer))) \
                 if self.check_roles else None
             if member is not None:
                 self._members[id(member)] = (who, peer[0], member)
@@ -488,18 +498,25 @@ class Gate:
             writer.close()
             return b''
 
-    def _claimer(self, who: str):
+    def _claimer(self, who: str, identity: str):
         """Return ``claim(prefix, member)`` of member ``who``'s filter.
 
-        A GUID prefix belongs to one connection at a time
+        A GUID prefix belongs to one connection at a time, and for the gate's life to the
+        certificate (``identity``, its SHA-256) that first used it: no member takes another's
+        participant name, even while that one is away
         (:class:`~triflex_bringup.rtps.MemberFilter`).
         """
         def claim(prefix: bytes, member: rtps.MemberFilter) -> Optional[str]:
             holder = self._prefixes.get(prefix)
+            owner = self._owners.setdefault(prefix, (identity, who))
+            name = None
             if holder is not None and holder in self._members:
                 name = self._members[holder][0]
+            elif owner[0] != identity:
+                name = owner[1]
+            if name is not None:
                 self.log(f'[triflex] gate: refused {who}: its participant name (GUID prefix '
-                         f'{prefix.hex()}) is already used by {name}; connection closed')
+                         f'{prefix.hex()}) is {name}\'s; connection closed')
                 return f'GUID prefix of {name}'
             self._prefixes[prefix] = id(member)
             return None

@@ -61,8 +61,11 @@ UNKNOWN_ENTITY = bytes(4)
 # parameter ids (9.6.2.2.2)
 PID_SENTINEL, PID_TOPIC_NAME, PID_PARTICIPANT_GUID = 0x0001, 0x0005, 0x0050
 PID_GROUP_GUID, PID_ENDPOINT_GUID, PID_KEY_HASH = 0x0052, 0x005a, 0x0070
-#: Parameters that name a participant or an endpoint by its GUID.
-_GUID_PIDS = (PID_PARTICIPANT_GUID, PID_GROUP_GUID, PID_ENDPOINT_GUID)
+PID_TYPE_NAME, PID_STATUS_INFO = 0x0007, 0x0071
+#: Parameters that name a participant or an endpoint by its GUID (a key hash is one).
+_GUID_PIDS = frozenset({PID_PARTICIPANT_GUID, PID_GROUP_GUID, PID_ENDPOINT_GUID, PID_KEY_HASH})
+#: Parameters a discovery sample may hold once only, and only with their plain id.
+_STRICT_PIDS = _GUID_PIDS | {PID_TOPIC_NAME, PID_TYPE_NAME, PID_STATUS_INFO}
 #: Submessages that only set the context of those after them (time, source, destination).
 _CONTEXT = frozenset({PAD, INFO_TS, INFO_SRC, 0x0d, 0x0e, 0x0f})
 #: Where the writer's id sits in a submessage, by kind (after the 4-byte header).
@@ -116,27 +119,38 @@ class Frames:
         return out
 
 
-def parameters(data: bytes, start: int, little: bool) -> Dict[int, bytes]:
-    """Return the parameter list at ``data[start:]``, id -> value (the first of each).
+def parameters(data: bytes, start: int, little: bool) -> Tuple[List[Tuple[int, bytes]], int]:
+    """Return the parameter list at ``data[start:]`` as ``(id, value)`` in order, and its end.
+
+    Read as Fast DDS 2.14 reads it (``ParameterList::readParameterListfromCDRMsg``): the ids
+    as they are (no flag masked), each parameter's start 4-aligned after the one before,
+    the sentinel of any length.
 
     Raises
     ------
     ValueError
-        If it runs past ``data`` without a sentinel.
+        If a parameter runs past ``data`` or the sentinel is missing.
     """
-    out: Dict[int, bytes] = {}
+    out: List[Tuple[int, bytes]] = []
     fmt = '<HH' if little else '>HH'
     pos = start
     while pos + 4 <= len(data):
         pid, length = struct.unpack_from(fmt, data, pos)
-        pos += 4
         if pid == PID_SENTINEL:
-            return out
-        if pos + length > len(data):
+            return out, pos + 4
+        if pos + 4 + length > len(data):
             break
-        out.setdefault(pid & 0x3fff if pid < 0x8000 else pid, data[pos:pos + length])
-        pos += length
+        out.append((pid, data[pos + 4:pos + 4 + length]))
+        pos += (4 + length + 3) & ~3
     raise ValueError('a parameter list without its sentinel')
+
+
+def _one(params: List[Tuple[int, bytes]], pid: int) -> Optional[bytes]:
+    """Return the value of ``pid`` (None if absent); ValueError if it is there twice."""
+    values = [v for p, v in params if p == pid]
+    if len(values) > 1:
+        raise ValueError(f'parameter {pid:#06x} twice')
+    return values[0] if values else None
 
 
 def gap(reader: bytes, writer: bytes, sn: int) -> bytes:
@@ -146,10 +160,22 @@ def gap(reader: bytes, writer: bytes, sn: int) -> bytes:
                        sn & 0xffffffff, base >> 32, base & 0xffffffff, 0)
 
 
-def _string(value: bytes, little: bool) -> str:
-    """Return a CDR string parameter's text."""
+def _string(value: bytes, little: bool) -> Optional[str]:
+    """Return a CDR string parameter's text; None unless written as Fast DDS writes one.
+
+    Its length counts the one NUL that ends it, at most 256 bytes, inside the parameter,
+    and no NUL before it (Fast DDS reads a name to its first NUL).
+    """
     n = int.from_bytes(value[:4], 'little' if little else 'big')
-    return value[4:4 + n].rstrip(b'\0').decode('utf-8', 'replace')
+    if not 1 <= n <= 256 or 4 + n > len(value) or value[3 + n] != 0:
+        return None
+    text = value[4:3 + n]
+    if b'\0' in text:
+        return None
+    try:
+        return text.decode('utf-8')
+    except UnicodeDecodeError:
+        return None
 
 
 class MemberFilter:
@@ -230,20 +256,26 @@ class MemberFilter:
         while pos + 4 <= end:
             sid, flags = body[pos], body[pos + 1]
             length = int.from_bytes(body[pos + 2:pos + 4], 'little' if flags & 1 else 'big')
-            stop = end if length == 0 and sid not in (PAD, INFO_TS) else pos + 4 + length
-            if stop > end:
+            if pos + 4 + length > end:
                 raise ValueError('a submessage past the message')
+            if length == 0 and sid not in (PAD, INFO_TS):
+                stop = nxt = end                # the last submessage: to the message's end
+            else:                               # the next starts 4-aligned, as Fast DDS reads
+                stop, nxt = pos + 4 + length, min(end, pos + 4 + ((length + 3) & ~3))
             sub = body[pos:stop]
             if sid == INFO_SRC and sub[12:24] != self.prefix:
                 self._refuse('speaks for another participant', new)
                 return None, True
             verdict = self._submessage(sid, flags, sub, new) if sid in _WRITER_AT else sub
-            if verdict is not sub:
-                changed = True
-            if verdict:
-                parts.append(verdict)
+            if verdict is sub:
+                parts.append(body[pos:nxt])
                 carries = carries or sid not in _CONTEXT
-            pos = stop
+            else:
+                changed = True
+                if verdict:
+                    parts.append(verdict)
+                    carries = True
+            pos = nxt
         if changed and not carries:
             return None, True                   # nothing left but time stamps and addresses
         return b''.join(parts), changed
@@ -284,36 +316,43 @@ class MemberFilter:
         return gap(sub[8:12], writer, (high << 32) | low)
 
     def _discovery(self, writer: bytes, flags: int, sub: bytes) -> Optional[str]:
-        """Say what is wrong with a discovery sample (None: nothing); note its writers."""
+        """Say what is wrong with a discovery sample (None: nothing); note its writers.
+
+        Strict where Fast DDS is lenient, so that both read the same sample: its inline
+        QoS where Fast DDS writes it, no parameter that names an endpoint or a topic twice
+        or with a flag bit, every GUID it names (inline or in its data) the member's own,
+        and a topic name as Fast DDS writes one.
+        """
         little = bool(flags & 1)
-        inline_at = 8 + int.from_bytes(sub[6:8], 'little' if little else 'big')
-        inline = parameters(sub, inline_at, little) if flags & 0x02 else {}
-        payload_at = inline_at
-        if flags & 0x02:
-            payload_at = _after_parameters(sub, inline_at, little)
-        key = inline.get(PID_KEY_HASH)
-        if key is not None and key[:12] != self.prefix:
-            return 'speaks for another participant'
-        if not flags & 0x04:                     # no data: a disposal, by key
-            return None if key is not None else 'a disposal without its key'
-        scheme = sub[payload_at:payload_at + 2]
+        if int.from_bytes(sub[6:8], 'little' if little else 'big') != 16:
+            return 'a discovery sample with its inline QoS out of place'
+        if flags & 0x08:
+            return 'a discovery sample as a key'
+        inline, payload_at = parameters(sub, 24, little) if flags & 0x02 else ([], 24)
+        if not flags & 0x04:                     # no data: a disposal, by its inline key
+            return self._judge_guids(inline, need=PID_KEY_HASH)
         if writer == LIVELINESS_WRITER:
-            return None if sub[payload_at + 4:payload_at + 16] == self.prefix \
-                else 'speaks for another participant'
-        plain = scheme[1:2] in (b'\x03', b'\x02')  # PL_CDR_LE, PL_CDR_BE
-        if not plain:
+            return self._judge_guids(inline) or (
+                None if sub[payload_at + 4:payload_at + 16] == self.prefix
+                else 'speaks for another participant')
+        scheme = sub[payload_at:payload_at + 2]
+        if scheme[1:2] not in (b'\x03', b'\x02'):   # PL_CDR_LE, PL_CDR_BE
             return 'a discovery sample not in PL_CDR'
-        params = parameters(sub, payload_at + 4, scheme[1] == 3)
-        if any(params[pid][:12] != self.prefix for pid in _GUID_PIDS if pid in params):
-            return 'speaks for another participant'
+        params, _ = parameters(sub, payload_at + 4, scheme[1] == 3)
+        wrong = self._judge_guids(inline) or self._judge_guids(params)
+        if wrong:
+            return wrong
         if writer == SPDP_WRITER:
-            return None if PID_PARTICIPANT_GUID in params else 'a participant without its GUID'
-        guid = params.get(PID_ENDPOINT_GUID) or key
-        if guid is None or guid[:12] != self.prefix:
-            return 'speaks for another participant'
+            return None if _one(params, PID_PARTICIPANT_GUID) else 'a participant without its GUID'
+        guid = _one(params, PID_ENDPOINT_GUID) or _one(inline, PID_KEY_HASH) \
+            or _one(params, PID_KEY_HASH)
+        if guid is None:
+            return 'an endpoint without its GUID'
         if writer == SEDP_SUB_WRITER:
             return None                         # a reader: reading is open
-        topic = _string(params.get(PID_TOPIC_NAME, b''), scheme[1] == 3)
+        topic = _string(_one(params, PID_TOPIC_NAME) or b'', scheme[1] == 3)
+        if topic is None:
+            return 'a topic name not as Fast DDS writes one'
         entity = guid[12:16]
         if entity in self._refused or not roles_mod.may_write(self.roles, topic):
             self._writers.discard(entity)
@@ -322,21 +361,31 @@ class MemberFilter:
         self._writers.add(entity)
         return None
 
+    def _judge_guids(self, params: List[Tuple[int, bytes]],
+                     need: Optional[int] = None) -> Optional[str]:
+        """Say what is wrong with the GUIDs and names of a parameter list (None: nothing).
+
+        Each parameter that names a participant or an endpoint (or a topic, or a sample's
+        state) is there once at most, without a flag bit; each GUID is 16 bytes and the
+        member's own; ``need``: a parameter that must be there.
+        """
+        seen = set()
+        for pid, value in params:
+            base = pid & 0x3fff                 # a vendor's own ids (0x8000 set) mean else
+            if pid < 0x8000 and base in _STRICT_PIDS and pid != base or pid in (0x3f01, 0x3f02):
+                return f'a discovery sample with parameter {pid:#06x}'
+            if pid in _STRICT_PIDS:
+                if pid in seen:
+                    return 'a discovery sample naming a parameter twice'
+                seen.add(pid)
+            if pid in _GUID_PIDS and (len(value) != 16 or value[:12] != self.prefix):
+                return 'speaks for another participant'
+        if need is not None and need not in seen:
+            return 'a disposal without its key'
+        return None
+
     def _refuse(self, what: str, new: List[str]) -> List[str]:
         if what not in self.refused:
             new.append(what)
         self.refused[what] += 1
         return new
-
-
-def _after_parameters(data: bytes, start: int, little: bool) -> int:
-    """Where the parameter list at ``data[start:]`` ends (after its sentinel)."""
-    fmt = '<HH' if little else '>HH'
-    pos = start
-    while pos + 4 <= len(data):
-        pid, length = struct.unpack_from(fmt, data, pos)
-        pos += 4
-        if pid == PID_SENTINEL:
-            return pos
-        pos += length
-    raise ValueError('inline QoS without its sentinel')
