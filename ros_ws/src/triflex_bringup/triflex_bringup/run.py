@@ -137,10 +137,6 @@ def _print_summary(s: dict, wall: float) -> None:
 #: Wall seconds ``scripts/run.sh`` gives the formation to start (``--start-timeout``): on
 #: one machine it starts in 1 to 3 s.
 START_TIMEOUT = 120.0
-#: Wall seconds of quiet after which a run's recorder, stopped last, closes its bag (its
-#: ``drain_time``; 0.3 s by default): what it is still to take is queued already
-#: (:func:`run_params`).
-RUN_DRAIN_TIME = 0.05
 #: Wall seconds the drawing of ``formation.png`` may take after the run (:class:`_Picture`).
 PICTURE_TIMEOUT = 120.0
 #: ROS_DOMAIN_ID values accepted: Fast DDS puts domain d on the UDP ports 7400 + 250 d
@@ -464,17 +460,12 @@ def run_params(yaml: Path, roles: Iterable[str], live_port: Optional[int] = None
     The viewing nodes' values from the scenario when ``roles`` has one, the live view's
     ``live_port``, the monitor's ``shape_check`` (``shape``), the start limit: the
     simulator's ``start_timeout``, and the monitor's 5 s later (the simulator, which knows
-    who is missing, speaks first); and the recorder's ``drain_time``,
-    :data:`RUN_DRAIN_TIME`: a run stops it once every other node has ended, and each of
-    those waited, as it ended, until its readers (the recorder's among them) had
-    acknowledged what it sent (``triflex_ros.runner.flush_publishers``), so what is left to
-    take is already queued.  ``scripts/run.sh`` and ``formation.launch.py`` both.
+    who is missing, speaks first).  ``scripts/run.sh`` and ``formation.launch.py`` both.
     """
     params = view_params(yaml) if any(r in VIEW_ROLES for r in roles) else {}
     if live_port is not None:
         params.setdefault('live', {})['port'] = live_port
     params['monitor'] = {'shape_check': shape}
-    params['recorder'] = {'drain_time': RUN_DRAIN_TIME}
     if start_timeout > 0:
         params['simulator'] = {'start_timeout': start_timeout}
         params['monitor']['start_timeout'] = start_timeout + 5.0

@@ -236,6 +236,13 @@ class RecorderNode(CheckedNode):
         self.bag.offer(topic, {bytes(i.endpoint_gid): _profile(i.qos_profile) for i in infos},
                        str(infos[0].topic_type_hash) if infos else '')
 
+    def writers_left(self) -> bool:
+        """Whether another node still writes a topic this one records (its own aside)."""
+        own = {'/rosout', '/parameter_events'}
+        return any(sub is not None and topic not in own and not topic.startswith(
+            self.get_fully_qualified_name() + '/') and sub.get_publisher_count() > 0
+            for topic, sub in self._subs.items())
+
     def destroy_node(self):
         self._discover()
         self.flush()
@@ -295,11 +302,21 @@ def record_once(node: RecorderNode, executor, timeout: float = 0.1) -> None:
         node.flush()
 
 
-def drain(node: RecorderNode, executor) -> None:
-    """Take what is still queued for the recorder until ``drain_time`` passes quietly.
+#: Wall seconds of quiet after which the recorder closes its bag once no writer of what it
+#: records is left: each ended writer waited, as it ended, until its readers (the
+#: recorder's among them) had acknowledged what it sent (triflex_ros.runner), so what is
+#: still to take is queued already.
+QUIET_WHEN_ALONE = 0.05
 
-    At most 10 s; a batch is written whenever the pending messages fill ``buffer`` (the rest
-    when the node is destroyed, which closes the bag).
+
+def drain(node: RecorderNode, executor) -> None:
+    """Take what is still queued for the recorder until it has been quiet long enough.
+
+    Long enough is ``drain_time``, or :data:`QUIET_WHEN_ALONE` once no other node writes
+    any topic it records (``scripts/run.sh`` stops it last; a Ctrl-C to every node at once
+    leaves it the others' last messages to wait for).  At most 10 s; a batch is written
+    whenever the pending messages fill ``buffer`` (the rest when the node is destroyed,
+    which closes the bag).
     """
     import rclpy
     cap, pending, quiet = node.params['buffer'], node.pending, node.params['drain_time']
@@ -313,7 +330,8 @@ def drain(node: RecorderNode, executor) -> None:
             quiet_since = now
             if len(pending) >= cap:
                 node.flush()
-        elif now - quiet_since >= quiet:
+        elif now - quiet_since >= quiet or (
+                now - quiet_since >= QUIET_WHEN_ALONE and not node.writers_left()):
             break
 
 
