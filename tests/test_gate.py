@@ -146,7 +146,7 @@ def test_only_a_member_is_carried_to_the_hub_and_each_refusal_has_its_reason(pki
 
 def test_what_a_member_may_not_write_never_reaches_the_hub_and_is_reported_by_name(
         pki, tmp_path):
-    from test_roles import PREFIX, SEDP_READER, USER_WRITER, announcement, message
+    from test_roles import BIND, PREFIX, SEDP_READER, USER_WRITER, announcement, message
     report = tmp_path / 'gate_report.json'
     cmd = message(announcement('rt/agent2/cmd_vel', USER_WRITER, sn=3))
 
@@ -161,9 +161,13 @@ def test_what_a_member_may_not_write_never_reaches_the_hub_and_is_reported_by_na
             # another certificate under robot3's participant name, robot3 away: closed
             other = await in_thread(tls_client, pki, run.port, pki['member'], '127.0.0.6',
                                     message(announcement('rt/rosout', USER_WRITER)))
-            return run, robot3, during, twin, other
+            bound = await in_thread(tls_client, pki, run.port, pki['robot3'], '127.0.0.7',
+                                    rtps.frame(BIND, 0))
+            stolen = await in_thread(tls_client, pki, run.port, pki['member'], '127.0.0.8',
+                                     rtps.frame(BIND, 0))
+            return run, robot3, during, twin, other, bound, stolen
 
-    run, robot3, during, twin, other = asyncio.run(main())
+    run, robot3, during, twin, other, bound, stolen = asyncio.run(main())
     # the hub (an echo here) got a GAP in place of the announcement
     assert robot3[0] == message(rtps.gap(SEDP_READER, rtps.SEDP_PUB_WRITER, 3)), robot3
     said = [line for line in run.lines if 'refused from' in line]
@@ -177,6 +181,12 @@ def test_what_a_member_may_not_write_never_reaches_the_hub_and_is_reported_by_na
     # the first connection had closed: its name was free again for the second
     assert twin[0] == message(announcement('rt/agent3/cmd_vel', USER_WRITER)), twin
     assert PREFIX not in run.gate._prefixes
+    # the locator robot3 bound is its own for good too: another certificate binding it is
+    # closed
+    assert bound[0] == rtps.frame(BIND, 0) and stolen[0] in (b'', 'ConnectionResetError'), (
+        bound, stolen)
+    assert any('refused CN=member [viewer]: it binds the locator CN=robot3 [agent3] bound'
+               in line for line in run.lines), run.lines
     # ... and for good the name of robot3's certificate, not of another
     assert other[0] in (b'', 'ConnectionResetError'), other
     assert any(f'refused CN=member [viewer]: its participant name (GUID prefix {PREFIX.hex()}) '

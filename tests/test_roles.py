@@ -302,6 +302,29 @@ def test_a_sample_is_read_as_fast_dds_reads_it_or_refused():
     assert new == ['speaks for another participant'], new
 
 
+#: A bind request as Fast DDS 2.14.5 sent it (a member at 10.231.13.2, captured behind the
+#: gate in tests/test_secure.py's set-up): the control header, then the locator it binds.
+BIND = bytes.fromhex('d10e36000000000000000000000000000100200000000001000001'
+                     '00010f04000000c1bb00000000000000000000000000000ae70d02')
+
+
+def test_a_bind_request_names_its_locator_and_one_taken_closes_the_connection():
+    assert rtps.bind_locator(BIND) == (4, 0xbbc1, bytes(12) + bytes([10, 231, 13, 2]))
+    taken = {}
+
+    def bind(locator, who):
+        return taken.setdefault(locator, who) is not who and 'locator of CN=robot2' or None
+    first = rtps.MemberFilter({'agent2'}, bind=bind)
+    second = rtps.MemberFilter({'agent3'}, bind=bind)
+    f = rtps.frame(BIND, 0)
+    assert first.judge(f) == (f, [])
+    assert first.judge(f) == (f, [])                  # the same member again: its own
+    with pytest.raises(rtps.FrameError, match='locator of CN=robot2'):
+        second.judge(f)
+    with pytest.raises(rtps.FrameError, match='without its locator'):
+        second.judge(rtps.frame(BIND[:40], 0))
+
+
 def test_a_name_another_connection_has_closes_the_connection():
     taken = {}
 

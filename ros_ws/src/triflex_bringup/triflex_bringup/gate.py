@@ -397,6 +397,7 @@ class Gate:
         self.unannounced = 0
         self._prefixes: Dict[bytes, int] = {}     # GUID prefix -> id of the filter that has it
         self._owners: Dict[bytes, tuple] = {}     # GUID prefix -> (certificate, name) for good
+        self._binds: Dict[tuple, tuple] = {}      # bound locator -> (certificate, name)
         self._report_written: Optional[Counter] = None
 
     async def handle(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
@@ -414,8 +415,9 @@ class Gate:
             who = _named(_subject(writer), peer_roles(writer))
             self.log(f'[triflex] gate: admitted {who} from {peer[0]}:{peer[1]} '
                      f'({self.open} members connected)')
-            member = rtps.MemberFilter(peer_roles(writer),
-                                       self._claimer(who, _fingerprint(writer))) \
+            identity = _fingerprint(writer)
+            member = rtps.MemberFilter(peer_roles(writer), self._claimer(who, identity),
+                                       self._binder(who, identity)) \
                 if self.check_roles else None
             if member is not None:
                 self._members[id(member)] = (who, peer[0], member)
@@ -521,6 +523,22 @@ class Gate:
             self._prefixes[prefix] = id(member)
             return None
         return claim
+
+    def _binder(self, who: str, identity: str):
+        """Return ``bind(locator, member)`` of member ``who``'s filter.
+
+        The hub keeps the first binding of a locator and sends what is for it there: a
+        locator belongs, for the gate's life, to the certificate (``identity``) that first
+        bound it, so no member draws another's traffic or blocks its binding.
+        """
+        def bind(locator: tuple, member: rtps.MemberFilter) -> Optional[str]:
+            owner = self._binds.setdefault(locator, (identity, who))
+            if owner[0] == identity:
+                return None
+            self.log(f'[triflex] gate: refused {who}: it binds the locator {owner[1]} bound '
+                     '(the hub would send it what is for that member); connection closed')
+            return f'locator of {owner[1]}'
+        return bind
 
     def _judged(self, member: Optional[rtps.MemberFilter], who: str, address: str):
         """Return the ``judge`` of :func:`_pipe` for one member (None without the role check).

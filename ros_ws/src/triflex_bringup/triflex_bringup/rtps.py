@@ -33,7 +33,7 @@ from typing import Callable, Dict, Iterable, List, Optional, Set, Tuple
 from triflex_bringup import roles as roles_mod
 
 __all__ = ['HEADER', 'FrameError', 'Frames', 'checksum', 'frame', 'MemberFilter',
-           'parameters', 'gap']
+           'parameters', 'gap', 'bind_locator']
 
 HEADER = 14
 MAGIC = b'RTCP'
@@ -58,6 +58,8 @@ DISCOVERY = {SPDP_WRITER: bytes.fromhex('000100c7'), SEDP_PUB_WRITER: bytes.from
 BUILTIN_WRITERS = frozenset(DISCOVERY) | {bytes.fromhex('000002c2'), bytes.fromhex('000300c3'),
                                           bytes.fromhex('000301c3')}
 UNKNOWN_ENTITY = bytes(4)
+#: The control message that binds a connection to a member's locator (``TCPCPMKind``).
+BIND_REQUEST = b'\xd1'
 # parameter ids (9.6.2.2.2)
 PID_SENTINEL, PID_TOPIC_NAME, PID_PARTICIPANT_GUID = 0x0001, 0x0005, 0x0050
 PID_GROUP_GUID, PID_ENDPOINT_GUID, PID_KEY_HASH = 0x0052, 0x005a, 0x0070
@@ -117,6 +119,27 @@ class Frames:
             out.append(bytes(buf[:length]))
             del buf[:length]
         return out
+
+
+def bind_locator(body: bytes) -> tuple:
+    """Return the locator a ``BIND_CONNECTION_REQUEST`` binds: ``(kind, port, address)``.
+
+    Read as Fast DDS 2.14 reads it (``RTCPMessageManager::processRTCPMessage``,
+    ``ConnectionRequest_t::deserialize``): the 16-byte control header, the payload's
+    encapsulation (2 bytes) and length (4), then its CDR: a 4-byte encapsulation (octet
+    1, bit 0: little-endian), the protocol version and vendor id (2 octets each), the
+    locator's kind and port (4 bytes each) and address (16).
+
+    Raises
+    ------
+    FrameError
+        If the request is too short to hold a locator.
+    """
+    data = body[22:]
+    if len(data) < 32:
+        raise FrameError('a bind request without its locator')
+    kind, port = struct.unpack_from('<iI' if data[1] & 1 else '>iI', data, 8)
+    return kind, port, bytes(data[16:32])
 
 
 def parameters(data: bytes, start: int, little: bool) -> Tuple[List[Tuple[int, bytes]], int]:
@@ -189,6 +212,9 @@ class MemberFilter:
         ``claim(prefix, filter)`` is called with the connection's GUID prefix when it is first
         seen (and this filter), and returns why it may not have it (another connection has
         it), or None.
+    bind : callable, optional
+        ``bind(locator, filter)`` is called with the locator of each request to bind the
+        connection (:func:`bind_locator`), and returns why it may not bind it, or None.
 
     Attributes
     ----------
@@ -204,9 +230,10 @@ class MemberFilter:
     """
 
     def __init__(self, roles: Iterable[str],
-                 claim: Optional[Callable[[bytes, 'MemberFilter'], Optional[str]]] = None):
+                 claim: Optional[Callable[[bytes, 'MemberFilter'], Optional[str]]] = None,
+                 bind: Optional[Callable[[tuple, 'MemberFilter'], Optional[str]]] = None):
         self.roles = frozenset(roles)
-        self._claim = claim
+        self._claim, self._bind = claim, bind
         self.prefix: Optional[bytes] = None
         self.refused: Counter = Counter()
         self.unannounced = 0
@@ -225,8 +252,12 @@ class MemberFilter:
         """
         port = int.from_bytes(whole[12:14], 'little')
         body = whole[HEADER:]
-        if port == 0:
-            return whole, []                    # a control message of the transport
+        if port == 0:                           # a control message of the transport
+            if body[:1] == BIND_REQUEST and self._bind is not None:
+                why = self._bind(bind_locator(body), self)
+                if why:
+                    raise FrameError(why)
+            return whole, []
         new: List[str] = []
         if len(body) < 20 or body[:4] != b'RTPS':
             return None, self._refuse('not an RTPS message', new)
