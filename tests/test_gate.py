@@ -180,7 +180,7 @@ def test_what_a_member_may_not_write_never_reaches_the_hub_and_is_reported_by_na
         'rt/agent2/cmd_vel 1' in run.lines[-1], run.lines[-1]
     # the first connection had closed: its name was free again for the second
     assert twin[0] == message(announcement('rt/agent3/cmd_vel', USER_WRITER)), twin
-    assert PREFIX not in run.gate._prefixes
+    assert not any(m.prefix == PREFIX for *_, m in run.gate._members.values())
     # the locator robot3 bound is its own for good too: another certificate binding it is
     # closed
     assert bound[0] == rtps.frame(BIND, 0) and stolen[0] in (b'', 'ConnectionResetError'), (

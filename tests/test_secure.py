@@ -284,6 +284,25 @@ def wait_for_the_monitor(graph):
             f'--- {name}\n{graph.tail(name)}' for name in NAMES))
 
 
+def assert_each_held_to_its_role(seen, out, simulator_log, robot3_address):
+    """robot3's certificate read agent 2's measurements and answered them, and the simulator
+    never had its answers (the caller checks the CSV) nor its request for a change, while its
+    read, asked after both, was answered; the console's change reached the simulator (refused
+    there: its parameters are read-only).  robot3 is named by its certificate, in the
+    simulator's log and diagnostics and the summary, and no one else is."""
+    r, c = seen['robot3'], seen['console']
+    assert r['answered'] >= 50 and r['set'] == 'asked, no answer' and r['get'] == ['lockstep'], r
+    assert c['get'] == ['lockstep'] and len(c['set']) == 1, c
+    assert not c['set'][0]['successful'] and 'read-only' in c['set'][0]['reason'], c
+    named = f'CN=host4 [agent3] at {robot3_address}'
+    said = json.loads((out / 'summary.json').read_text())['diagnostics']['simulator']
+    refused = said['refused by role']
+    assert refused.count(named) == 2 and 'writer on rt/agent2/cmd_vel' in refused and \
+        'rq/simulator/set_parametersRequest' in refused, said
+    assert 'CN=host2' not in refused and 'CN=console' not in refused, refused
+    assert f'the gate refused {named}: writer on rt/agent2/cmd_vel' in simulator_log
+
+
 @hosts_needed
 def test_only_enrolled_hosts_join_and_a_strangers_cmd_vel_moves_no_agent(
         pki, scenario, one_machine, tmp_path):
@@ -328,22 +347,7 @@ def test_only_enrolled_hosts_join_and_a_strangers_cmd_vel_moves_no_agent(
     # ... while an enrolled host on the same footing saw it
     m = seen['member']
     assert {'/clock', '/ground_truth'} <= set(m['foreign']) and m['received'] > 0, m
-    # robot3's certificate read agent 2's measurements and answered them, and the simulator
-    # never had its answers (the CSV below) nor its request for a change, while its read,
-    # asked after both, was answered; the console's change reached the simulator (refused
-    # there: its parameters are read-only)
-    r, c = seen['robot3'], seen['console']
-    assert r['answered'] >= 50 and r['set'] == 'asked, no answer' and r['get'] == ['lockstep'], r
-    assert c['get'] == ['lockstep'] and len(c['set']) == 1, c
-    assert not c['set'][0]['successful'] and 'read-only' in c['set'][0]['reason'], c
-    # named by its certificate, in the simulator's log and diagnostics and the summary
-    named = f'CN=host4 [agent3] at {hosts.addresses[6]}'
-    said = json.loads((out / 'summary.json').read_text())['diagnostics']['simulator']
-    refused = said['refused by role']
-    assert refused.count(named) == 2 and 'writer on rt/agent2/cmd_vel' in refused and \
-        'rq/simulator/set_parametersRequest' in refused, said
-    assert 'CN=host2' not in refused and 'CN=console' not in refused, refused
-    assert f'the gate refused {named}: writer on rt/agent2/cmd_vel' in logs['simulator']
+    assert_each_held_to_its_role(seen, out, logs['simulator'], hosts.addresses[6])
     assert shake['member']['accepted'], shake
     assert not any(shake[k]['accepted'] for k in ('none', 'self', 'other')), shake
     # lockstep: a command of theirs applied would change the trajectory

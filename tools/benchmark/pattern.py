@@ -62,6 +62,10 @@ def skeleton(steps: int, kind: str = 'events', processes: bool = False,
              timeout: float = 120.0, agents: int = 3, raw: bool = False) -> Dict:
     """Run ``steps`` steps of the bare pattern; steps per second and cost per step.
 
+    Its steps are helpers of their own (the helper processes, the simulator, the agents, the
+    monitor, the drive); what is left here is one context's set-up and teardown around
+    them, 36 lines under this docstring.
+
     Parameters
     ----------
     steps : int

@@ -324,11 +324,16 @@ class AgentNode(FinalReport, CheckedNode):
             if self._last_fresh_ns is None:         # armed by the first usable measurement:
                 waited = (now_ns - self._started_ns) * 1e-9     # before it, no command was sent
                 if 0 < self._join_within < waited and not self.finished.done():
-                    self._never_joined(waited)
+                    self._end_link_lost(
+                        f'no measurement in {waited:.1f} s since it started (join_within '
+                        f'{self._join_within:g} s): its link to the simulator carries '
+                        'nothing, or the simulator is not up')
                 return
             age = (now_ns - self._last_fresh_ns) * 1e-9
             if 0 < self._rejoin_after < age and not self.finished.done():
-                self._leave(age)
+                self._end_link_lost(f'no measurement for {age:.1f} s (rejoin_after '
+                                    f'{self._rejoin_after:g} s): the link to the simulator '
+                                    'is gone')
             if 0 < self._watchdog_timeout < age and not self.stopped_by_watchdog:
                 self.stopped_by_watchdog = True
                 self.watchdog_trips += 1
@@ -341,23 +346,11 @@ class AgentNode(FinalReport, CheckedNode):
         except Exception as exc:
             self.get_logger().error(f'watchdog: {exc!r}', throttle_duration_sec=5.0)
 
-    def _leave(self, age: float) -> None:
-        """End with :data:`LINK_LOST`: no measurement for ``rejoin_after`` after some came."""
+    def _end_link_lost(self, why: str) -> None:
+        """End with :data:`LINK_LOST`, saying ``why`` (``rejoin_after`` or ``join_within``)."""
         self.exit_status = LINK_LOST
-        self.get_logger().error(
-            f'no measurement for {age:.1f} s (rejoin_after {self._rejoin_after:g} s): the link '
-            f'to the simulator is gone; ending (exit status {LINK_LOST}) so that a new process '
-            'can join')
-        self.finished.set_result(None)
-
-    def _never_joined(self, waited: float) -> None:
-        """End with :data:`LINK_LOST`: no measurement within ``join_within`` of the start."""
-        self.exit_status = LINK_LOST
-        self.get_logger().error(
-            f'no measurement in {waited:.1f} s since it started (join_within '
-            f'{self._join_within:g} s): its link to the simulator carries nothing, or the '
-            f'simulator is not up; ending (exit status {LINK_LOST}) so that a new process can '
-            'join')
+        self.get_logger().error(f'{why}; ending (exit status {LINK_LOST}) so that a new '
+                                'process can join')
         self.finished.set_result(None)
 
     def diagnostics(self) -> dict:

@@ -455,8 +455,9 @@ def secure_env(role: str, env) -> Tuple[dict, List[str], List[str]]:
     certs = env.get('TRIFLEX_CERTS', '')
     domain = env.get('ROS_DOMAIN_ID') or '0'
     problems = _environment_problems(env, certs)
-    if certs and not problems:
-        problems += [p for p in [node_role_problem(certs, role)] if p]
+    role_problem = node_role_problem(certs, role) if certs and not problems else None
+    if role_problem:
+        problems.append(role_problem)
     listen, hub, more = _endpoints(role, env, domain)
     problems += more
     gated = listen is not None and env.get('TRIFLEX_GATE', 'on') != 'off'

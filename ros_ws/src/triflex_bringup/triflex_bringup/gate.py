@@ -395,7 +395,6 @@ class Gate:
         self._members: Dict[int, tuple] = {}      # live connections' (who, address, filter)
         self._closed_by_role: Counter = Counter()
         self.unannounced = 0
-        self._prefixes: Dict[bytes, int] = {}     # GUID prefix -> id of the filter that has it
         self._owners: Dict[bytes, tuple] = {}     # GUID prefix -> (certificate, name) for good
         self._binds: Dict[tuple, tuple] = {}      # bound locator -> (certificate, name)
         self._report_written: Optional[Counter] = None
@@ -412,11 +411,12 @@ class Gate:
                 return
             self.admitted += 1
             self.open += 1
-            who = _named(_subject(writer), peer_roles(writer))
+            roles = peer_roles(writer)
+            who = _named(_subject(writer), roles)
             self.log(f'[triflex] gate: admitted {who} from {peer[0]}:{peer[1]} '
                      f'({self.open} members connected)')
             identity = _fingerprint(writer)
-            member = rtps.MemberFilter(peer_roles(writer), self._claimer(who, identity),
+            member = rtps.MemberFilter(roles, self._claimer(who, identity),
                                        self._binder(who, identity)) \
                 if self.check_roles else None
             if member is not None:
@@ -433,13 +433,11 @@ class Gate:
             self._refuse(f'error: {type(exc).__name__}', writer)
 
     def _closed(self, who: str, address: str, member: rtps.MemberFilter) -> None:
-        """Keep what a closed connection's filter counted; free its GUID prefix."""
+        """Keep what a closed connection's filter counted (its GUID prefix is free again)."""
         del self._members[id(member)]
         for what, n in member.refused.items():
             self._closed_by_role[(who, address, what)] += n
         self.unannounced += member.unannounced
-        if member.prefix is not None and self._prefixes.get(member.prefix) == id(member):
-            del self._prefixes[member.prefix]
 
     async def _handshake(self, address: str, writer: asyncio.StreamWriter) -> bool:
         """Run the TLS handshake of a connection from ``address`` if there is room for it."""
@@ -488,8 +486,8 @@ class Gate:
         """Return a member's first bytes after its handshake; b'' if none in :attr:`silent_after`.
 
         A member's Fast DDS speaks at once (it binds its connection); one that says nothing is
-        dropped, logged with its name and how long it was silent, and its Fast DDS dials
-        again: the hub never bound that connection to it, so it takes the new one.
+        dropped and logged with its name and how long it was silent, and its Fast DDS dials
+        again (whether the hub then takes it was not shown: docs/security.md, Limits).
         """
         try:
             return await asyncio.wait_for(reader.read(CHUNK), timeout=self.silent_after)
@@ -500,28 +498,31 @@ class Gate:
             writer.close()
             return b''
 
+    @staticmethod
+    def _first_holder(table: dict, key, identity: str, who: str) -> Optional[str]:
+        """Return who holds ``key`` of ``table``, None if the certificate ``identity`` does.
+
+        ``identity`` is the certificate's SHA-256; ``key`` is ``who``'s from now on if nobody
+        held it.
+        """
+        owner = table.setdefault(key, (identity, who))
+        return None if owner[0] == identity else owner[1]
+
     def _claimer(self, who: str, identity: str):
         """Return ``claim(prefix, member)`` of member ``who``'s filter.
 
         A GUID prefix belongs to one connection at a time, and for the gate's life to the
-        certificate (``identity``, its SHA-256) that first used it: no member takes another's
-        participant name, even while that one is away
-        (:class:`~triflex_bringup.rtps.MemberFilter`).
+        certificate (``identity``) that first used it: no member takes another's participant
+        name, even while that one is away (:class:`~triflex_bringup.rtps.MemberFilter`).
         """
         def claim(prefix: bytes, member: rtps.MemberFilter) -> Optional[str]:
-            holder = self._prefixes.get(prefix)
-            owner = self._owners.setdefault(prefix, (identity, who))
-            name = None
-            if holder is not None and holder in self._members:
-                name = self._members[holder][0]
-            elif owner[0] != identity:
-                name = owner[1]
-            if name is not None:
-                self.log(f'[triflex] gate: refused {who}: its participant name (GUID prefix '
-                         f'{prefix.hex()}) is {name}\'s; connection closed')
-                return f'GUID prefix of {name}'
-            self._prefixes[prefix] = id(member)
-            return None
+            name = next((w for w, _a, m in self._members.values() if m.prefix == prefix),
+                        None) or self._first_holder(self._owners, prefix, identity, who)
+            if name is None:
+                return None
+            self.log(f'[triflex] gate: refused {who}: its participant name (GUID prefix '
+                     f'{prefix.hex()}) is {name}\'s; connection closed')
+            return f'GUID prefix of {name}'
         return claim
 
     def _binder(self, who: str, identity: str):
@@ -532,12 +533,12 @@ class Gate:
         bound it, so no member draws another's traffic or blocks its binding.
         """
         def bind(locator: tuple, member: rtps.MemberFilter) -> Optional[str]:
-            owner = self._binds.setdefault(locator, (identity, who))
-            if owner[0] == identity:
+            name = self._first_holder(self._binds, locator, identity, who)
+            if name is None:
                 return None
-            self.log(f'[triflex] gate: refused {who}: it binds the locator {owner[1]} bound '
+            self.log(f'[triflex] gate: refused {who}: it binds the locator {name} bound '
                      '(the hub would send it what is for that member); connection closed')
-            return f'locator of {owner[1]}'
+            return f'locator of {name}'
         return bind
 
     def _judged(self, member: Optional[rtps.MemberFilter], who: str, address: str):

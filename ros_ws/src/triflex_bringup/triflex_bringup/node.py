@@ -199,7 +199,7 @@ def run_node(role: str, scenario: str = 'fig4_triangle', out=None, remaps=(),
     if secure and paths.kind(role) == 'agent':
         # A secure member whose connection drops is taken back only as a new process (Fast
         # DDS 2.14.5, docs/security.md): it leaves after REJOIN_AFTER s without a
-        # measurement, and _foreground starts it again.
+        # measurement (JOIN_WITHIN s if it never had one), and _foreground starts it again.
         argv += ['-p', f'rejoin_after:={REJOIN_AFTER:g}', '-p', f'join_within:={JOIN_WITHIN:g}']
     if hub_gate is not None:
         # the gate's refusals by role, in the simulator's diagnostics and the summary

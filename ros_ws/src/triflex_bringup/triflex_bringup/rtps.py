@@ -16,7 +16,10 @@ port 0) or one RTPS message.  :class:`Frames` cuts the stream into frames;
   arrive in order; its samples are dropped too, as are those of any writer the member
   never announced.  The hub then takes no sample of it: no command, measurement or
   parameter request.
-* **The rest** (readers, acknowledgements, heartbeats, control messages) passes unchanged.
+* **Its binding.**  Of the transport's control messages (logical port 0) a request to bind
+  the connection is read for the locator it binds (:func:`bind_locator`), which the caller
+  may refuse; the others pass as they are.
+* **The rest** (readers, acknowledgements, heartbeats) passes unchanged.
 
 A frame that is changed gets its length and checksum made again (the checksum is Fast
 DDS's: the byte sum with end-around carry, ``RTCPMessageManager::addToCRC``).  Each refusal

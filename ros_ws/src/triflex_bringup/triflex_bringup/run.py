@@ -28,7 +28,7 @@ from triflex_bringup.cli import Parser, say
 from triflex_bringup import paths
 from triflex_bringup.inputs import (LIVE_PORT, VIEW_ROLES, find_scenario, scenario_names,
                                     view_params)
-from triflex_bringup.processes import POLL, Graph, LaunchError
+from triflex_bringup.processes import GRACE, POLL, Graph, LaunchError
 from triflex_core.csvlog import OUTPUT_FAILED, START_LIMIT, numbered_index
 
 __all__ = ['START_TIMEOUT', 'positive_seconds', 'DOMAIN_IDS', 'DISCOVERY_RANGES', 'RunRole',
@@ -626,10 +626,9 @@ class _Picture:
     """
 
     def __init__(self, summary: dict, run_dir: Path):
-        csv_path = summary.get('csv') or str(run_dir / 'metrics.csv')
         try:
             self.proc: Optional[subprocess.Popen] = subprocess.Popen(
-                [sys.executable, '-m', 'triflex_sim.viz.plotting', csv_path,
+                [sys.executable, '-m', 'triflex_sim.viz.plotting', _run_csv(summary, run_dir),
                  '-o', str(run_dir / 'formation.png')], stdin=subprocess.DEVNULL,
                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
             self.failed = ''
@@ -654,7 +653,7 @@ class _Picture:
 
 
 def report_run(graph: Graph, run_dir: Path, status: int, own: Optional[int], wall: float,
-               interrupted: bool, picture=None) -> int:
+               interrupted: bool, picture: Optional[_Picture] = None) -> int:
     """Print the summary, the bag's line and the picture's; return the run's exit status.
 
     The exit status is ``status`` (the watch's), made 1 when the monitor wrote no summary
@@ -664,7 +663,7 @@ def report_run(graph: Graph, run_dir: Path, status: int, own: Optional[int], wal
     file keeps of its processes (``out``, ``summary()``, ``returncodes()``, ``log(role)``,
     ``log_path(role)``).  ``own``: the monitor's exit status when it ended by itself.
     ``picture``: the picture :func:`_stop_run` started (its line is printed after the bag's
-    check, which runs while it is drawn), or its line.
+    check, which runs while it is drawn); without it the picture is drawn here.
     """
     summary = graph.summary()
     failure = None if interrupted else monitor_failure(graph, own, summary)
@@ -674,7 +673,7 @@ def report_run(graph: Graph, run_dir: Path, status: int, own: Optional[int], wal
     if 'recorder' in graph.returncodes():
         _print_bag(run_dir, graph, summary)
     if picture is not None:
-        line = picture if isinstance(picture, str) else picture.line()
+        line = picture.line()
         say(line, err=line.startswith('[triflex] warning'))
     elif summary is not None and not interrupted and failure is None:
         _draw_run(summary, run_dir)
@@ -687,9 +686,13 @@ def report_run(graph: Graph, run_dir: Path, status: int, own: Optional[int], wal
     return status
 
 
+def _run_csv(summary: dict, run_dir: Path) -> str:
+    """Return the run's CSV: the summary's, else ``metrics.csv`` of its folder."""
+    return summary.get('csv') or str(run_dir / 'metrics.csv')
+
+
 def _say_killed(graph) -> None:
     """Warn of each node the stop had to kill (``graph.killed``): its last words are lost."""
-    from triflex_bringup.processes import GRACE
     grace = getattr(graph, 'grace', GRACE)
     for role in sorted(getattr(graph, 'killed', ())):
         say(f'[triflex] warning: {role} did not end within {grace:g} s of SIGTERM and was '
@@ -702,8 +705,7 @@ def _draw_run(summary: dict, run_dir: Path) -> None:
     png = run_dir / 'formation.png'
     try:
         from triflex_sim.viz.plotting import plot_run
-        csv_path = summary.get('csv') or str(run_dir / 'metrics.csv')
-        line = f'  picture: {plot_run(csv_path, str(png))}'
+        line = f'  picture: {plot_run(_run_csv(summary, run_dir), str(png))}'
     except (OSError, ValueError) as exc:
         line = f'[triflex] warning: no picture ({exc})'
     say(line, err=line.startswith('[triflex] warning'))
