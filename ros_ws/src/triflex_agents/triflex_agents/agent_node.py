@@ -57,6 +57,7 @@ from triflex_ros.interface import (DIAGNOSTICS, DIAGNOSTICS_QOS, STOP_STAMP_NS, 
 from triflex_core.kinematics import (UNICYCLE, saturate_twist_scalar,
                                      saturate_velocity_scalar, unicycle_command_scalar)
 from triflex_ros import cdr
+from triflex_ros.clocks import ns_reader
 from triflex_ros.messages import RawJointState, decode_range_bearing, diagnostics_message
 from triflex_ros.params import CheckedNode, StartupError, declare
 from triflex_ros.runner import FinalReport, run_node
@@ -148,6 +149,8 @@ class AgentNode(FinalReport, CheckedNode):
         # The watchdog runs on a steady clock: a simulated clock (/clock) stops with the link
         # that carries it, and a watchdog on it would never trip while its host is cut off.
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._steady_ns = ns_reader(self._steady)
+        self._clock_ns = ns_reader(self.get_clock())    # simulated time under use_sim_time
         self._last_fresh_ns = None              # steady-clock time of the newest usable one
         self._stop_stamp = divmod(STOP_STAMP_NS, 1_000_000_000)      # (sec, nanosec): (-1, 0)
 
@@ -175,7 +178,7 @@ class AgentNode(FinalReport, CheckedNode):
         limits = [t for t in (self._watchdog_timeout, self._rejoin_after, self._join_within)
                   if t > 0]
         if limits:
-            self._started_ns = self._steady.now().nanoseconds
+            self._started_ns = self._steady_ns()
             period = min(limits)
             self._watchdog = self.create_timer(min(period / 4.0, 0.25),
                                                self._check_watchdog, clock=self._steady)
@@ -253,7 +256,7 @@ class AgentNode(FinalReport, CheckedNode):
         """Answer one measurement message: its CDR bytes (or a ``JointState``)."""
         self.received += 1      # then exactly one of: used += 1, or a drop
         try:
-            now_ns = self.get_clock().now().nanoseconds
+            now_ns = self._clock_ns()
             try:
                 stamp, msg = self._read(msg)
                 self._check_stamp(stamp[0] * 1_000_000_000 + stamp[1], now_ns)
@@ -268,7 +271,7 @@ class AgentNode(FinalReport, CheckedNode):
                 self.get_logger().warning(
                     'a neighbour at range 0 (coincident): that link contributes nothing',
                     throttle_duration_sec=5.0)
-            self._last_fresh_ns = self._steady.now().nanoseconds
+            self._last_fresh_ns = self._steady_ns()
             if self.stopped_by_watchdog:
                 self.stopped_by_watchdog = False
                 self.get_logger().info('fresh measurements again: resuming')
@@ -320,7 +323,7 @@ class AgentNode(FinalReport, CheckedNode):
     # -- watchdog and diagnostics ---------------------------------------------
     def _check_watchdog(self) -> None:
         try:
-            now_ns = self._steady.now().nanoseconds
+            now_ns = self._steady_ns()
             if self._last_fresh_ns is None:         # armed by the first usable measurement:
                 waited = (now_ns - self._started_ns) * 1e-9     # before it, no command was sent
                 if 0 < self._join_within < waited and not self.finished.done():
