@@ -241,7 +241,9 @@ def lockstep_processes(steps: int, recorder: bool = False) -> Dict:
                 for role in ROLES:
                     if role == 'monitor':
                         wait_for_recorder(graph, 60.0)
-                    graph.start(role)
+                    # as scripts/run.sh starts it: reading ground truth (so letting the
+                    # simulator step) once its metrics writer has matched the recorder too
+                    graph.start(role, {'wait_for_recorder': True} if role == 'monitor' else None)
             else:
                 graph.start_all()
             s = run_summary(graph, time.monotonic() + steps / 50.0 + 120)
