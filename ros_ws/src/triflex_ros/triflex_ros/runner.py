@@ -148,13 +148,15 @@ def run_node(factory: Callable[[], Node], args=None,
     the spin.  SIGINT and SIGTERM set ``stop`` (rclpy's handlers are not
     installed, the context stays up), so the spin or the loop ends between two
     callbacks and the node can finish its work (the recorder drains its
-    readers) before the process ends.  ``executor_kind`` is
-    :func:`make_executor`'s ``kind``.
+    readers) before the process ends; once it has ended they are ignored
+    (:func:`_ignore_stop_signals`): this is a process's main, not for use
+    inside another program.  ``executor_kind`` is :func:`make_executor`'s
+    ``kind``.
     """
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     interrupted = threading.Event()
-    previous = {s: signal.signal(s, lambda *_: interrupted.set())
-                for s in (signal.SIGINT, signal.SIGTERM)}
+    for s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(s, lambda *_: interrupted.set())
     node = None
     executor = None
     try:
@@ -185,9 +187,23 @@ def run_node(factory: Callable[[], Node], args=None,
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
-        for s, h in previous.items():
-            signal.signal(s, h)
+        _ignore_stop_signals()
     return getattr(node, 'exit_status', 0) or 0
+
+
+def _ignore_stop_signals() -> None:
+    """Ignore SIGINT and SIGTERM from here on: the node has ended and the process is leaving.
+
+    A second signal once the node has ended, before the interpreter is gone, would turn a
+    clean end into death by that signal.  ``ros2 launch`` sends one: a Ctrl-C reaches the
+    terminal's whole group, the monitor ends first, and the launch file, seeing the
+    monitor's exit before launch's own shutdown, stops the others with SIGTERM while they
+    end; with the default handlers put back they died with status -15 (2026-12-22,
+    ``tests/test_ros2_launch.py``, on a machine whose interpreter teardown is slow).  What
+    is left after this is the teardown itself; SIGKILL still ends a process stuck there.
+    """
+    for s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(s, signal.SIG_IGN)
 
 
 def _leave_at_once(status: int) -> None:
