@@ -4,6 +4,7 @@ modes and namespaces, on real rclpy nodes over real DDS."""
 import math
 import os
 import subprocess
+import sys
 import time
 
 import pytest
@@ -125,3 +126,30 @@ def test_sigterm_while_a_node_is_being_built_stops_it_without_a_traceback(tmp_pa
             proc.wait()
     assert 'Traceback' not in out, out
     assert proc.returncode == 0, out
+
+
+@pytest.mark.processes
+def test_a_stop_signal_after_the_node_has_ended_does_not_kill_its_process(tmp_path):
+    """Once run_node's node has ended, SIGTERM and SIGINT are ignored: ``ros2 launch``
+    may send a SIGTERM to a node already ending after the terminal's Ctrl-C, and with the
+    default handlers put back it died in the interpreter's teardown, status -15."""
+    from triflex_ros.domain import free_domain_id
+    script = (
+        'import os, signal\n'
+        'from rclpy.node import Node\n'
+        'from rclpy.task import Future\n'
+        'from triflex_ros.runner import run_node\n'
+        'def build():\n'
+        '    node = Node("ended_at_once")\n'
+        '    node.finished = Future()\n'
+        '    node.finished.set_result(None)\n'
+        '    return node\n'
+        'status = run_node(build)\n'
+        'os.kill(os.getpid(), signal.SIGTERM)\n'
+        'os.kill(os.getpid(), signal.SIGINT)\n'
+        'print("still here, status", status, flush=True)\n')
+    env = dict(os.environ, ROS_LOG_DIR=str(tmp_path), ROS_DOMAIN_ID=str(free_domain_id()))
+    proc = subprocess.run([sys.executable, '-c', script], env=env, stdout=subprocess.PIPE,
+                          stderr=subprocess.STDOUT, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stdout
+    assert 'still here, status 0' in proc.stdout, proc.stdout
