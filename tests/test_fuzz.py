@@ -117,9 +117,18 @@ def messages(draw):
     neighbours = draw(st.sampled_from([(1, 3), (2,), (1,), (3,), (3, 1), (1, 3, 4), (1, 1), ()]))
     n = list(range_bearing_names(neighbours))
     v = [draw(values) for _ in n]
+    # 'negative range' and 'non-finite' make those refusals a tenth of these messages each,
+    # whatever else Hypothesis draws: it also draws constants found in the local modules
+    # loaded (6.170), so adding a test file once took the negative ranges of this test's
+    # 1500 cases from 56 to 20, under the coverage it asks for.
     spoil = draw(st.sampled_from(['none', 'none', 'swap', 'drop name', 'drop value', 'repeat',
-                                  'rename', 'append']))
-    if spoil == 'swap' and len(n) > 1:
+                                  'rename', 'append', 'negative range', 'non-finite']))
+    if spoil == 'negative range' and n:         # n[0] is the first neighbour's range
+        v[0] = -draw(st.floats(min_value=5e-324, max_value=1e300))
+    elif spoil == 'non-finite' and v:
+        v[draw(st.integers(0, len(v) - 1))] = draw(st.sampled_from([math.nan, math.inf,
+                                                                    -math.inf]))
+    elif spoil == 'swap' and len(n) > 1:
         i, k = draw(st.permutations(range(len(n))))[:2]
         n[i], n[k] = n[k], n[i]
     elif spoil == 'drop name' and n:
