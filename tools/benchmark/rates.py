@@ -93,25 +93,26 @@ def in_round_trips(result: Dict) -> float:
     return result['command_age_ms']['p99'] * 1e3 / result['round_trip_us']
 
 
+#: The table's per-run columns: heading, the figure of a run, its format.
+COLUMNS = (('rate kept (Hz)', lambda r: r['rate_hz'], '.1f'),
+           ('period jitter p99 (ms)', lambda r: r['jitter_ms']['p99'], '.2f'),
+           ('command age p50 (ms)', lambda r: r['command_age_ms']['p50'], '.2f'),
+           ('command age p99 (ms)', lambda r: r['command_age_ms']['p99'], '.2f'),
+           ('p99 in round trips', in_round_trips, '.1f'))
+
+
 def table(results: Sequence[Dict]) -> List[str]:
     """Return the Markdown lines: one row per (n, rate), then each n's highest sustained rate."""
-    lines = ['| agents | rate asked (Hz) | rate kept (Hz) | period jitter p99 (ms) | '
-             'command age p50 (ms) | command age p99 (ms) | p99 in round trips | sustained |',
-             '|---|---|---|---|---|---|---|---|']
+    heads = ['agents', 'rate asked (Hz)'] + [c[0] for c in COLUMNS] + ['sustained']
+    lines = ['| ' + ' | '.join(heads) + ' |', '|' + '---|' * len(heads)]
     groups: Dict[tuple, List[Dict]] = {}
     for r in results:
         groups.setdefault((r['n'], r['requested_hz']), []).append(r)
     best: Dict[int, Optional[float]] = {}
     for (n, rate), runs in groups.items():
-        def each(f):
-            return ', '.join(f(r) for r in runs)
         held = sum(r['sustained'] for r in runs)
-        lines.append(
-            f"| {n} | {rate:g} | {each(lambda r: format(r['rate_hz'], '.1f'))} | "
-            f"{each(lambda r: format(r['jitter_ms']['p99'], '.2f'))} | "
-            f"{each(lambda r: format(r['command_age_ms']['p50'], '.2f'))} | "
-            f"{each(lambda r: format(r['command_age_ms']['p99'], '.2f'))} | "
-            f"{each(lambda r: format(in_round_trips(r), '.1f'))} | {held} of {len(runs)} |")
+        cells = [', '.join(format(figure(r), spec) for r in runs) for _, figure, spec in COLUMNS]
+        lines.append(f"| {n} | {rate:g} | {' | '.join(cells)} | {held} of {len(runs)} |")
         best.setdefault(n, None)
         if held == len(runs):
             best[n] = max(rate, best[n] or 0.0)
